@@ -1,0 +1,1 @@
+"""Dataset generators: episodes, harvesting 8-view masked renders for VCICN, export and checks."""

@@ -1,0 +1,1 @@
+"""Offline evaluation (inpainting) and performance benchmarks."""

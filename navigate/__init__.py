@@ -1,0 +1,1 @@
+"""Running Instance Image Goal Navigation episodes: metrics, runner, benchmarks, pictures."""

@@ -1,0 +1,85 @@
+"""Build the VCICN components from a :class:`VCICNModelConfig` (random init or local weights).
+
+The denoiser is diffusers' ``UNetMotionModel`` with 9 input channels: SD-inpainting spatial layers,
+AnimateDiff motion modules attending across the N_R views, and Ref-KV (``ref_kv.py``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from diffusers import AutoencoderKL, DDPMScheduler, MotionAdapter, UNet2DConditionModel, UNetMotionModel
+from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
+
+from splatsearch.vcicn.config import IN_CHANNELS, LATENT_CHANNELS, VCICNModelConfig
+from splatsearch.vcicn.ref_kv import set_ref_kv
+from splatsearch.vcicn.tokenizer import build_char_tokenizer
+
+
+def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
+    """The 9-channel motion UNet: from local SD-inpainting + MotionAdapter weights, or random."""
+    if (cfg.sd_inpaint_path is None) != (cfg.motion_adapter_path is None):
+        raise ValueError("model config: set both sd_inpaint_path and motion_adapter_path (local diffusers "
+                         f"folders) or neither; got {cfg.sd_inpaint_path!r} and {cfg.motion_adapter_path!r}")
+    if cfg.sd_inpaint_path is not None:
+        unet2d = UNet2DConditionModel.from_pretrained(_require_dir(cfg.sd_inpaint_path, "unet"))
+        if unet2d.config.in_channels != IN_CHANNELS:
+            raise ValueError(f"{cfg.sd_inpaint_path}/unet has {unet2d.config.in_channels} input channels; VCICN "
+                             "needs an SD *inpainting* UNet (9 channels: z_t, mask, z_masked)")
+        adapter = MotionAdapter.from_pretrained(_require_dir(cfg.motion_adapter_path))
+        unet = UNetMotionModel.from_unet2d(unet2d, motion_adapter=adapter)
+    else:
+        unet = UNetMotionModel(in_channels=IN_CHANNELS, out_channels=LATENT_CHANNELS,
+                               sample_size=cfg.resolution // 8, **cfg.unet)
+    set_ref_kv(unet, cfg.ref_kv)
+    return unet
+
+
+def build_vae(cfg: VCICNModelConfig) -> AutoencoderKL:
+    if cfg.sd_inpaint_path is not None:
+        return AutoencoderKL.from_pretrained(_require_dir(cfg.sd_inpaint_path, "vae"))
+    return AutoencoderKL(in_channels=3, out_channels=3, **cfg.vae)
+
+
+def build_text_encoder(cfg: VCICNModelConfig) -> tuple[CLIPTextModel, CLIPTokenizer]:
+    """CLIP text encoder tau_phi (Eq. 8) and its tokenizer."""
+    if cfg.sd_inpaint_path is not None:
+        return (CLIPTextModel.from_pretrained(_require_dir(cfg.sd_inpaint_path, "text_encoder")),
+                CLIPTokenizer.from_pretrained(_require_dir(cfg.sd_inpaint_path, "tokenizer")))
+    tokenizer = build_char_tokenizer(cfg.text_encoder.get("max_position_embeddings", 77))
+    text_cfg = CLIPTextConfig(**cfg.text_encoder, bos_token_id=tokenizer.bos_token_id,
+                              eos_token_id=tokenizer.eos_token_id, pad_token_id=tokenizer.pad_token_id)
+    return CLIPTextModel(text_cfg), tokenizer
+
+
+def build_scheduler(cfg: VCICNModelConfig) -> DDPMScheduler:
+    """Training noise schedule alpha_t of Eq. 6."""
+    return DDPMScheduler(**cfg.scheduler)
+
+
+def build_components(cfg: VCICNModelConfig) -> dict:
+    """All pipeline components: unet, vae, text_encoder, tokenizer, scheduler."""
+    text_encoder, tokenizer = build_text_encoder(cfg)
+    return {"unet": build_unet(cfg), "vae": build_vae(cfg), "text_encoder": text_encoder,
+            "tokenizer": tokenizer, "scheduler": build_scheduler(cfg)}
+
+
+def count_parameters(cfg: VCICNModelConfig) -> dict[str, int]:
+    """Parameter counts of the architecture, built on the meta device (no memory, no weights)."""
+    arch = VCICNModelConfig(**{**cfg.__dict__, "sd_inpaint_path": None, "motion_adapter_path": None})
+    with torch.device("meta"):
+        unet, vae = build_unet(arch), build_vae(arch)
+        text_encoder, _ = build_text_encoder(arch)
+    motion = sum(p.numel() for n, p in unet.named_parameters() if "motion_modules" in n)
+    total = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    return {"unet": total(unet), "unet_motion_modules": motion, "unet_spatial": total(unet) - motion,
+            "vae": total(vae), "text_encoder": total(text_encoder)}
+
+
+def _require_dir(root: str, sub: str | None = None) -> str:
+    path = Path(root) / sub if sub else Path(root)
+    if not (path / "config.json").is_file():
+        raise FileNotFoundError(f"{path} is not a diffusers/transformers model folder (no config.json); "
+                                "point the model config at a local download in diffusers format")
+    return str(path)

@@ -1,0 +1,66 @@
+"""The VCICN input x_t of Eq. 7, prompt embeddings tau_phi(c), and one denoiser call.
+
+Layouts: views are (B, F, C, H, W) at the VCICN boundary (B sequences of F = N_R views, pixels in
+[-1, 1]); masks (B, F, 1, H, W) with 1 = missing. ``UNetMotionModel`` itself wants (B, C, F, h, w)
+and text embeddings repeated per view, (B*F, 77, D); :func:`predict_noise` hides both.
+
+Channel order is SD-inpainting's ``[z_t, M, z(1-M)]`` (the paper writes Eq. 7 as
+``[z_t, z(1-M), M]``; the SD order is what SD / MVInpainter weights expect).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from diffusers import AutoencoderKL, UNetMotionModel
+from transformers import CLIPTextModel, CLIPTokenizer
+
+
+def force_reference_mask(masks: torch.Tensor) -> torch.Tensor:
+    """Masks (B, F, 1, H, W) with view 0's set to 0: the robot's observation is the reference (IV.D)."""
+    masks = masks.clone()
+    masks[:, 0] = 0
+    return masks
+
+
+def masked_views(views: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """I (1 - M) in pixel space: (B, F, 3, H, W) with missing pixels set to 0 (mid-grey in [-1, 1])."""
+    return views * (masks < 0.5).to(views.dtype)
+
+
+def encode_views(vae: AutoencoderKL, views: torch.Tensor, generator: torch.Generator | None = None,
+                 sample: bool = True) -> torch.Tensor:
+    """VAE latents z (B, F, 4, H/8, W/8), scaled; ``sample=False`` takes the posterior mode."""
+    b, f = views.shape[:2]
+    dist = vae.encode(views.flatten(0, 1).to(vae.dtype)).latent_dist
+    z = dist.sample(generator) if sample else dist.mode()
+    return (z * vae.config.scaling_factor).unflatten(0, (b, f))
+
+
+def latent_masks(masks: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Down-sampled masks M-hat (B, F, 1, h, w), nearest (as SD-inpainting and MVInpainter)."""
+    return F.interpolate(masks.flatten(0, 1), size=size, mode="nearest").unflatten(0, masks.shape[:2])
+
+
+def unet_input(z_t: torch.Tensor, mask_latents: torch.Tensor, masked_latents: torch.Tensor) -> torch.Tensor:
+    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w)."""
+    return torch.cat([z_t, mask_latents.to(z_t.dtype), masked_latents.to(z_t.dtype)], dim=2)
+
+
+@torch.no_grad()
+def encode_prompts(tokenizer: CLIPTokenizer, text_encoder: CLIPTextModel, prompts: list[str]) -> torch.Tensor:
+    """tau_phi(c): CLIP last hidden states (B, 77, D), padded to the tokenizer's max length."""
+    ids = tokenizer(prompts, padding="max_length", max_length=tokenizer.model_max_length, truncation=True,
+                    return_tensors="pt").input_ids.to(text_encoder.device)
+    return text_encoder(ids).last_hidden_state
+
+
+def predict_noise(unet: UNetMotionModel, x_t: torch.Tensor, timesteps: torch.Tensor,
+                  text_embeddings: torch.Tensor) -> torch.Tensor:
+    """epsilon_theta(x_t, tau_phi(c), t): x_t (B, F, 9, h, w), timesteps (B,), text (B, 77, D) -> (B, F, 4, h, w)."""
+    num_views = x_t.shape[1]
+    sample = x_t.permute(0, 2, 1, 3, 4)  # (B, 9, F, h, w): UNetMotionModel reads frames from dim 2
+    context = text_embeddings.repeat_interleave(num_views, dim=0)  # (B*F, 77, D)
+    eps = unet(sample, timesteps, encoder_hidden_states=context,
+               cross_attention_kwargs={"num_views": num_views}).sample  # (B, 4, F, h, w)
+    return eps.permute(0, 2, 1, 3, 4)

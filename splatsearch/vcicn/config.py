@@ -1,0 +1,37 @@
+"""Typed model config of VCICN (paper IV.D); presets in ``configs/model/{tiny,sd15}.yaml``.
+
+The architecture blocks (``unet``, ``vae``, ``text_encoder``, ``scheduler``) are the keyword
+arguments of the diffusers / transformers classes they build, so a preset reads like the
+``config.json`` files of a diffusers folder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+#: SD-inpainting input channels, in this order: z_t (4), mask (1), z_masked (4); see ``conditioning``.
+IN_CHANNELS = 9
+LATENT_CHANNELS = 4
+
+
+@dataclass
+class VCICNModelConfig:
+    name: str = "tiny"
+    resolution: int = 64                      # pixels, square; latents are resolution / 8
+    num_views: int = 8                        # N_R
+    ref_kv: bool = True                       # MVInpainter's Ref-KV in spatial self-attention
+    prompt_template: str = "a photo of a {}"  # prompt from the goal object's class
+    unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels is forced to 9)
+    vae: dict = field(default_factory=dict)           # AutoencoderKL kwargs
+    text_encoder: dict = field(default_factory=dict)  # CLIPTextConfig kwargs
+    scheduler: dict = field(default_factory=dict)     # DDPMScheduler kwargs (training noise schedule, Eq. 6)
+    # Local weights (diffusers layout). None: random init of the architecture above.
+    sd_inpaint_path: str | None = None        # SD1.5-inpainting folder: unet/ vae/ text_encoder/ tokenizer/
+    motion_adapter_path: str | None = None    # AnimateDiff MotionAdapter folder
+
+
+def load_model_config(preset: str = "tiny", overrides: list[str] | tuple[str, ...] = ()) -> VCICNModelConfig:
+    """``configs/model/<preset>.yaml`` (or a YAML path) with ``key.sub=value`` overrides."""
+    from splatsearch.config import load_config
+
+    return load_config(VCICNModelConfig, "model", preset, overrides)

@@ -1,0 +1,41 @@
+"""The VCICN training objective: forward diffusion (Eq. 6) and the epsilon MSE (Eq. 8)."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from diffusers import AutoencoderKL, DDPMScheduler, UNetMotionModel
+from transformers import CLIPTextModel, CLIPTokenizer
+
+from splatsearch.vcicn.conditioning import (encode_prompts, encode_views, force_reference_mask, latent_masks,
+                                            masked_views, predict_noise, unet_input)
+
+
+def drop_prompts(prompts: list[str], p: float, generator: torch.Generator) -> list[str]:
+    """Replace each prompt by "" with probability ``p`` (classifier-free guidance training)."""
+    keep = torch.rand(len(prompts), generator=generator, device=generator.device) >= p
+    return [c if k else "" for c, k in zip(prompts, keep.tolist())]
+
+
+def diffusion_loss(unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIPTextModel,
+                   tokenizer: CLIPTokenizer, scheduler: DDPMScheduler, batch: dict,
+                   generator: torch.Generator, prompt_dropout: float = 0.0) -> torch.Tensor:
+    """L_D of Eq. 8 for one batch of sequences.
+
+    ``batch``: ``targets`` (B, F, 3, H, W) in [-1, 1], the complete views x_0; ``inputs`` (same) the
+    views that are masked to condition on; ``masks`` (B, F, 1, H, W), 1 = missing; ``prompts`` (B,).
+    One timestep per sequence, shared by its views; the MSE covers all views, view 0 included.
+    Latents and text embeddings are fp32 whatever the frozen models' dtype (autocast does the rest).
+    """
+    targets, masks = batch["targets"], force_reference_mask(batch["masks"])
+    with torch.no_grad():
+        z0 = encode_views(vae, targets, generator).float()                         # (B, F, 4, h, w)
+        z_masked = encode_views(vae, masked_views(batch["inputs"], masks), sample=False).float()
+        m = latent_masks(masks, z0.shape[-2:])                                      # (B, F, 1, h, w)
+        text = encode_prompts(tokenizer, text_encoder, drop_prompts(batch["prompts"], prompt_dropout, generator))
+    noise = torch.randn(z0.shape, generator=generator, device=z0.device, dtype=z0.dtype)
+    t = torch.randint(0, scheduler.config.num_train_timesteps, (z0.shape[0],), generator=generator,
+                      device=z0.device)
+    z_t = scheduler.add_noise(z0, noise, t)                                        # Eq. 6
+    eps = predict_noise(unet, unet_input(z_t, m, z_masked), t, text.float())
+    return F.mse_loss(eps.float(), noise.float())

@@ -1,0 +1,1 @@
+"""VCICN training: the accelerate entry point ``train/finetune.py`` and its helpers."""
