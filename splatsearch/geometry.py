@@ -167,3 +167,17 @@ def gl_projection(K: np.ndarray, width: int, height: int, near: float, far: floa
 def wrap_angle(a: float) -> float:
     """Angle in radians wrapped to (-pi, pi]."""
     return (a + math.pi) % (2 * math.pi) - math.pi if a != math.pi else a
+
+
+def habitat_camera_to_c2w(position, rotation_xyzw) -> np.ndarray:
+    """OpenCV c2w of a Habitat camera (position, [x, y, z, w] rotation of its -Z-forward, Y-up frame)."""
+    c2w = np.eye(4)
+    c2w[:3, :3] = rotmat_from_quat_xyzw(rotation_xyzw) @ CV_TO_GL[:3, :3]
+    c2w[:3, 3] = np.asarray(position, dtype=np.float64)
+    return c2w
+
+
+def c2w_to_habitat_camera(c2w: np.ndarray) -> tuple[list[float], list[float]]:
+    """Inverse of :func:`habitat_camera_to_c2w`: (position, rotation [x, y, z, w])."""
+    R_gl = np.asarray(c2w)[:3, :3] @ CV_TO_GL[:3, :3]
+    return [float(v) for v in np.asarray(c2w)[:3, 3]], quat_xyzw_from_rotmat(R_gl)

@@ -1,0 +1,46 @@
+"""IIN metrics exactly as habitat-lab defines them (habitat/tasks/nav/nav.py).
+
+- DistanceToGoal: geodesic distance to the nearest of the goal's view points.
+- Success: STOP was called and DistanceToGoal < ``success_distance`` (habitat: 0.1 m; the view
+  points already lie within 1 m of the object, the paper's tau_succ).
+- SPL (Anderson et al. 2018): success * d0 / max(d0, L), d0 the geodesic DistanceToGoal at reset,
+  L the sum of straight-line per-step displacements actually travelled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SUCCESS_DISTANCE = 0.1
+
+
+def distance_to_goal(sim, position, episode) -> float:
+    return float(sim.geodesic_distance(position, episode.goal.view_point_positions()))
+
+
+def path_length(trajectory) -> float:
+    pts = np.asarray(trajectory, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
+
+
+def success(called_stop: bool, distance: float, success_distance: float = SUCCESS_DISTANCE) -> float:
+    return float(bool(called_stop) and distance < success_distance)
+
+
+def spl(is_success: float, d0: float, length: float) -> float:
+    if not is_success:
+        return 0.0
+    if d0 <= 0.0:
+        return 1.0
+    return float(d0 / max(d0, length))
+
+
+def mean_ci95(values) -> tuple[float, float]:
+    """Mean and the half-width of its normal-approximation 95% confidence interval."""
+    v = np.asarray(list(values), dtype=np.float64)
+    if len(v) == 0:
+        return math.nan, math.nan
+    half = 1.96 * v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else math.nan
+    return float(v.mean()), float(half)

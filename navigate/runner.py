@@ -1,0 +1,130 @@
+"""Running IIN episodes: one agent over an episode set, resumable, writing ``episodes.jsonl``,
+``summary.json`` and ``summary.md``. An episode that raises is recorded with its error and the run
+goes on; a rerun skips the episodes already in ``episodes.jsonl``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from splatsearch.sim import EmbeddedSimulator, SimConfig
+from splatsearch.sim.base import Action
+
+from . import metrics
+
+
+@dataclass
+class RunConfig:
+    sim: SimConfig
+    success_distance: float = metrics.SUCCESS_DISTANCE
+
+
+def episode_key(ep) -> str:
+    return f"{ep.scene_id}#{ep.episode_id}"
+
+
+def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
+    """Run one episode to STOP or the step budget; return its habitat-style measures."""
+    obs = sim.reset(episode)
+    ig = episode.image_goal
+    goal_image = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+    d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
+    t0 = time.perf_counter()
+    agent.reset(episode, goal_image)
+    while not sim.episode_over:
+        obs = sim.step(agent.act(obs))
+    seconds = time.perf_counter() - t0
+    dist = metrics.distance_to_goal(sim, sim.state.position, episode)
+    length = metrics.path_length(sim.state.trajectory)
+    succ = metrics.success(sim.stopped, dist, cfg.success_distance)
+    out = {"scene_id": episode.scene_id, "episode_id": episode.episode_id, "object_category": episode.object_category,
+           "goal_object_id": episode.goal_object_id, "success": succ, "spl": metrics.spl(succ, d0, length),
+           "distance_to_goal": dist, "start_distance": d0, "path_length": length, "steps": sim.steps,
+           "stop_reason": "stop" if sim.stopped else "step_budget", "seconds": seconds,
+           "trajectory": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in sim.state.trajectory]}
+    out["module_seconds"] = getattr(agent, "module_seconds", {}) or {"agent_total": seconds}
+    return out
+
+
+def _done_keys(path: Path) -> set[str]:
+    if not path.exists():
+        return set()
+    keys = set()
+    for line in path.read_text().splitlines():
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:  # a line cut by a killed run: that episode reruns
+            continue
+        keys.add(f"{r['scene_id']}#{r['episode_id']}")
+    return keys
+
+
+def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLike, cfg: RunConfig,
+                 progress: bool = True) -> list[dict]:
+    """Run ``episodes`` (already sharded/limited), appending one JSON line each to ``episodes.jsonl``."""
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "episodes.jsonl"
+    done = _done_keys(path)
+    todo = [e for e in episodes if episode_key(e) not in done]
+    sims: dict[str, EmbeddedSimulator] = {}
+    with open(path, "a") as f:
+        for ep in tqdm(todo, desc="episodes", disable=not progress):
+            try:
+                if ep.scene_id not in sims:
+                    for s in sims.values():
+                        s.close()
+                    sims = {ep.scene_id: EmbeddedSimulator(ep.scene_id, cfg.sim)}
+                sim = sims[ep.scene_id]
+                rec = run_episode(sim, make_agent(sim), ep, cfg)
+            except Exception as e:  # record and go on: one bad episode must not end the run
+                rec = {"scene_id": ep.scene_id, "episode_id": ep.episode_id, "object_category": ep.object_category,
+                       "success": 0.0, "spl": 0.0, "error": f"{type(e).__name__}: {e}",
+                       "traceback": traceback.format_exc(limit=5)}
+            f.write(json.dumps(rec) + "\n")
+            f.flush()
+    for s in sims.values():
+        s.close()
+    return read_results(path)
+
+
+def read_results(path: str | os.PathLike) -> list[dict]:
+    rows = []
+    for line in Path(path).read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def summarize(rows: list[dict]) -> dict:
+    sr, sr_ci = metrics.mean_ci95(r["success"] for r in rows)
+    spl, spl_ci = metrics.mean_ci95(r["spl"] for r in rows)
+    ok = [r for r in rows if "error" not in r]
+    return {"episodes": len(rows), "errors": len(rows) - len(ok), "success_rate": sr, "success_rate_ci95": sr_ci,
+            "spl": spl, "spl_ci95": spl_ci, "successes": int(sum(r["success"] for r in rows)),
+            "mean_distance_to_goal": (sum(r["distance_to_goal"] for r in ok) / len(ok)) if ok else None,
+            "mean_steps": (sum(r["steps"] for r in ok) / len(ok)) if ok else None}
+
+
+def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> dict:
+    s = summarize(rows)
+    out = Path(out_dir)
+    (out / "summary.json").write_text(json.dumps(s, indent=2))
+    md = [f"# {title}", "", "| episodes | errors | SR | SPL |", "|---|---|---|---|",
+          f"| {s['episodes']} | {s['errors']} | {s['success_rate']:.3f} ± {s['success_rate_ci95']:.3f} | "
+          f"{s['spl']:.3f} ± {s['spl_ci95']:.3f} |", "", "± is the half-width of a 95% confidence interval."]
+    (out / "summary.md").write_text("\n".join(md) + "\n")
+    return s
+
+
+

@@ -1,0 +1,219 @@
+"""Generating InstanceImageNav episodes in embedded homes.
+
+- View points: navigable cells within ``view_point_radius`` of the object's box (footprint) from
+  which the object is in line of sight, at ``view_point_spacing`` (GOAT-bench spaces them 0.1-0.25 m).
+- Goal images: ``val``/``train``/``test`` from robot-like cameras near the object; ``val_hard`` by the
+  paper's re-sampling (r in [0.5, 2.5] m, azimuth in (0, pi], camera height 1.0-2.0 m, look-at
+  perturbed by U[-10, 10] deg), rejecting cameras inside geometry, with the object occluded
+  (``object_coverage``: visible / unoccluded pixels) or too small in the frame (``frame_coverage``).
+- Starts: reachable, with geodesic distance to the view points in a configured range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import geometry
+from .base import ObjectInfo
+from .embedded import EmbeddedSimulator
+from .episodes import Episode, Goal, ImageGoal
+from .objects import GOAL_CLASSES
+from .scene import parse_scene_id
+
+
+@dataclass
+class EpisodeConfig:
+    goal_image_size: int = 256  # square goal images (DESIGN.md default)
+    goal_hfov_deg: float = 79.0
+    view_point_radius: float = 1.0  # metres from the object's box (habitat IIN)
+    view_point_spacing: float = 0.1
+    min_view_points: int = 8
+    images_per_goal: int = 2
+    min_geodesic_m: float = 2.0
+    max_geodesic_m: float = 20.0
+    min_frame_coverage: float = 0.03  # fraction of the goal image covered by the object
+    min_object_coverage: float = 0.7  # visible / unoccluded object pixels (GOAT-bench keeps > 0.7)
+    hard_radius_m: tuple[float, float] = (0.5, 2.5)  # paper, HM3D-val-hard
+    hard_height_m: tuple[float, float] = (1.0, 2.0)
+    hard_jitter_deg: float = 10.0
+    easy_radius_m: tuple[float, float] = (0.8, 2.0)  # ours: robot-like goal cameras for val/train/test
+    camera_tries: int = 60
+
+
+def _line_of_sight(blocked: np.ndarray, nav, points_xz: np.ndarray, target_xz: np.ndarray) -> np.ndarray:
+    """Whether each point sees ``target`` on the top-down grid of tall obstacles ``blocked``."""
+    n = 48
+    t = np.linspace(0.0, 1.0, n)[None, :, None]
+    samples = points_xz[:, None, :] + t * (target_xz[None, None, :] - points_xz[:, None, :])
+    cells = np.floor((samples - nav.origin) / nav.res).astype(int)
+    r = np.clip(cells[..., 1], 0, blocked.shape[0] - 1)
+    c = np.clip(cells[..., 0], 0, blocked.shape[1] - 1)
+    return ~blocked[r, c].any(axis=1)
+
+
+class EpisodeGenerator:
+    def __init__(self, sim: EmbeddedSimulator, cfg: EpisodeConfig, split: str, rng: np.random.Generator):
+        self.sim, self.cfg, self.split, self.rng = sim, cfg, split, rng
+        self.nav = sim.nav
+
+    # --- goals -------------------------------------------------------------------------------
+    def _tall_blockers(self, obj: ObjectInfo) -> np.ndarray:
+        """Top-down cells of parts that rise above the camera, except the object itself."""
+        blocked = np.zeros(self.nav.shape, bool)
+        own = set(self.sim.scene.object_parts.get(obj.object_id, []))
+        for i, p in enumerate(self.sim.scene.parts):
+            if i in own or p.hi[1] < self.sim.camera.height_m or p.lo[1] > self.sim.camera.height_m:
+                continue
+            c0, r0 = np.floor((p.lo[[0, 2]] - self.nav.origin) / self.nav.res).astype(int)
+            c1, r1 = np.ceil((p.hi[[0, 2]] - self.nav.origin) / self.nav.res).astype(int)
+            blocked[max(r0, 0):r1, max(c0, 0):c1] = True
+        return blocked
+
+    def view_points(self, obj: ObjectInfo) -> np.ndarray:
+        """(N, 3) navigable, reachable points within the radius of the box that see the object."""
+        lo, hi = obj.box_min[[0, 2]], obj.box_max[[0, 2]]
+        R, s = self.cfg.view_point_radius, self.cfg.view_point_spacing
+        xs = np.arange(lo[0] - R, hi[0] + R + 1e-9, s)
+        zs = np.arange(lo[1] - R, hi[1] + R + 1e-9, s)
+        pts = np.stack(np.meshgrid(xs, zs), -1).reshape(-1, 2)
+        d = np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1)
+        pts = pts[d <= R]
+        cells = np.floor((pts - self.nav.origin) / self.nav.res).astype(int)
+        ok = ((cells[:, 1] >= 0) & (cells[:, 1] < self.nav.shape[0]) & (cells[:, 0] >= 0) &
+              (cells[:, 0] < self.nav.shape[1]))
+        pts, cells = pts[ok], cells[ok]
+        pts = pts[self.nav.reachable[cells[:, 1], cells[:, 0]]]
+        if len(pts) == 0:
+            return np.zeros((0, 3))
+        pts = pts[_line_of_sight(self._tall_blockers(obj), self.nav, pts, np.asarray(obj.center)[[0, 2]])]
+        return np.stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]], axis=1)
+
+    def _camera_free(self, eye: np.ndarray) -> bool:
+        lo, hi = self.sim.scene.bounds_lo + 0.1, self.sim.scene.bounds_hi - 0.1
+        if not (lo[0] < eye[0] < hi[0] and lo[1] < eye[2] < hi[1] and 0.1 < eye[1] < 2.5):
+            return False
+        return not any(np.all(eye > p.lo - 0.05) and np.all(eye < p.hi + 0.05) for p in self.sim.scene.parts
+                       if p.hi[1] - p.lo[1] > 0.06)  # floors and ceilings are thin slabs below/above
+
+    def _coverage(self, obj: ObjectInfo, pose: np.ndarray, K: np.ndarray, size: int) -> tuple[float, float]:
+        r = self.sim.render(pose, K, (size, size))
+        visible = int((r.instance == obj.object_id).sum())
+        _, _, alone = self.sim.renderer.render(pose, K, size, size, parts=self.sim.scene.object_parts[obj.object_id])
+        unoccluded = int((alone == obj.object_id).sum())
+        if unoccluded == 0:
+            return 0.0, 0.0
+        return visible / float(size * size), visible / float(unoccluded)
+
+    def _sample_camera(self, obj: ObjectInfo) -> np.ndarray:
+        c, cfg = np.asarray(obj.center), self.cfg
+        if self.split == "val_hard":
+            r = self.rng.uniform(*cfg.hard_radius_m)
+            theta = math.pi - self.rng.uniform(0.0, math.pi)  # (0, pi]
+            eye = np.array([c[0] + r * math.cos(theta), self.rng.uniform(*cfg.hard_height_m), c[2] + r * math.sin(theta)])
+            if self.rng.random() < 0.5:  # azimuth is measured from a random side of the object
+                eye[[0, 2]] = 2 * c[[0, 2]] - eye[[0, 2]]
+        else:
+            r = self.rng.uniform(*cfg.easy_radius_m)
+            a = self.rng.uniform(-math.pi, math.pi)
+            eye = np.array([c[0] + r * math.cos(a), self.sim.camera.height_m, c[2] + r * math.sin(a)])
+        pose = geometry.look_at(eye, c)
+        jitter = math.radians(cfg.hard_jitter_deg)
+        yaw, pitch = self.rng.uniform(-jitter, jitter, size=2)
+        rot = geometry.rotmat_from_quat_wxyz([math.cos(yaw / 2), 0, math.sin(yaw / 2), 0])  # about world up
+        R = rot @ pose[:3, :3]
+        tilt = geometry.rotmat_from_quat_wxyz([math.cos(pitch / 2), math.sin(pitch / 2), 0, 0])  # camera x
+        pose[:3, :3] = R @ tilt
+        return pose
+
+    def image_goals(self, obj: ObjectInfo) -> list[ImageGoal]:
+        cfg, size = self.cfg, self.cfg.goal_image_size
+        K = geometry.intrinsics_from_hfov(size, size, cfg.goal_hfov_deg)
+        out = []
+        for _ in range(cfg.camera_tries):
+            if len(out) >= cfg.images_per_goal:
+                break
+            pose = self._sample_camera(obj)
+            eye = pose[:3, 3]
+            if self.split != "val_hard" and not self.nav.is_navigable(eye[[0, 2]]):
+                continue
+            if not self._camera_free(eye):
+                continue
+            frame_cov, obj_cov = self._coverage(obj, pose, K, size)
+            if frame_cov < cfg.min_frame_coverage or obj_cov < cfg.min_object_coverage:
+                continue
+            pos, rot = geometry.c2w_to_habitat_camera(pose)
+            out.append(ImageGoal(pos, rot, cfg.goal_hfov_deg, [size, size], round(frame_cov, 4), round(obj_cov, 4)))
+        return out
+
+    def goal(self, obj: ObjectInfo) -> Goal | None:
+        vps = self.view_points(obj)
+        if len(vps) < self.cfg.min_view_points:
+            return None
+        images = self.image_goals(obj)
+        if not images:
+            return None
+        size = np.asarray(obj.size)
+        area = 2 * (size[0] * size[1] + size[1] * size[2] + size[0] * size[2])
+        view_points = [{"agent_state": {"position": [float(v) for v in p], "rotation": [0.0, 0.0, 0.0, 1.0]},
+                        "iou": 0.0} for p in vps]
+        return Goal(list(map(float, obj.center)), float(0.5 * np.linalg.norm(size[[0, 2]])), obj.object_id,
+                    f"{obj.category}_{obj.object_id}", obj.category, obj.room_id, obj.room_name, view_points,
+                    images, float(area))
+
+    # --- episodes ----------------------------------------------------------------------------
+    def start_for(self, goal: Goal) -> tuple[np.ndarray, float] | None:
+        ends = goal.view_point_positions()
+        field = self.nav.distance_field(ends[:, [0, 2]])
+        ok = self.nav.reachable & (field >= self.cfg.min_geodesic_m) & (field <= self.cfg.max_geodesic_m)
+        cells = np.argwhere(ok)
+        if len(cells) == 0:
+            return None
+        r, c = cells[self.rng.integers(0, len(cells))]
+        xz = self.nav.to_world((r, c))
+        p = np.array([xz[0], 0.0, xz[1]])
+        return p, self.sim.geodesic_distance(p, ends)
+
+    def generate(self, per_scene: int, first_id: int = 0) -> list[Episode]:
+        objs = [o for o in self.sim.objects() if o.category in GOAL_CLASSES]
+        self.rng.shuffle(objs)
+        goals = []
+        for o in objs:
+            g = self.goal(o)
+            if g is not None:
+                goals.append(g)
+            if len(goals) >= per_scene:
+                break
+        episodes = []
+        for i in range(per_scene):
+            if not goals:
+                break
+            g = goals[i % len(goals)]
+            start = self.start_for(g)
+            if start is None:
+                continue
+            p, geo = start
+            yaw = float(self.rng.uniform(-math.pi, math.pi))
+            eucl = float(np.min(np.linalg.norm(g.view_point_positions() - p, axis=1)))
+            episodes.append(Episode(
+                episode_id=str(first_id + len(episodes)), scene_id=self.sim.scene_id,
+                start_position=[float(v) for v in p], start_rotation=geometry.quat_xyzw_from_yaw(yaw),
+                goal_object_id=str(g.object_id), goal_image_id=int(self.rng.integers(0, len(g.image_goals))),
+                object_category=g.object_category,
+                info={"geodesic_distance": float(geo), "euclidean_distance": eucl, "split": self.split},
+                goals=[g]))
+        return episodes
+
+
+def generate_scene_episodes(scene_id: str, split: str, per_scene: int, seed: int, sim_cfg=None,
+                            cfg: EpisodeConfig | None = None) -> list[Episode]:
+    """Episodes of one home; deterministic in (scene, split, seed)."""
+    _, index = parse_scene_id(scene_id)
+    sim = EmbeddedSimulator(scene_id, sim_cfg)
+    try:
+        rng = np.random.default_rng([seed, index, ["train", "val", "val_hard", "test"].index(split)])
+        return EpisodeGenerator(sim, cfg or EpisodeConfig(), split, rng).generate(per_scene)
+    finally:
+        sim.close()

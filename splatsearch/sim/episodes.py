@@ -1,0 +1,169 @@
+"""Episodes in habitat-lab's InstanceImageNav format (notes/habitat-iin-conventions.md).
+
+A dataset folder holds ``<split>/<split>.json.gz`` (``{"episodes": []}``) and one
+``<split>/content/<scene basename>.json.gz`` per scene, shaped ``{"episodes": [...], "goals": {...}}``
+with ``goal_key = f"{scene basename}_{goal_object_id}"``. Field names are habitat-lab's, so its loader
+reads our files; anything extra lives under ``info``.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import geometry
+
+
+@dataclass
+class ImageGoal:
+    position: list[float]  # camera position, world
+    rotation: list[float]  # [x, y, z, w] of the camera (Habitat: -Z forward, Y up)
+    hfov: float  # degrees
+    image_dimensions: list[int]  # [H, W]
+    frame_coverage: float
+    object_coverage: float
+
+    def pose_c2w(self) -> np.ndarray:
+        return geometry.habitat_camera_to_c2w(self.position, self.rotation)
+
+    def intrinsics(self) -> np.ndarray:
+        h, w = self.image_dimensions
+        return geometry.intrinsics_from_hfov(w, h, self.hfov)
+
+
+@dataclass
+class Goal:
+    position: list[float]
+    radius: float
+    object_id: int
+    object_name: str
+    object_category: str
+    room_id: int
+    room_name: str
+    view_points: list[dict]  # [{"agent_state": {"position", "rotation"}, "iou"}]
+    image_goals: list[ImageGoal]
+    object_surface_area: float
+
+    def view_point_positions(self) -> np.ndarray:
+        return np.array([vp["agent_state"]["position"] for vp in self.view_points], dtype=np.float64)
+
+
+@dataclass
+class Episode:
+    episode_id: str
+    scene_id: str
+    start_position: list[float]
+    start_rotation: list[float]  # [x, y, z, w]
+    goal_object_id: str
+    goal_image_id: int
+    object_category: str
+    scene_dataset_config: str = "embedded"
+    info: dict = field(default_factory=dict)
+    goals: list[Goal] = field(default_factory=list)
+
+    @property
+    def goal(self) -> Goal:
+        return self.goals[0]
+
+    @property
+    def image_goal(self) -> ImageGoal:
+        return self.goal.image_goals[self.goal_image_id]
+
+
+def scene_basename(scene_id: str) -> str:
+    return os.path.basename(scene_id)
+
+
+def goal_key(scene_id: str, object_id) -> str:
+    return f"{scene_basename(scene_id)}_{object_id}"
+
+
+def _goal_to_json(g: Goal) -> dict:
+    d = asdict(g)
+    d["image_goals"] = [asdict(i) for i in g.image_goals]
+    return d
+
+
+def _goal_from_json(d: dict, where: str) -> Goal:
+    try:
+        d = dict(d)
+        d["image_goals"] = [ImageGoal(**i) for i in d["image_goals"]]
+        return Goal(**d)
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{where}: goal is not an InstanceImageNav goal ({e})") from None
+
+
+def save_scene_episodes(episodes: list[Episode], path: str | os.PathLike) -> Path:
+    """Write one scene's episodes as habitat-lab IIN JSON.gz (goals hoisted into ``goals``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    goals, eps = {}, []
+    for ep in episodes:
+        goals[goal_key(ep.scene_id, ep.goal_object_id)] = _goal_to_json(ep.goal)
+        d = asdict(ep)
+        d["goals"] = []
+        eps.append(d)
+    tmp = path.with_name(path.name + ".tmp")
+    with gzip.open(tmp, "wt") as f:
+        json.dump({"episodes": eps, "goals": goals}, f)
+    tmp.replace(path)
+    return path
+
+
+def _read_json_gz(path: Path) -> dict:
+    try:
+        with gzip.open(path, "rt") as f:
+            return json.load(f)
+    except (OSError, json.JSONDecodeError, EOFError) as e:
+        raise ValueError(f"{path} is not a gzipped JSON episode file ({e}); "
+                         "generate one with `splatsearch episodes generate`") from None
+
+
+def load_scene_episodes(path: str | os.PathLike) -> list[Episode]:
+    path = Path(path)
+    data = _read_json_gz(path)
+    if not isinstance(data, dict) or "episodes" not in data or "goals" not in data:
+        raise ValueError(f"{path} is not a habitat-lab InstanceImageNav content file: it needs top-level "
+                         "'episodes' and 'goals'")
+    out = []
+    for i, d in enumerate(data["episodes"]):
+        try:
+            d = dict(d)
+            key = goal_key(d["scene_id"], d["goal_object_id"])
+            d["goals"] = [_goal_from_json(data["goals"][key], f"{path} goal {key}")]
+            out.append(Episode(**d))
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"{path}: episode {i} is not an InstanceImageNav episode ({e!r})") from None
+    return out
+
+
+def load_episodes(root: str | os.PathLike, split: str | None = None) -> list[Episode]:
+    """All episodes under a dataset folder (``<root>/<split>/content/*.json.gz``), a split folder,
+    or one content file; sorted by scene then episode id."""
+    root = Path(root)
+    if root.is_file():
+        return load_scene_episodes(root)
+    if not root.exists():
+        raise FileNotFoundError(f"episode path {root} does not exist; create it with `splatsearch episodes generate`")
+    if split is not None:
+        root = root / split
+        if not root.is_dir():
+            raise FileNotFoundError(f"no split folder {root}")
+    files = sorted(root.glob("content/*.json.gz")) or sorted(root.glob("*/content/*.json.gz"))
+    if not files:
+        raise ValueError(f"{root} holds no InstanceImageNav content files (<split>/content/*.json.gz)")
+    eps = [e for f in files for e in load_scene_episodes(f)]
+    return sorted(eps, key=lambda e: (e.scene_id, int(e.episode_id) if e.episode_id.isdigit() else e.episode_id))
+
+
+def write_split_index(root: str | os.PathLike, split: str) -> None:
+    """Habitat's ``<split>/<split>.json.gz`` with an empty episode list (episodes live in content/)."""
+    p = Path(root) / split / f"{split}.json.gz"
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with gzip.open(p, "wt") as f:
+        json.dump({"episodes": []}, f)
