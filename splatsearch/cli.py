@@ -14,7 +14,8 @@ import sys
 
 #: Command groups: dotted module path of each ``register(subparsers)``.
 COMMAND_MODULES = (
-    "splatsearch.sim.commands",  # sim bench, episodes generate/show
+    "datagen.episodes_cli",  # episodes generate / show
+    "eval.bench_sim",  # sim bench
     "navigate.commands",  # navigate run / bench
 )
 

@@ -109,8 +109,8 @@ def save_scene_episodes(episodes: list[Episode], path: str | os.PathLike) -> Pat
         d["goals"] = []
         eps.append(d)
     tmp = path.with_name(path.name + ".tmp")
-    with gzip.open(tmp, "wt") as f:
-        json.dump({"episodes": eps, "goals": goals}, f)
+    with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:  # mtime=0: same bytes
+        gz.write(json.dumps({"episodes": eps, "goals": goals}).encode())
     tmp.replace(path)
     return path
 

@@ -1,0 +1,91 @@
+"""``splatsearch episodes generate|show``: InstanceImageNav episodes in embedded homes."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from splatsearch.cli import add_config_args, parse_range
+from splatsearch.sim.embedded import SimConfig
+from splatsearch.sim.episode_generation import EpisodeConfig
+
+
+@dataclass
+class EpisodesCommandConfig:
+    sim: SimConfig = field(default_factory=SimConfig)
+    episodes: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+
+def home_split(split: str) -> str:
+    """val_hard re-samples the goal images of val's homes (as HM3D-val-hard does with HM3D-val)."""
+    return "val" if split == "val_hard" else split
+
+
+def generate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from splatsearch.config import load_config, save_config
+    from splatsearch.sim.episode_generation import generate_scene_episodes
+    from splatsearch.sim.episodes import save_scene_episodes, scene_basename, write_split_index
+    from splatsearch.sim.scene import SPLITS
+
+    if args.split not in SPLITS:
+        raise ValueError(f"unknown split {args.split!r}; choose one of {SPLITS}")
+    cfg = load_config(EpisodesCommandConfig, "episodes", args.config, args.overrides)
+    root = Path(args.out)
+    save_config(cfg, root / args.split, "episodes_config.yaml")
+    write_split_index(root, args.split)
+    total = 0
+    for index in tqdm(args.scenes, desc=f"{args.split} homes"):
+        scene_id = f"embedded/{home_split(args.split)}/{index}"
+        path = root / args.split / "content" / f"{scene_basename(scene_id)}.json.gz"
+        if path.exists():  # resume: scenes are deterministic, a finished one is kept
+            continue
+        eps = generate_scene_episodes(scene_id, args.split, args.per_scene, args.seed, cfg.sim, cfg.episodes)
+        save_scene_episodes(eps, path)
+        total += len(eps)
+    print(f"wrote {total} episodes to {root / args.split}")
+    return 0
+
+
+def show(args: argparse.Namespace) -> int:
+    from navigate.visualize import save_rgb, topdown
+    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim.episodes import load_episodes
+
+    eps = load_episodes(args.episodes, args.split)
+    if not 0 <= args.index < len(eps):
+        raise ValueError(f"--index {args.index} out of range: {len(eps)} episodes")
+    ep = eps[args.index]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sim = EmbeddedSimulator(ep.scene_id)
+    ig = ep.image_goal
+    goal = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+    stem = f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
+    save_rgb(out / f"{stem}_goal.png", goal)
+    save_rgb(out / f"{stem}_map.png", topdown(sim, ep))
+    print(f"{ep.object_category} (object {ep.goal_object_id}) in {ep.scene_id}: "
+          f"{out / (stem + '_goal.png')}, {out / (stem + '_map.png')}")
+    sim.close()
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("episodes", help="generate or show InstanceImageNav episodes")
+    s = p.add_subparsers(dest="episodes_command", metavar="ACTION", required=True)
+    g = s.add_parser("generate", help="write habitat-lab IIN JSON.gz episodes for embedded homes")
+    g.add_argument("--split", required=True, help="train, val, val_hard or test")
+    g.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
+    g.add_argument("--per-scene", type=int, default=5, help="episodes per home")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--out", required=True, help="dataset folder (<out>/<split>/content/*.json.gz)")
+    add_config_args(g, "episodes", "default")
+    g.set_defaults(func=generate)
+    w = s.add_parser("show", help="write an episode's goal image and a top-down map")
+    w.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    w.add_argument("--split", default=None)
+    w.add_argument("--index", type=int, default=0)
+    w.add_argument("--out", required=True)
+    w.set_defaults(func=show)

@@ -1,0 +1,49 @@
+"""Top-down pictures of an embedded home: navigability, objects by class, start, goal, view points,
+and (optionally) a trajectory, frontiers or a value map drawn by the caller."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from splatsearch.sim.objects import CLASS_ID, CLASSES
+
+_PALETTE = np.array([[200, 200, 200]] + [[int(c) for c in cv2.applyColorMap(np.uint8([[i * 255 // len(CLASSES)]]),
+                                                                          cv2.COLORMAP_TURBO)[0, 0, ::-1]]
+                                          for i in range(1, len(CLASSES))], np.uint8)
+
+
+def topdown(sim, episode=None, trajectory=None, scale: int = 3) -> np.ndarray:
+    """RGB picture (rows = z, cols = x) of ``sim``'s home, upsampled ``scale`` times."""
+    nav = sim.nav
+    img = np.full((*nav.shape, 3), 255, np.uint8)
+    img[nav.navigable] = (235, 235, 235)
+    img[nav.occupied] = (90, 90, 90)
+    for o in sim.objects():
+        r0, c0 = nav.to_cell(o.box_min[[0, 2]])
+        r1, c1 = nav.to_cell(o.box_max[[0, 2]])
+        img[max(r0, 0):r1 + 1, max(c0, 0):c1 + 1] = _PALETTE[CLASS_ID[o.category]]
+    img = cv2.resize(img, (nav.shape[1] * scale, nav.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+
+    def px(p):
+        r, c = nav.to_cell(np.asarray(p)[[0, 2]] if len(p) == 3 else p)
+        return int(c * scale + scale // 2), int(r * scale + scale // 2)
+
+    if episode is not None:
+        for vp in episode.goal.view_point_positions()[::3]:
+            cv2.circle(img, px(vp), 1, (60, 180, 60), -1)
+        g = episode.goal
+        cv2.drawMarker(img, px(g.position), (220, 0, 0), cv2.MARKER_STAR, 14, 2)
+        cv2.circle(img, px(episode.start_position), 5, (0, 90, 255), 2)
+        cv2.drawMarker(img, px(episode.image_goal.position), (200, 0, 200), cv2.MARKER_TRIANGLE_UP, 10, 2)
+    if trajectory is not None and len(trajectory) > 1:
+        pts = np.array([px(p) for p in trajectory], np.int32)
+        cv2.polylines(img, [pts], False, (0, 60, 220), 2)
+    for o in sim.objects():
+        cv2.putText(img, o.category[:3], px(o.center), cv2.FONT_HERSHEY_PLAIN, 0.7, (0, 0, 0), 1)
+    return img
+
+
+def save_rgb(path, rgb: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
+        raise OSError(f"could not write image {path}")
