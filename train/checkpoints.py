@@ -1,0 +1,120 @@
+"""Checkpoints: accelerate ``save_state`` folders whose model weights are diffusers folders.
+
+``output_dir/checkpoint-N/`` holds the optimiser, LR scheduler, RNG and early-stopping state
+(accelerate) and ``unet/`` (``UNetMotionModel.save_pretrained``), ``unet_ema/`` with EMA, or
+``unet_trainable.safetensors`` (motion modules + LoRA) when training LoRA.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+from accelerate import Accelerator
+from diffusers import UNetMotionModel
+from diffusers.training_utils import EMAModel
+from safetensors.torch import load_file, save_file
+
+CHECKPOINT = re.compile(r"^checkpoint-(\d+)$")
+
+
+def register_checkpoint_hooks(accelerator: Accelerator, ema: EMAModel | None, lora: bool) -> None:
+    """Make ``save_state`` / ``load_state`` write and read the UNet (and EMA) as diffusers folders."""
+
+    def save_hook(models, weights, output_dir):
+        if accelerator.is_main_process:
+            for model in models:
+                unet = accelerator.unwrap_model(model)
+                if lora:
+                    trained = {n: p.detach().cpu().contiguous() for n, p in unet.named_parameters() if p.requires_grad}
+                    save_file(trained, str(Path(output_dir) / "unet_trainable.safetensors"))
+                else:
+                    unet.save_pretrained(Path(output_dir) / "unet")
+                weights.pop()  # accelerate must not write its own copy
+            if ema is not None:
+                ema.save_pretrained(Path(output_dir) / "unet_ema")
+
+    def load_hook(models, input_dir):
+        while models:
+            unet = accelerator.unwrap_model(models.pop())
+            if lora:
+                state = load_file(str(Path(input_dir) / "unet_trainable.safetensors"))
+                missing = {n for n, p in unet.named_parameters() if p.requires_grad} - set(state)
+                if missing:
+                    raise ValueError(f"{input_dir}: unet_trainable.safetensors lacks {sorted(missing)[:3]}...; was the "
+                                     "checkpoint written with the same --trainable / --lora_rank?")
+                unet.load_state_dict(state, strict=False)
+            else:
+                unet.load_state_dict(UNetMotionModel.from_pretrained(Path(input_dir) / "unet").state_dict())
+        if ema is not None:
+            loaded = EMAModel.from_pretrained(Path(input_dir) / "unet_ema", model_cls=UNetMotionModel)
+            ema.load_state_dict(loaded.state_dict())
+            ema.to(accelerator.device)
+
+    accelerator.register_save_state_pre_hook(save_hook)
+    accelerator.register_load_state_pre_hook(load_hook)
+
+
+def list_checkpoints(output_dir: str | Path) -> list[Path]:
+    """``checkpoint-N`` folders of a run, oldest first."""
+    root = Path(output_dir)
+    found = [p for p in root.iterdir() if p.is_dir() and CHECKPOINT.match(p.name)] if root.is_dir() else []
+    return sorted(found, key=lambda p: int(CHECKPOINT.match(p.name).group(1)))
+
+
+def save_checkpoint(accelerator: Accelerator, output_dir: str | Path, step: int, total_limit: int | None) -> Path:
+    """``save_state`` to ``checkpoint-<step>``, first pruning the oldest beyond ``total_limit``."""
+    if accelerator.is_main_process and total_limit is not None:
+        old = list_checkpoints(output_dir)
+        for path in old[:max(0, len(old) - total_limit + 1)]:
+            shutil.rmtree(path)
+    path = Path(output_dir) / f"checkpoint-{step}"
+    accelerator.save_state(str(path))
+    return path
+
+
+def resolve_resume(output_dir: str | Path, value: str | None) -> Path | None:
+    """``--resume_from_checkpoint``: a folder, or ``latest`` (None if the run has no checkpoint yet)."""
+    if value is None:
+        return None
+    if value == "latest":
+        found = list_checkpoints(output_dir)
+        return found[-1] if found else None
+    path = Path(value)
+    if not path.is_dir():
+        path = Path(output_dir) / value
+    if not path.is_dir() or not CHECKPOINT.match(path.name):
+        raise FileNotFoundError(f"--resume_from_checkpoint {value}: no checkpoint-N folder there; use 'latest' or "
+                                f"one of {[p.name for p in list_checkpoints(output_dir)]}")
+    return path
+
+
+def checkpoint_step(path: Path) -> int:
+    return int(CHECKPOINT.match(path.name).group(1))
+
+
+class EarlyStopping:
+    """Stop when the validation loss has not improved by ``min_delta`` for ``patience`` validations.
+
+    Registered with ``accelerator.register_for_checkpointing`` so it resumes with the run.
+    """
+
+    def __init__(self, patience: int | None, min_delta: float = 0.0):
+        self.patience, self.min_delta = patience, min_delta
+        self.best, self.best_step, self.bad = float("inf"), -1, 0
+
+    def update(self, loss: float, step: int) -> bool:
+        """Record a validation loss; True when training should stop."""
+        if loss < self.best - self.min_delta:
+            self.best, self.best_step, self.bad = loss, step, 0
+        else:
+            self.bad += 1
+        return self.patience is not None and self.bad >= self.patience
+
+    def state_dict(self) -> dict:
+        return {"best": self.best, "best_step": self.best_step, "bad": self.bad}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.best, self.best_step, self.bad = state["best"], state["best_step"], state["bad"]
+

@@ -1,0 +1,116 @@
+"""``TrainConfig``: every setting of ``train/finetune.py``, one flag per field (diffusers' names).
+
+Precedence: field defaults < ``--config`` preset (``configs/train/<name>.yaml`` or a path) <
+``--set key=value`` < explicit ``--flag value``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+
+
+def _f(default, help: str, **kw):
+    return field(default=default, metadata={"help": help, **kw})
+
+
+@dataclass
+class TrainConfig:
+    # Model and data
+    model: str = _f("tiny", "model preset in configs/model/ or a YAML path (architecture; local weights paths)")
+    pretrained_model_name_or_path: str | None = _f(None, "a VCICN pipeline folder to start from (e.g. a converted "
+                                                          "MVInpainter-O); overrides the model preset's weights")
+    train_data: str | None = _f(None, "training shards: path, glob or brace pattern (webdataset .tar)")
+    validation_data: str | None = _f(None, "validation shards (same format); none: no validation")
+    output_dir: str = _f("runs/vcicn", "checkpoints, logs, losses.jsonl and the final pipeline")
+    logging_dir: str = _f("logs", "tensorboard folder, relative to output_dir")
+    seed: int = _f(0, "seed of everything: init, data order, masks, noise")
+    resolution: int | None = _f(None, "training size in pixels (square); default: the model preset's")
+    num_views: int = _f(8, "views per sequence, N_R (paper: 8)")
+    # Loader
+    dataloader_num_workers: int = _f(2, "loader worker processes per training process")
+    shuffle_buffer: int = _f(64, "samples held for shuffling")
+    mask_dilation: int = _f(0, "dilate the harvested masks by this many pixels")
+    random_mask_prob: float = _f(0.0, "probability of adding random rectangles to a view's mask (views 1..)")
+    target_masked_prob: float = _f(0.0, "probability of conditioning on the target masked with the harvested mask "
+                                        "instead of the render")
+    prompt_dropout: float = _f(0.15, "probability of replacing the prompt by '' (classifier-free guidance; MVInpainter 0.15)")
+    # Optimisation
+    train_batch_size: int = _f(1, "sequences per process per micro-step")
+    gradient_accumulation_steps: int = _f(1, "micro-steps per optimiser step")
+    max_train_steps: int = _f(10000, "optimiser steps")
+    learning_rate: float = _f(1e-4, "AdamW learning rate")
+    adam_beta1: float = _f(0.9, "AdamW beta1")
+    adam_beta2: float = _f(0.999, "AdamW beta2")
+    adam_weight_decay: float = _f(0.01, "AdamW weight decay")
+    adam_epsilon: float = _f(1e-8, "AdamW epsilon")
+    max_grad_norm: float = _f(1.0, "gradient clipping norm")
+    lr_scheduler: str = _f("constant_with_warmup", "diffusers get_scheduler name (constant, cosine, linear, ...)")
+    lr_warmup_steps: int = _f(500, "warm-up optimiser steps")
+    mixed_precision: str = _f("no", "no | fp16 | bf16 (frozen VAE and text encoder run in it; the UNet stays fp32)",
+                              choices=("no", "fp16", "bf16"))
+    gradient_checkpointing: bool = _f(False, "recompute UNet activations in the backward pass")
+    trainable: str = _f("all", "all | motion_modules | lora (motion modules + LoRA on spatial attention, as MVInpainter)",
+                        choices=("all", "motion_modules", "lora"))
+    lora_rank: int = _f(128, "LoRA rank (MVInpainter: 128)")
+    lora_alpha: int = _f(128, "LoRA alpha")
+    use_ema: bool = _f(False, "keep an EMA of the UNet weights (used for validation and the final save)")
+    ema_decay: float = _f(0.9999, "EMA decay")
+    # Checkpoints, validation, logging
+    checkpointing_steps: int = _f(2000, "save_state every N optimiser steps (output_dir/checkpoint-N)")
+    checkpoints_total_limit: int | None = _f(None, "keep at most this many checkpoints")
+    resume_from_checkpoint: str | None = _f(None, "a checkpoint-N folder or 'latest'")
+    validation_steps: int = _f(500, "validate every N optimiser steps")
+    validation_batches: int = _f(4, "validation batches for the loss")
+    validation_inference_steps: int = _f(20, "DDIM steps of the validation grid")
+    validation_guidance_scale: float = _f(7.5, "CFG scale of the validation grid (MVInpainter: 7.5 for novel views)")
+    early_stopping_patience: int | None = _f(None, "stop after this many validations without a lower loss")
+    early_stopping_min_delta: float = _f(0.0, "improvement smaller than this does not count")
+    report_to: str = _f("tensorboard", "accelerate tracker: tensorboard | wandb | all | none")
+
+
+def _bool(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description="Fine-tune VCICN (paper V.B). Launch with `accelerate launch`.")
+    parser.add_argument("--config", default=None, help="preset in configs/train/ (tiny, paper) or a YAML path")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config field (repeatable)")
+    hints = typing.get_type_hints(TrainConfig)
+    for f in dataclasses.fields(TrainConfig):
+        tp = hints[f.name]
+        base = next((a for a in typing.get_args(tp) if a is not type(None)), tp)
+        kw = {"type": _bool, "nargs": "?", "const": True} if base is bool else {"type": base}
+        if "choices" in f.metadata:
+            kw["choices"] = f.metadata["choices"]
+        parser.add_argument(f"--{f.name}", default=None, help=f"{f.metadata['help']} (default: {f.default})", **kw)
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> TrainConfig:
+    from splatsearch.config import load_config
+
+    args = build_parser().parse_args(argv)
+    flags = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if getattr(args, f.name) is not None}
+    cfg = dataclasses.replace(load_config(TrainConfig, "train", args.config, args.overrides), **flags)
+    check_config(cfg)
+    return cfg
+
+
+def check_config(cfg: TrainConfig) -> None:
+    if cfg.train_data is None:
+        raise ValueError("no --train_data: pass webdataset shards, e.g. --train_data 'data/train/shard-*.tar'")
+    if cfg.use_ema and cfg.trainable == "lora":
+        raise ValueError("--use_ema with --trainable lora is not supported: use one of them")
+    for name in ("train_batch_size", "gradient_accumulation_steps", "max_train_steps", "checkpointing_steps",
+                 "validation_steps", "num_views"):
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")

@@ -1,0 +1,152 @@
+"""Training loader: a webdataset pipeline over harvested shards (``datagen.shards`` format).
+
+shards (reshuffled per epoch) -> tar records -> shuffle buffer -> this worker's slice -> decode, resize,
+masks -> tensors. Every random choice is seeded by ``seed`` and the sample's position in the stream,
+so the stream is the same for a given (seed, processes, workers), and a resumed run skips exactly the
+batches it had consumed without decoding them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import random
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+import webdataset as wds
+from torch.utils.data import DataLoader, get_worker_info
+
+from datagen.shards import HarvestedSample, decode_sample, expand_shards
+
+
+@dataclass
+class SequenceTransform:
+    """Harvested sample -> training sequence (one dict of tensors, see :func:`to_sequence`)."""
+
+    resolution: int
+    num_views: int = 8
+    mask_dilation: int = 0
+    random_mask_prob: float = 0.0
+    target_masked_prob: float = 0.0
+    seed: int = 0
+
+    def __call__(self, record: dict) -> dict:
+        sample = decode_sample(record)
+        if sample.num_views < self.num_views:
+            raise ValueError(f"sample {sample.key} has {sample.num_views} views, fewer than --num_views "
+                             f"{self.num_views}; lower --num_views or re-harvest")
+        rng = np.random.default_rng([self.seed, record["__index__"]])
+        return to_sequence(sample, self, rng)
+
+
+def to_sequence(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.Generator) -> dict:
+    """-> ``targets``, ``inputs`` (F, 3, R, R) in [-1, 1]; ``masks`` (F, 1, R, R) {0, 1}; ``prompts``; ``key``."""
+    n, r = tf.num_views, tf.resolution
+    targets = np.stack([_resize(v, r, cv2.INTER_AREA) for v in sample.targets[:n]])
+    renders = np.stack([_resize(v, r, cv2.INTER_AREA) for v in sample.renders[:n]])
+    masks = np.stack([_resize(m.astype(np.uint8), r, cv2.INTER_NEAREST) for m in sample.masks[:n]]) > 0
+    if tf.mask_dilation > 0:
+        kernel = np.ones((2 * tf.mask_dilation + 1,) * 2, np.uint8)
+        masks = np.stack([cv2.dilate(m.astype(np.uint8), kernel) > 0 for m in masks])
+    for i in range(1, n):
+        if rng.random() < tf.random_mask_prob:
+            masks[i] |= _random_rectangle(rng, r)
+    masks[0] = False  # view 0: the unmasked reference
+    inputs = targets if rng.random() < tf.target_masked_prob else renders
+    to_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(0, 3, 1, 2).float() / 127.5 - 1  # noqa: E731
+    return {"targets": to_t(targets), "inputs": to_t(inputs), "masks": torch.from_numpy(masks)[:, None].float(),
+            "prompts": sample.meta.prompt, "key": sample.key}
+
+
+def make_train_loader(shards: str, transform: SequenceTransform, batch_size: int, num_workers: int,
+                      shuffle_buffer: int = 64, seed: int = 0, rank: int = 0, world_size: int = 1,
+                      skip_batches: int = 0) -> DataLoader:
+    """Endless loader of batches (B sequences) for process ``rank`` of ``world_size``.
+
+    ``skip_batches``: batches this process already consumed (resume); skipped before decoding.
+    """
+    paths = expand_shards(shards)
+    workers = max(num_workers, 1)
+    pipeline = wds.DataPipeline(
+        _EpochShards(paths, seed), wds.tarfile_to_samples(), _Shuffle(shuffle_buffer, seed),
+        _Slice(rank, world_size, workers, skip_batches, batch_size), wds.map(transform))
+    return DataLoader(pipeline, batch_size=batch_size, num_workers=num_workers,
+                      persistent_workers=num_workers > 0, prefetch_factor=4 if num_workers > 0 else None)
+
+
+def make_validation_batches(shards: str, transform: SequenceTransform, batch_size: int, max_batches: int) -> list:
+    """The first ``max_batches`` batches of the validation shards, in file order (decoded once)."""
+    records = wds.DataPipeline(wds.SimpleShardList(expand_shards(shards)), wds.tarfile_to_samples(),
+                               _Slice(0, 1, 1, 0, 1), wds.map(transform))
+    loader = DataLoader(records, batch_size=batch_size, num_workers=0)
+    return list(itertools.islice(loader, max_batches))
+
+
+class _EpochShards:
+    """Stage: ``{"url": path}`` forever, shard order reshuffled per epoch with (seed, epoch)."""
+
+    def __init__(self, paths: list[str], seed: int):
+        self.paths, self.seed = paths, seed
+
+    def __call__(self):
+        for epoch in itertools.count():
+            order = np.random.default_rng([self.seed, epoch]).permutation(len(self.paths))
+            yield from ({"url": self.paths[i]} for i in order)
+
+
+class _Shuffle:
+    """Stage: shuffle buffer with a seeded RNG; identical in every worker and process."""
+
+    def __init__(self, bufsize: int, seed: int):
+        self.bufsize, self.seed = bufsize, seed
+
+    def __call__(self, src):
+        rng, buf = random.Random(self.seed), []
+        for record in src:
+            buf.append(record)
+            if len(buf) >= self.bufsize:
+                yield buf.pop(rng.randrange(len(buf)))
+        while buf:
+            yield buf.pop(rng.randrange(len(buf)))
+
+
+class _Slice:
+    """Stage: keep every n-th record for this (process, worker) slot; number them; skip consumed ones.
+
+    The DataLoader takes batches from its workers in turn, starting with worker 0. Batch k of an
+    uninterrupted run came from worker k % W; a run resumed after ``skip_batches`` starts at batch
+    ``skip_batches``, so its worker w plays the part of worker (w + skip_batches) % W, which had made
+    ceil((skip_batches - role) / W) of the skipped batches.
+    """
+
+    def __init__(self, rank: int, world_size: int, workers: int, skip_batches: int, batch_size: int):
+        self.rank, self.world_size, self.workers = rank, world_size, workers
+        self.skip_batches, self.batch_size = skip_batches, batch_size
+
+    def __call__(self, src):
+        info = get_worker_info()
+        role = ((info.id if info is not None else 0) + self.skip_batches) % self.workers
+        slot, slots = self.rank * self.workers + role, self.world_size * self.workers
+        skip = max(0, math.ceil((self.skip_batches - role) / self.workers)) * self.batch_size
+        kept = (dict(r, __index__=j) for j, r in enumerate(src) if j % slots == slot)
+        yield from itertools.islice(kept, skip, None)
+
+
+def to_device(batch: dict, device: torch.device) -> dict:
+    """Move a batch's tensors to ``device`` (prompts and keys stay lists)."""
+    return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+
+
+def _resize(img: np.ndarray, size: int, interp: int) -> np.ndarray:
+    return img if img.shape[:2] == (size, size) else cv2.resize(img, (size, size), interpolation=interp)
+
+
+def _random_rectangle(rng: np.random.Generator, size: int) -> np.ndarray:
+    mask = np.zeros((size, size), bool)
+    h, w = rng.integers(size // 8, size // 2 + 1, 2)
+    y, x = rng.integers(0, size - h + 1), rng.integers(0, size - w + 1)
+    mask[y:y + h, x:x + w] = True
+    return mask

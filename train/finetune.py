@@ -1,0 +1,248 @@
+"""Fine-tune VCICN (paper V.B): ``accelerate launch train/finetune.py --config configs/train/<preset>.yaml``.
+
+Diffusers conventions: Accelerator with gradient accumulation and mixed precision, frozen VAE and
+text encoder, optional EMA / LoRA, ``get_scheduler``, ``save_state`` checkpoints written as diffusers
+folders, ``--resume_from_checkpoint latest``, validation and early stopping, a final
+``VCICNPipeline.save_pretrained(output_dir)``. Every process draws its noise from a generator seeded
+by (seed, micro-step, process), and the loader is seeded too, so a resumed run continues exactly.
+Writes ``config.yaml`` and ``losses.jsonl`` (one line per optimiser step and per validation).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+if __package__ in (None, ""):  # `accelerate launch train/finetune.py` runs this file as a script
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+import torch
+from accelerate import Accelerator
+from accelerate.utils import ProjectConfiguration, set_seed
+from diffusers.optimization import get_scheduler
+from tqdm.auto import tqdm
+
+from splatsearch.config import save_config, to_dict
+from splatsearch.vcicn.loss import diffusion_loss
+from train.checkpoints import (EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume,
+                               save_checkpoint)
+from train.config import TrainConfig, parse_args
+from train.data import SequenceTransform, make_train_loader, make_validation_batches, to_device
+from train.setup import configure_trainable, freeze_frozen, load_components, make_ema, merged_unet
+from train.validation import completion_grid, save_grid, validation_loss
+
+WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
+
+
+@dataclass
+class Run:
+    """What one training process holds."""
+
+    cfg: TrainConfig
+    accelerator: Accelerator
+    components: dict        # vae, text_encoder, tokenizer, scheduler (frozen) and the unwrapped unet
+    unet: torch.nn.Module   # prepared (DDP-wrapped when multi-process)
+    optimizer: torch.optim.Optimizer
+    lr_scheduler: object
+    ema: object | None
+    stopper: EarlyStopping
+    log_path: Path
+
+
+def setup(cfg: TrainConfig) -> Run:
+    out = Path(cfg.output_dir)
+    accelerator = Accelerator(
+        gradient_accumulation_steps=cfg.gradient_accumulation_steps, mixed_precision=cfg.mixed_precision,
+        log_with=None if cfg.report_to == "none" else cfg.report_to,
+        project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
+    set_seed(cfg.seed)
+    components = load_components(cfg)
+    freeze_frozen(components, accelerator.device, WEIGHT_DTYPES[cfg.mixed_precision])
+    unet = components["unet"]
+    params = configure_trainable(unet, cfg)
+    ema = make_ema(unet, cfg)
+    if ema is not None:
+        ema.to(accelerator.device)
+    optimizer = torch.optim.AdamW(params, lr=cfg.learning_rate, betas=(cfg.adam_beta1, cfg.adam_beta2),
+                                  weight_decay=cfg.adam_weight_decay, eps=cfg.adam_epsilon)
+    lr_scheduler = get_scheduler(cfg.lr_scheduler, optimizer,
+                                 num_warmup_steps=cfg.lr_warmup_steps * accelerator.num_processes,
+                                 num_training_steps=cfg.max_train_steps * accelerator.num_processes)
+    register_checkpoint_hooks(accelerator, ema, lora=cfg.trainable == "lora")
+    prepared, optimizer, lr_scheduler = accelerator.prepare(unet, optimizer, lr_scheduler)
+    stopper = EarlyStopping(cfg.early_stopping_patience, cfg.early_stopping_min_delta)
+    accelerator.register_for_checkpointing(stopper)
+    return Run(cfg, accelerator, components, prepared, optimizer, lr_scheduler, ema, stopper, out / "losses.jsonl")
+
+
+def resume(run: Run) -> int:
+    """Load the checkpoint named by ``--resume_from_checkpoint``; returns the global step to continue from."""
+    path = resolve_resume(run.cfg.output_dir, run.cfg.resume_from_checkpoint)
+    if path is None:
+        if run.cfg.resume_from_checkpoint is not None:
+            run.accelerator.print(f"no checkpoint in {run.cfg.output_dir}: starting a new run")
+        _truncate_log(run.log_path, 0, run.accelerator)
+        return 0
+    run.accelerator.print(f"resuming from {path}")
+    run.accelerator.load_state(str(path))
+    step = checkpoint_step(path)
+    _truncate_log(run.log_path, step, run.accelerator)
+    return step
+
+
+def train_micro_step(run: Run, batch: dict, micro_step: int) -> torch.Tensor:
+    """One forward/backward of L_D (Eq. 8); the optimiser steps when accumulation is complete."""
+    acc, c = run.accelerator, run.components
+    seed = np.random.SeedSequence([run.cfg.seed, micro_step, acc.process_index]).generate_state(1)[0]
+    gen = torch.Generator(acc.device).manual_seed(int(seed))
+    with acc.accumulate(run.unet):
+        loss = diffusion_loss(run.unet, c["vae"], c["text_encoder"], c["tokenizer"], c["scheduler"],
+                              to_device(batch, acc.device), gen, run.cfg.prompt_dropout)
+        acc.backward(loss)
+        if acc.sync_gradients:
+            acc.clip_grad_norm_(run.unet.parameters(), run.cfg.max_grad_norm)
+        run.optimizer.step()
+        run.lr_scheduler.step()
+        run.optimizer.zero_grad(set_to_none=True)
+    return loss.detach()
+
+
+def validate(run: Run, batches: list[dict], step: int) -> bool:
+    """Validation loss + completion grid (main process); returns True if early stopping says stop."""
+    acc, unet = run.accelerator, run.accelerator.unwrap_model(run.unet)
+    stop = torch.zeros((), device=acc.device)
+    if acc.is_main_process:
+        if run.ema is not None:
+            run.ema.store(unet.parameters())
+            run.ema.copy_to(unet.parameters())
+        unet.eval()
+        loss = validation_loss(unet, run.components, batches, run.cfg.seed, acc.device)
+        grid = completion_grid(_pipeline(run, unet), batches[0], run.cfg.validation_inference_steps,
+                               run.cfg.validation_guidance_scale, run.cfg.seed)
+        unet.train()
+        if run.ema is not None:
+            run.ema.restore(unet.parameters())
+        save_grid(grid, run.cfg.output_dir, step)
+        acc.log({"validation_loss": loss}, step=step)
+        _log_images(acc, grid, step)
+        _append_log(run.log_path, {"step": step, "split": "validation", "loss": loss})
+        stop += run.stopper.update(loss, step)
+    acc.wait_for_everyone()
+    return bool(acc.reduce(stop, reduction="sum").item() > 0)
+
+
+def train(run: Run, start_step: int) -> int:
+    cfg, acc = run.cfg, run.accelerator
+    resolution = cfg.resolution or run.components["unet"].config.sample_size * 8
+    transform = SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
+                                  cfg.target_masked_prob, cfg.seed)
+    accum = cfg.gradient_accumulation_steps
+    loader = make_train_loader(cfg.train_data, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
+                               cfg.shuffle_buffer, cfg.seed, acc.process_index, acc.num_processes,
+                               skip_batches=start_step * accum)
+    val_batches = (make_validation_batches(cfg.validation_data, transform, cfg.train_batch_size,
+                                           cfg.validation_batches)
+                   if cfg.validation_data and acc.is_main_process else [])
+    step, micro, running = start_step, start_step * accum, 0.0
+    bar = tqdm(total=cfg.max_train_steps, initial=step, desc="steps", disable=not acc.is_local_main_process)
+    run.unet.train()
+    for batch in loader:
+        if step >= cfg.max_train_steps:
+            break
+        loss = train_micro_step(run, batch, micro)
+        micro += 1
+        running += acc.gather(loss).mean().item() / accum
+        if not acc.sync_gradients:
+            continue
+        step += 1
+        if run.ema is not None:
+            run.ema.step(run.unet.parameters())
+        record = {"step": step, "split": "train", "loss": running, "lr": run.lr_scheduler.get_last_lr()[0]}
+        acc.log({"train_loss": running, "lr": record["lr"]}, step=step)
+        if acc.is_main_process:
+            _append_log(run.log_path, record)
+        bar.update(1)
+        bar.set_postfix(loss=f"{running:.4f}")
+        running = 0.0
+        if step % cfg.checkpointing_steps == 0:
+            save_checkpoint(acc, cfg.output_dir, step, cfg.checkpoints_total_limit)
+        if cfg.validation_data and step % cfg.validation_steps == 0 and validate(run, val_batches, step):
+            acc.print(f"early stopping at step {step}: best validation loss {run.stopper.best:.4f} "
+                      f"at step {run.stopper.best_step}")
+            break
+    bar.close()
+    return step
+
+
+def save_final(run: Run, step: int) -> None:
+    """``VCICNPipeline.save_pretrained(output_dir)`` (EMA weights if kept; LoRA merged) and a summary."""
+    acc = run.accelerator
+    acc.wait_for_everyone()
+    if acc.is_main_process:
+        unet = acc.unwrap_model(run.unet)
+        if run.ema is not None:
+            run.ema.copy_to(unet.parameters())
+        pipe = _pipeline(run, merged_unet(unet).eval())
+        if run.cfg.mixed_precision != "no":  # save the frozen models in full precision
+            pipe.vae.to(dtype=torch.float32)
+            pipe.text_encoder.to(dtype=torch.float32)
+        pipe.save_pretrained(run.cfg.output_dir)
+        summary = {"steps": step, "best_validation_loss": None if math.isinf(run.stopper.best) else run.stopper.best,
+                   "best_validation_step": run.stopper.best_step, "num_processes": acc.num_processes}
+        (Path(run.cfg.output_dir) / "training_summary.json").write_text(json.dumps(summary, indent=2))
+    acc.end_training()
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = parse_args(argv)
+    run = setup(cfg)
+    if run.accelerator.is_main_process:
+        save_config(cfg, cfg.output_dir)
+        run.accelerator.init_trackers("vcicn", config=_flat(to_dict(cfg)))
+    step = train(run, resume(run))
+    save_final(run, step)
+    return 0
+
+
+def _pipeline(run: Run, unet):
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    c = run.components
+    pipe = VCICNPipeline(unet=unet, vae=c["vae"], text_encoder=c["text_encoder"], tokenizer=c["tokenizer"],
+                         scheduler=c["scheduler"], ref_kv=_uses_ref_kv(unet))
+    pipe.set_progress_bar_config(disable=True)
+    return pipe
+
+
+def _uses_ref_kv(unet) -> bool:
+    return any(getattr(p, "ref_kv", False) for p in unet.attn_processors.values())
+
+
+def _log_images(acc: Accelerator, grid: np.ndarray, step: int) -> None:
+    for tracker in acc.trackers:
+        if tracker.name == "tensorboard":
+            tracker.writer.add_images("validation/inputs_completions_targets", grid[None], step, dataformats="NHWC")
+
+
+def _append_log(path: Path, record: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(record) + "\n")
+
+
+def _truncate_log(path: Path, step: int, acc: Accelerator) -> None:
+    """Drop log lines past ``step`` (a resumed run rewrites them)."""
+    if acc.is_main_process and path.is_file():
+        kept = [ln for ln in path.read_text().splitlines() if ln and json.loads(ln)["step"] <= step]
+        path.write_text("".join(ln + "\n" for ln in kept))
+
+
+def _flat(d: dict) -> dict:
+    return {k: v if isinstance(v, (int, float, str, bool)) else str(v) for k, v in d.items()}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

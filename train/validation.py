@@ -1,0 +1,45 @@
+"""Validation during fine-tuning: the loss of Eq. 8 on held-out sequences and a picture of completions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from splatsearch.vcicn.loss import diffusion_loss
+from splatsearch.vcicn.pipeline import VCICNPipeline
+from train.data import to_device
+
+
+@torch.no_grad()
+def validation_loss(unet, components: dict, batches: list[dict], seed: int, device: torch.device) -> float:
+    """Mean L_D over ``batches``; batch i always gets the same noise and timesteps (seed, i)."""
+    losses = []
+    for i, batch in enumerate(batches):
+        gen = torch.Generator(device).manual_seed(seed * 7919 + 1_000_003 + i)
+        batch = to_device(batch, device)
+        losses.append(diffusion_loss(unet, components["vae"], components["text_encoder"], components["tokenizer"],
+                                     components["scheduler"], batch, gen).item())
+    return float(np.mean(losses))
+
+
+@torch.no_grad()
+def completion_grid(pipe: VCICNPipeline, batch: dict, steps: int, guidance: float, seed: int) -> np.ndarray:
+    """uint8 (3B*R, F*R, 3) image: per sequence a row of masked inputs, completions and targets."""
+    masks = batch["masks"].clone()
+    masks[:, 0] = 0
+    inputs = batch["inputs"] * (masks < 0.5)
+    out = pipe(inputs, masks, batch["prompts"], num_inference_steps=steps, guidance_scale=guidance,
+               generator=torch.Generator().manual_seed(seed)).images           # (B, F, R, R, 3)
+    to_u8 = lambda x: ((x.clamp(-1, 1) + 1) * 127.5).round().byte().permute(0, 1, 3, 4, 2).cpu().numpy()  # noqa: E731
+    rows = [r for b in range(out.shape[0]) for r in (to_u8(inputs)[b], out[b], to_u8(batch["targets"])[b])]
+    return np.concatenate([np.concatenate(list(r), axis=1) for r in rows], axis=0)
+
+
+def save_grid(grid: np.ndarray, out_dir: str | Path, step: int) -> Path:
+    path = Path(out_dir) / "validation" / f"step-{step:06d}.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), grid[..., ::-1])
+    return path
