@@ -119,8 +119,11 @@ class NavGrid:
             return float(near[j])
         r, c = self.to_cell(a)
         d = float(self.distance_field(ends)[r, c])
-        # the field is measured from end cell centres to this cell's centre: add the in-cell offset
-        return d + float(np.linalg.norm(self.to_world((r, c)) - a)) if math.isfinite(d) else math.inf
+        if not math.isfinite(d):
+            return math.inf
+        # the field runs between cell centres: add this point's offset in its cell, and never
+        # report less than the straight line (a geodesic cannot be shorter)
+        return max(d + float(np.linalg.norm(self.to_world((r, c)) - a)), float(near[j]))
 
     def random_reachable(self, rng: np.random.Generator) -> np.ndarray:
         cells = np.argwhere(self.reachable)

@@ -1,0 +1,136 @@
+"""Episodes: habitat-lab IIN format, determinism, goal images, the oracle and the metrics."""
+
+from __future__ import annotations
+
+import gzip
+import json
+
+import numpy as np
+import pytest
+
+from navigate import metrics
+from navigate.oracle import OracleAgent
+from navigate.runner import RunConfig, run_episodes, summarize
+from splatsearch.cli import main
+from splatsearch.config import ConfigError, load_config
+from splatsearch.sim import EmbeddedSimulator, SimConfig
+from splatsearch.sim.episodes import load_episodes, load_scene_episodes, save_scene_episodes
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("episodes")
+    for split in ("val", "val_hard"):
+        assert main(["episodes", "generate", "--split", split, "--scenes", "0:2", "--per-scene", "3",
+                     "--seed", "7", "--out", str(root)]) == 0
+    return root
+
+
+def test_same_seed_same_bytes(dataset, tmp_path):
+    assert main(["episodes", "generate", "--split", "val_hard", "--scenes", "0:2", "--per-scene", "3",
+                 "--seed", "7", "--out", str(tmp_path)]) == 0
+    for f in sorted((dataset / "val_hard" / "content").glob("*.json.gz")):
+        assert f.read_bytes() == (tmp_path / "val_hard" / "content" / f.name).read_bytes()
+
+
+def test_habitat_field_names_and_roundtrip(dataset, tmp_path):
+    f = sorted((dataset / "val" / "content").glob("*.json.gz"))[0]
+    data = json.loads(gzip.open(f, "rt").read())
+    ep = data["episodes"][0]
+    for key in ("episode_id", "scene_id", "start_position", "start_rotation", "goal_object_id", "goal_image_id",
+                "object_category", "info", "goals", "scene_dataset_config"):
+        assert key in ep
+    assert ep["goals"] == []  # hoisted into the goals dict, as habitat-lab saves them
+    goal = data["goals"][f"{ep['scene_id'].split('/')[-1]}_{ep['goal_object_id']}"]
+    for key in ("position", "radius", "object_id", "object_name", "object_category", "room_id", "room_name",
+                "view_points", "image_goals", "object_surface_area"):
+        assert key in goal
+    assert set(goal["view_points"][0]) == {"agent_state", "iou"}
+    assert set(goal["image_goals"][0]) == {"position", "rotation", "hfov", "image_dimensions", "frame_coverage",
+                                           "object_coverage"}
+    assert (dataset / "val" / "val.json.gz").exists()
+    eps = load_scene_episodes(f)
+    out = save_scene_episodes(eps, tmp_path / "copy.json.gz")
+    assert load_scene_episodes(out) == eps
+
+
+def test_val_hard_goal_images_show_their_object(dataset):
+    eps = load_episodes(dataset, "val_hard")
+    assert len(eps) == 6
+    sims = {}
+    for ep in eps:
+        sim = sims.setdefault(ep.scene_id, EmbeddedSimulator(ep.scene_id))
+        for ig in ep.goal.image_goals:
+            r = sim.render(ig.pose_c2w(), ig.intrinsics(), tuple(ig.image_dimensions[::-1]))
+            frac = (r.instance == ep.goal.object_id).mean()
+            assert frac >= 0.03, (ep.episode_id, frac)
+            assert 1.0 <= ig.position[1] <= 2.0  # the paper's elevated goal cameras
+    for s in sims.values():
+        s.close()
+
+
+def test_view_points_are_navigable_and_near_the_object(dataset):
+    ep = load_episodes(dataset, "val")[0]
+    sim = EmbeddedSimulator(ep.scene_id)
+    obj = sim.scene.object(int(ep.goal_object_id))
+    vps = ep.goal.view_point_positions()
+    assert all(sim.nav.is_navigable(p[[0, 2]]) for p in vps)
+    d = np.linalg.norm(np.maximum(np.maximum(obj.box_min[[0, 2]] - vps[:, [0, 2]], vps[:, [0, 2]] - obj.box_max[[0, 2]]),
+                                  0), axis=1)
+    assert d.max() <= 1.0 + 1e-6
+    assert ep.info["geodesic_distance"] >= 2.0
+    sim.close()
+
+
+def test_oracle_reaches_every_goal(dataset, tmp_path):
+    eps = load_episodes(dataset)
+    rows = run_episodes(eps, lambda sim: OracleAgent(sim), tmp_path, RunConfig(SimConfig()), progress=False)
+    s = summarize(rows)
+    assert s["errors"] == 0 and s["success_rate"] == 1.0 and s["spl"] >= 0.9, s
+    # resume: a rerun finds every episode done and adds nothing
+    again = run_episodes(eps, lambda sim: OracleAgent(sim), tmp_path, RunConfig(SimConfig()), progress=False)
+    assert len(again) == len(rows)
+
+
+def test_crashing_agent_is_recorded_and_run_goes_on(dataset, tmp_path):
+    class Broken:
+        def reset(self, episode, goal_image):
+            raise RuntimeError("boom")
+
+    eps = load_episodes(dataset, "val")[:2]
+    rows = run_episodes(eps, lambda sim: Broken(), tmp_path, RunConfig(SimConfig()), progress=False)
+    assert len(rows) == 2 and all("boom" in r["error"] for r in rows)
+
+
+def test_metrics_by_hand():
+    assert metrics.success(True, 0.05) == 1.0 and metrics.success(True, 0.2) == 0.0
+    assert metrics.success(False, 0.0) == 0.0
+    assert metrics.spl(1.0, 4.0, 5.0) == pytest.approx(0.8)
+    assert metrics.spl(1.0, 4.0, 3.0) == 1.0 and metrics.spl(0.0, 4.0, 4.0) == 0.0
+    assert metrics.path_length([[0, 0, 0], [3, 0, 4], [3, 0, 5]]) == pytest.approx(6.0)
+
+
+def test_clear_errors(tmp_path, capsys):
+    assert main(["episodes", "generate", "--split", "nosuch", "--scenes", "0:1", "--out", str(tmp_path)]) == 2
+    assert "unknown split" in capsys.readouterr().err
+    bad = tmp_path / "bad.json.gz"
+    with gzip.open(bad, "wt") as f:
+        json.dump({"foo": []}, f)
+    with pytest.raises(ValueError, match="not a habitat-lab InstanceImageNav"):
+        load_scene_episodes(bad)
+    (tmp_path / "plain.json.gz").write_text("not gzip")
+    with pytest.raises(ValueError, match="not a gzipped JSON"):
+        load_scene_episodes(tmp_path / "plain.json.gz")
+    with pytest.raises(FileNotFoundError):
+        load_episodes(tmp_path / "missing")
+
+
+def test_config_overrides_and_unknown_keys():
+    cfg = load_config(SimConfig, "sim", "default", ["camera.width=640", "max_steps=100"])
+    assert cfg.camera.width == 640 and cfg.max_steps == 100 and cfg.camera.height == 240
+    with pytest.raises(ConfigError, match="unknown config key"):
+        load_config(SimConfig, "sim", "default", ["camera.widht=640"])
+    with pytest.raises(ConfigError, match="expected an integer"):
+        load_config(SimConfig, "sim", "default", ["max_steps=lots"])
+    with pytest.raises(ConfigError, match="unknown sim preset"):
+        load_config(SimConfig, "sim", "nosuch")
