@@ -1,0 +1,108 @@
+"""Navigation controller: Fast Marching on the occupancy map to a goal, turned into discrete actions
+(paper IV.F, after SemExp / Mod-IIN's FMM planner; notes/habitat-iin-conventions.md).
+
+Traversible = not (occupied dilated by the robot's radius) and not a collision cell; unknown space is
+traversible (optimistic), the 3x3 cells under the robot always are. The goal cells' arrival-distance
+field (scikit-fmm) gives a short-term goal on a ring around the robot: turn towards it when it is
+more than half a turn off the heading, else step forward.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import skfmm
+
+from .. import geometry
+from ..mapping.grid import MapGrid
+from ..sim.base import Action
+
+
+@dataclass
+class PlannerConfig:
+    obstacle_dilation_m: float = 0.25  # the robot's radius (0.18 m) plus a margin for 0.25 m steps
+    stg_ring_m: float = 0.3  # short-term goal ring radius (SemExp: 5 cells at 5 cm = 0.25 m)
+    turn_deg: float = 30.0
+    collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
+    collision_box_m: float = 0.25
+
+
+def yaw_towards(dxz) -> float:
+    """Heading (yaw, radians) of the world direction (dx, dz) in Habitat's convention."""
+    return math.atan2(-dxz[0], -dxz[1])
+
+
+class FMMPlanner:
+    def __init__(self, grid: MapGrid, cfg: PlannerConfig):
+        self.grid, self.cfg = grid, cfg
+        self.collision = np.zeros((grid.size, grid.size), bool)
+        k = 2 * int(math.ceil(cfg.obstacle_dilation_m / grid.resolution)) + 1
+        self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        self.last_distance = math.inf
+
+    def traversible(self, occupied: np.ndarray, here_rc, dilation_scale: float = 1.0) -> np.ndarray:
+        disk = self._disk
+        if dilation_scale != 1.0:
+            k = max(1, 2 * int(round(disk.shape[0] // 2 * dilation_scale)) + 1)
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        trav = ~(cv2.dilate(occupied.astype(np.uint8), disk) > 0) & ~self.collision
+        r, c = here_rc
+        trav[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = True
+        return trav
+
+    def distance_field(self, trav: np.ndarray, goal_cells: np.ndarray) -> np.ndarray:
+        """Arrival distance (m) from the goal cells over traversible cells (inf elsewhere)."""
+        phi = np.ones(trav.shape)
+        g = goal_cells[self.grid.inside(goal_cells)]
+        if len(g) == 0:
+            return np.full(trav.shape, np.inf)
+        phi[g[:, 0], g[:, 1]] = 0.0
+        trav = trav.copy()
+        trav[g[:, 0], g[:, 1]] = True
+        d = skfmm.distance(np.ma.MaskedArray(phi, mask=~trav), dx=self.grid.resolution)
+        out = np.where(np.ma.getmaskarray(d), np.inf, np.ma.getdata(d))
+        out[~trav] = np.inf
+        return out
+
+    def act(self, occupied: np.ndarray, position_xz, yaw: float, goal_cells: np.ndarray,
+            stop_distance: float) -> tuple[Action | None, float]:
+        """Next action towards the goal cells and the geodesic distance left; ``None`` once within
+        ``stop_distance`` or when the goal is unreachable (distance inf)."""
+        here = tuple(int(v) for v in self.grid.to_cells(np.asarray(position_xz)))
+        for scale in (1.0, 0.6):  # replan with a thinner obstacle dilation when boxed in
+            field = self.distance_field(self.traversible(occupied, here, scale), np.atleast_2d(goal_cells))
+            d_here = field[here] if self.grid.inside(np.array(here)) else math.inf
+            if math.isfinite(d_here):
+                break
+        self.last_distance = float(d_here)
+        if not math.isfinite(d_here) or d_here <= stop_distance:
+            return None, float(d_here)
+        ring = int(round(self.cfg.stg_ring_m / self.grid.resolution))
+        rr, cc = np.ogrid[-ring:ring + 1, -ring:ring + 1]
+        on_ring = np.argwhere((rr ** 2 + cc ** 2 <= ring ** 2)) - ring + np.array(here)
+        on_ring = on_ring[self.grid.inside(on_ring)]
+        best = on_ring[np.argmin(field[on_ring[:, 0], on_ring[:, 1]])]
+        target = self.grid.to_world(best) - np.asarray(position_xz)
+        if np.linalg.norm(target) < 1e-6:
+            return Action.MOVE_FORWARD, float(d_here)
+        diff = geometry.wrap_angle(yaw_towards(target) - yaw)
+        half_turn = math.radians(self.cfg.turn_deg) / 2
+        if diff > half_turn:
+            return Action.TURN_LEFT, float(d_here)
+        if diff < -half_turn:
+            return Action.TURN_RIGHT, float(d_here)
+        return Action.MOVE_FORWARD, float(d_here)
+
+    def mark_collision(self, position_xz, yaw: float) -> None:
+        """A blocked forward step: the cells just ahead of the robot become untraversible."""
+        f = geometry.yaw_forward(yaw)[[0, 2]]
+        side = np.array([-f[1], f[0]])
+        b = self.cfg.collision_box_m
+        pts = [np.asarray(position_xz) + f * a + side * s for a in np.linspace(0.15, 0.15 + b, 4)
+               for s in np.linspace(-b / 2, b / 2, 5)]
+        rc = self.grid.to_cells(np.array(pts))
+        rc = rc[self.grid.inside(rc)]
+        self.collision[rc[:, 0], rc[:, 1]] = True
