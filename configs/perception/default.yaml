@@ -1,0 +1,39 @@
+# Recognition half of SplatSearch (paper IV.B SOIM, IV.C NVSM, IV.E FEM) and its perception backends.
+# "paper" = a value the paper states; "ours" = chosen here (the paper gives no number).
+backends:
+  detector: oracle           # stands in for YOLOv7: simulator instance/class ground truth of what is visible
+  detector_path: null
+  segmenter: oracle          # stands in for MobileSAM: simulator instance masks
+  segmenter_path: null
+  encoder: color_histogram   # stands in for BLIP-2's image encoder: HSV + gradient histograms, no semantics
+  encoder_path: null
+  matcher: sift              # stands in for Efficient LoFTR: OpenCV SIFT + ratio test + RANSAC inliers
+  matcher_path: null
+  min_pixels: 200            # ours
+  sift_ratio: 0.75           # Lowe's ratio
+  sift_ransac_px: 3.0        # ours
+soim:
+  mask_erode_px: 1           # ours
+  voxel_m: 0.02              # ours
+  max_points: 4000           # ours
+  gaussian_radius_m: 0.05    # ours
+  merge_distance_m: 0.5      # ours; the paper compares centroids but gives no distance
+  f_O: 3                     # ours; the paper does not give f_O
+  min_view_distance_m: 0.5   # ours; "distinct viewpoints" is not quantified in the paper
+  min_view_angle_deg: 20.0   # ours
+nvsm:
+  n_views: 8                 # paper: N_R = 8 (view 0 = the robot's observation)
+  radius_m: 1.5              # ours; r_v is not given in the paper
+  elevation_deg: 20.0        # ours; the paper only says "upper hemisphere"
+  floor_y: 0.0               # embedded homes have their floor at y = 0
+  min_camera_height_m: 0.2   # ours
+  image_size: 256            # MVInpainter-O's size (the paper's VCICN backbone)
+  hfov_deg: 60.0             # ours
+  opacity_threshold: 0.5     # ours (same as the map's tau_o)
+  occlusion_check: true      # paper
+  min_correspondences: 1     # paper: "no feature correspondences" with the previous view -> discarded
+  replacement_step_deg: 15.0 # ours
+  max_replacements: 2        # ours
+  crop_margin: 1.5           # ours
+fem:
+  tau_m: 60                  # ours; the paper sets tau_m "through simulated experiments" without a number

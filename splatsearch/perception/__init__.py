@@ -1,0 +1,12 @@
+"""Perception backends (DESIGN.md): detectors, segmenters, image encoders and matchers, chosen by config.
+
+The defaults need no weights and are named for what they are: ``oracle`` detector and segmenter
+(simulator ground truth, in place of YOLOv7 and MobileSAM), ``color_histogram`` encoder (in place of
+BLIP-2) and ``sift`` matcher (in place of Efficient LoFTR).
+"""
+
+from .base import Detection, Detector, ImageEncoder, Matcher, Segmenter
+from .factories import Backends, make_backends, make_detector, make_encoder, make_matcher, make_segmenter
+
+__all__ = ["Backends", "Detection", "Detector", "ImageEncoder", "Matcher", "Segmenter", "make_backends",
+           "make_detector", "make_encoder", "make_matcher", "make_segmenter"]

@@ -1,0 +1,51 @@
+"""The perception protocols: Detector, Segmenter, ImageEncoder, Matcher, and the Detection they exchange.
+
+The paper uses YOLOv7 boxes, MobileSAM masks (IV.B), a BLIP-2 image encoder (IV.A.2) and Efficient
+LoFTR correspondences E(a, b) (IV.E). Each is a protocol here so a backend is chosen by config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, Sequence
+
+import numpy as np
+
+from ..sim.base import Observation
+
+
+@dataclass
+class Detection:
+    """One candidate object in a frame: class name, confidence, box (x0, y0, x1, y1) in pixels
+    (exclusive end) and, once segmented, its mask (H, W) bool."""
+
+    category: str
+    score: float
+    box: tuple[int, int, int, int]
+    mask: np.ndarray | None = None
+
+
+class Detector(Protocol):
+    def detect(self, obs: Observation, classes: Sequence[str] | None = None) -> list[Detection]:
+        """Candidate objects of ``classes`` (all known classes when None) in ``obs.rgb``."""
+
+
+class Segmenter(Protocol):
+    def segment(self, obs: Observation, detections: list[Detection]) -> list[Detection]:
+        """The same detections with ``mask`` filled (a detection with no mask found is dropped)."""
+
+
+class ImageEncoder(Protocol):
+    def encode(self, images: np.ndarray) -> np.ndarray:
+        """Images (N, H, W, 3) uint8 -> L2-normalised embeddings (N, D) float32 (cosine = dot)."""
+
+
+class Matcher(Protocol):
+    def correspondences(self, a: np.ndarray, b: np.ndarray) -> int:
+        """E(a, b) of IV.E: the number of geometrically verified correspondences of two RGB uint8 images."""
+
+
+def box_of_mask(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """Tight (x0, y0, x1, y1) box of a non-empty bool mask, exclusive end."""
+    ys, xs = np.nonzero(mask)
+    return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1

@@ -1,0 +1,75 @@
+"""Typed configs of the recognition half (paper IV.B, IV.C, IV.E) and of its perception backends.
+
+``configs/perception/default.yaml`` is the preset; :func:`splatsearch.config.load_config` loads it.
+Each field says whether its value is the paper's or ours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class BackendsConfig:
+    """Which backend stands in for each learned component (``oracle``/``sift``/``color_histogram`` need
+    no weights; the others load a local checkpoint folder given as ``*_path``)."""
+
+    detector: str = "oracle"  # paper: YOLOv7
+    detector_path: str | None = None
+    segmenter: str = "oracle"  # paper: MobileSAM
+    segmenter_path: str | None = None
+    encoder: str = "color_histogram"  # paper: BLIP-2 image encoder
+    encoder_path: str | None = None
+    matcher: str = "sift"  # paper: Efficient LoFTR
+    matcher_path: str | None = None
+    min_pixels: int = 200  # ours: detections with fewer visible pixels are dropped
+    sift_ratio: float = 0.75  # Lowe's ratio test
+    sift_ransac_px: float = 3.0  # RANSAC reprojection threshold of the fundamental-matrix fit, pixels
+
+
+@dataclass
+class SOIMConfig:
+    """Object database D_O (IV.B). None of these values is given in the paper."""
+
+    mask_erode_px: int = 1  # drop mask border pixels, where depth mixes object and background
+    voxel_m: float = 0.02  # the points kept per object are thinned to one per voxel of this side
+    max_points: int = 4000  # at most this many points per object (random subset beyond)
+    gaussian_radius_m: float = 0.05  # a Gaussian belongs to the object if its mean is this close to a point
+    merge_distance_m: float = 0.5  # same class and centroids closer than this -> the same object
+    f_O: int = 3  # NVSM runs when |X| mod f_O == 0 (the paper does not give f_O)
+    min_view_distance_m: float = 0.5  # a position is new if this far from every previous one ...
+    min_view_angle_deg: float = 20.0  # ... or seen from a direction this different around the centroid
+
+
+@dataclass
+class NVSMConfig:
+    """Novel viewpoint synthesis (IV.C). The paper gives N_R = 8; r_v and the rest are ours."""
+
+    n_views: int = 8  # N_R (paper), view 0 included
+    radius_m: float = 1.5  # r_v (not given in the paper)
+    elevation_deg: float = 20.0  # above the centroid's horizontal plane: the upper hemisphere
+    floor_y: float = 0.0  # world height of the floor (Habitat Y up)
+    min_camera_height_m: float = 0.2  # cameras stay this far above the floor
+    image_size: int = 256  # MVInpainter-O's 256x256
+    hfov_deg: float = 60.0
+    opacity_threshold: float = 0.5  # mask = rendered opacity below this (1 = missing, to inpaint)
+    occlusion_check: bool = True  # the paper's check with the FEM matcher
+    min_correspondences: int = 1  # fewer correspondences with the previous view -> occluded
+    replacement_step_deg: float = 15.0  # a discarded view is replaced by the next angle, this far on
+    max_replacements: int = 2  # tries per view before the last try is kept and flagged occluded
+    crop_margin: float = 1.5  # view 0: square crop of the robot frame, this x the mask's bounding box
+
+
+@dataclass
+class FEMConfig:
+    """Object score s_max and match threshold tau_m (IV.E)."""
+
+    tau_m: int = 60  # correspondences; the paper sets it "through simulated experiments", no number given
+
+
+@dataclass
+class PerceptionConfig:
+    backends: BackendsConfig = field(default_factory=BackendsConfig)
+    soim: SOIMConfig = field(default_factory=SOIMConfig)
+    nvsm: NVSMConfig = field(default_factory=NVSMConfig)
+    fem: FEMConfig = field(default_factory=FEMConfig)

@@ -1,0 +1,75 @@
+"""Build a backend by name: ``make_detector``, ``make_segmenter``, ``make_encoder``, ``make_matcher``.
+
+Each registry maps a name to a builder ``(path, config) -> backend``. Backends that load weights take
+the local checkpoint folder as ``path``; the no-weights ones ignore it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+from .base import Detector, ImageEncoder, Matcher, Segmenter
+from .config import BackendsConfig
+
+
+def _oracle_detector(path, cfg: BackendsConfig):
+    from .oracle import OracleDetector
+    return OracleDetector(cfg.min_pixels)
+
+
+def _oracle_segmenter(path, cfg: BackendsConfig):
+    from .oracle import OracleSegmenter
+    return OracleSegmenter()
+
+
+def _color_histogram(path, cfg: BackendsConfig):
+    from .color_histogram import ColorHistogramEncoder
+    return ColorHistogramEncoder()
+
+
+def _sift(path, cfg: BackendsConfig):
+    from .sift import SiftMatcher
+    return SiftMatcher(cfg.sift_ratio, cfg.sift_ransac_px)
+
+
+DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector}
+SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter}
+ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram}
+MATCHERS: dict[str, Callable] = {"sift": _sift}
+
+
+def _make(kind: str, registry: dict, name: str, path, cfg: BackendsConfig | None):
+    if name not in registry:
+        raise ValueError(f"unknown {kind} {name!r}; known: {sorted(registry)}")
+    return registry[name](path, cfg or BackendsConfig())
+
+
+def make_detector(name: str, path: str | None = None, config: BackendsConfig | None = None) -> Detector:
+    return _make("detector", DETECTORS, name, path, config)
+
+
+def make_segmenter(name: str, path: str | None = None, config: BackendsConfig | None = None) -> Segmenter:
+    return _make("segmenter", SEGMENTERS, name, path, config)
+
+
+def make_encoder(name: str, path: str | None = None, config: BackendsConfig | None = None) -> ImageEncoder:
+    return _make("image encoder", ENCODERS, name, path, config)
+
+
+def make_matcher(name: str, path: str | None = None, config: BackendsConfig | None = None) -> Matcher:
+    return _make("matcher", MATCHERS, name, path, config)
+
+
+class Backends(NamedTuple):
+    detector: Detector
+    segmenter: Segmenter
+    encoder: ImageEncoder
+    matcher: Matcher
+
+
+def make_backends(cfg: BackendsConfig) -> Backends:
+    """All four backends that ``cfg`` names."""
+    return Backends(make_detector(cfg.detector, cfg.detector_path, cfg),
+                    make_segmenter(cfg.segmenter, cfg.segmenter_path, cfg),
+                    make_encoder(cfg.encoder, cfg.encoder_path, cfg),
+                    make_matcher(cfg.matcher, cfg.matcher_path, cfg))

@@ -1,0 +1,63 @@
+"""Oracle detector and segmenter: the simulator's ground truth standing in for YOLOv7 and MobileSAM.
+
+These two classes are the only place in the agent's perception that reads ``Observation.gt``; they
+see exactly what is visible in the frame (the rendered instance and class images).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..sim.base import Observation
+from ..sim.objects import CLASSES
+from .base import Detection, box_of_mask
+
+
+def _ground_truth(obs: Observation):
+    if obs.gt is None:
+        raise ValueError("the oracle backends need Observation.gt (simulator ground truth); this observation "
+                         "has none: use a learned detector/segmenter (backends.detector=...) instead")
+    return obs.gt
+
+
+class OracleDetector:
+    """Every visible instance of the wanted classes with at least ``min_pixels`` pixels, score 1."""
+
+    def __init__(self, min_pixels: int = 200):
+        self.min_pixels = min_pixels
+
+    def detect(self, obs: Observation, classes: Sequence[str] | None = None) -> list[Detection]:
+        gt = _ground_truth(obs)
+        wanted = set(CLASSES[1:] if classes is None else classes)
+        unknown = wanted - set(CLASSES)
+        if unknown:
+            raise ValueError(f"unknown classes {sorted(unknown)}; known: {list(CLASSES[1:])}")
+        ids, counts = np.unique(gt.instance[gt.instance > 0], return_counts=True)
+        out = []
+        for inst, n in zip(ids, counts):
+            if n < self.min_pixels:
+                continue
+            mask = gt.instance == inst
+            category = CLASSES[int(np.bincount(gt.semantic[mask]).argmax())]
+            if category in wanted:
+                out.append(Detection(category, 1.0, box_of_mask(mask)))
+        return out
+
+
+class OracleSegmenter:
+    """The mask of the instance that covers most of each detection's box (a box prompt, as SAM takes)."""
+
+    def segment(self, obs: Observation, detections: list[Detection]) -> list[Detection]:
+        gt = _ground_truth(obs)
+        out = []
+        for d in detections:
+            x0, y0, x1, y1 = d.box
+            inside = gt.instance[y0:y1, x0:x1]
+            inside = inside[inside > 0]
+            if inside.size == 0:
+                continue
+            inst = int(np.bincount(inside).argmax())
+            out.append(Detection(d.category, d.score, d.box, gt.instance == inst))
+        return out

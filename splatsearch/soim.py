@@ -1,0 +1,174 @@
+"""Semantic Object Identification Module (paper IV.B): the object database D_O.
+
+For each segmented detection: mask pixels -> 3D points through depth and pose (the mapping P,
+:func:`splatsearch.geometry.backproject`) -> the 3DGS map's Gaussians G^(i) near those points ->
+centroid mu^(i) = mean of their means. A detection merges into the entry of its class whose centroid
+is closest (within ``merge_distance_m``), else it is appended. Each entry keeps the set X^(i) of
+distinct camera positions it was seen from; NVSM is due when |X^(i)| mod f_O == 0.
+
+The database only sees RGB-D, pose, K, masks and the map: never simulator ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import geometry
+from .perception.base import Detection
+from .perception.config import SOIMConfig
+
+
+@dataclass
+class ReferenceView:
+    """The robot frame in which an object was seen largest: NVSM's view 0 (IV.C, IV.D)."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8, the whole frame
+    mask: np.ndarray  # (H, W) bool, the object's mask in it
+    pose_c2w: np.ndarray  # (4, 4)
+    K: np.ndarray  # (3, 3)
+
+    @property
+    def pixels(self) -> int:
+        return int(self.mask.sum())
+
+
+@dataclass
+class ObjectEntry:
+    """O^(i) = {G^(i), mu^(i), X^(i)} plus what the agent needs around it."""
+
+    index: int  # i, position in D_O
+    category: str
+    points: np.ndarray  # (P, 3) world points of all sightings, one per voxel
+    gaussian_ids: np.ndarray  # (G,) int64 indices of G^(i) into the map as of the last sighting
+    centroid: np.ndarray  # (3,) mu^(i), world metres
+    centroid_from_gaussians: bool  # False: no Gaussian was near, mu is the points' mean
+    positions: list[np.ndarray]  # X^(i): distinct camera positions (world) it was seen from
+    reference: ReferenceView
+    sightings: int = 1
+
+
+@dataclass
+class Sighting:
+    """What :meth:`ObjectDatabase.observe` did with one detection."""
+
+    detection: int  # index into the detections passed in
+    entry: ObjectEntry | None  # None when skipped
+    merged: bool = False  # True: merged into an existing entry; False: appended (or skipped)
+    new_viewpoint: bool = False  # the camera position was added to X^(i)
+    nvsm_due: bool = False  # |X^(i)| mod f_O == 0 after this sighting
+    skipped: str | None = None  # why the detection was not used
+
+
+class ObjectDatabase:
+    """D_O. Explicit state: :attr:`entries`."""
+
+    def __init__(self, config: SOIMConfig | None = None, seed: int = 0):
+        self.config = config or SOIMConfig()
+        self.entries: list[ObjectEntry] = []
+        self._rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def observe(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray,
+                detections: list[Detection], gmap) -> list[Sighting]:
+        """Add one frame's segmented detections (rgb (H, W, 3) uint8, z-depth (H, W) metres, 0 = invalid)
+        using ``gmap`` (an :class:`~splatsearch.gaussians.online_map.OnlineGaussianMap`, already
+        updated with this frame)."""
+        if depth.shape != rgb.shape[:2]:
+            raise ValueError(f"depth {depth.shape} and rgb {rgb.shape} differ in size")
+        out = []
+        for n, det in enumerate(detections):
+            points, why = self._points(det, depth, K, pose_c2w)
+            if points is None:
+                out.append(Sighting(n, None, skipped=why))
+                continue
+            ref = ReferenceView(rgb, det.mask, np.asarray(pose_c2w, np.float64), np.asarray(K, np.float64))
+            out.append(self._add(n, det.category, points, ref, gmap))
+        return out
+
+    # ---- the steps of IV.B -------------------------------------------------------------------
+    def _points(self, det: Detection, depth, K, pose_c2w) -> tuple[np.ndarray | None, str | None]:
+        """Mask -> valid pixels -> world points (P) thinned to one per voxel; or None and the reason."""
+        if det.mask is None or det.mask.shape != depth.shape:
+            return None, f"mask missing or of the wrong shape ({None if det.mask is None else det.mask.shape})"
+        mask = det.mask.astype(bool)
+        if self.config.mask_erode_px > 0 and mask.any():
+            k = 2 * self.config.mask_erode_px + 1
+            mask = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+        if not mask.any():
+            return None, "empty mask"
+        valid = mask & np.isfinite(depth) & (depth > 0)
+        if not valid.any():
+            return None, "no valid depth in the mask (object behind the camera or out of range)"
+        v, u = np.nonzero(valid)
+        points = geometry.backproject(depth, K, np.asarray(pose_c2w, np.float64), np.stack([u, v], axis=1))
+        return self._thin(points), None
+
+    def _thin(self, points: np.ndarray) -> np.ndarray:
+        _, keep = np.unique(np.floor(points / self.config.voxel_m).astype(np.int64), axis=0, return_index=True)
+        points = points[np.sort(keep)]
+        if len(points) > self.config.max_points:
+            points = points[np.sort(self._rng.choice(len(points), self.config.max_points, replace=False))]
+        return points
+
+    def _centroid(self, points: np.ndarray, gmap) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Each point -> its nearest Gaussian within ``gaussian_radius_m`` (the pixel's Gaussian under P);
+        G^(i) = those Gaussians; mu = the mean of the points' Gaussians' means, so every surface patch
+        counts once whatever the map's density there. With no Gaussian near, mu = the points' mean."""
+        means = gmap.means.numpy().astype(np.float64)
+        if len(means):
+            dist, idx = cKDTree(means).query(points, distance_upper_bound=self.config.gaussian_radius_m)
+            hit = np.isfinite(dist)
+            if hit.any():
+                return np.unique(idx[hit]).astype(np.int64), means[idx[hit]].mean(axis=0), True
+        return np.zeros(0, np.int64), points.mean(axis=0), False
+
+    def _add(self, n: int, category: str, points: np.ndarray, ref: ReferenceView, gmap) -> Sighting:
+        ids, centroid, from_g = self._centroid(points, gmap)
+        entry = self._match(category, centroid)
+        position = ref.pose_c2w[:3, 3].copy()
+        if entry is None:
+            entry = ObjectEntry(len(self.entries), category, points, ids, centroid, from_g, [position], ref)
+            self.entries.append(entry)
+            return Sighting(n, entry, merged=False, new_viewpoint=True, nvsm_due=self._due(entry))
+        entry.points = self._thin(np.concatenate([entry.points, points]))
+        entry.gaussian_ids, entry.centroid, entry.centroid_from_gaussians = self._centroid(entry.points, gmap)
+        entry.sightings += 1
+        if ref.pixels > entry.reference.pixels:
+            entry.reference = ref
+        new = self._is_new_viewpoint(entry, position)
+        if new:
+            entry.positions.append(position)
+        return Sighting(n, entry, merged=True, new_viewpoint=new, nvsm_due=new and self._due(entry))
+
+    def _match(self, category: str, centroid: np.ndarray) -> ObjectEntry | None:
+        """The entry of the same class with the nearest centroid within ``merge_distance_m``."""
+        best, best_d = None, self.config.merge_distance_m
+        for e in self.entries:
+            d = float(np.linalg.norm(e.centroid - centroid))
+            if e.category == category and d < best_d:
+                best, best_d = e, d
+        return best
+
+    def _is_new_viewpoint(self, entry: ObjectEntry, position: np.ndarray) -> bool:
+        """New if, against every position in X, it is farther than ``min_view_distance_m`` or sees the
+        centroid from a direction more than ``min_view_angle_deg`` apart."""
+        cos_min = math.cos(math.radians(self.config.min_view_angle_deg))
+        d_new = position - entry.centroid
+        for x in entry.positions:
+            if np.linalg.norm(position - x) >= self.config.min_view_distance_m:
+                continue
+            d_old = x - entry.centroid
+            cos = float(d_new @ d_old) / max(np.linalg.norm(d_new) * np.linalg.norm(d_old), 1e-12)
+            if cos > cos_min:
+                return False
+        return True
+
+    def _due(self, entry: ObjectEntry) -> bool:
+        return len(entry.positions) % self.config.f_O == 0
