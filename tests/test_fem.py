@@ -1,0 +1,46 @@
+"""FEM (paper IV.E): s_max = max_i E(I^g, I_i) and the tau_m decision."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from perception_scenes import chair_frames
+from splatsearch.fem import object_score
+from splatsearch.perception import make_matcher
+from splatsearch.perception.config import FEMConfig
+
+
+class TableMatcher:
+    """E(goal, view) read from the view's first pixel."""
+
+    def correspondences(self, a, b) -> int:
+        return int(b[0, 0, 0])
+
+
+def _views(counts):
+    v = np.zeros((len(counts), 8, 8, 3), np.uint8)
+    v[:, 0, 0, 0] = counts
+    return v
+
+
+def test_s_max_is_the_best_view_and_tau_m_is_inclusive():
+    goal = np.zeros((8, 8, 3), np.uint8)
+    s = object_score(goal, _views([3, 60, 12]), TableMatcher(), FEMConfig(tau_m=60))
+    assert (s.s_max, s.best_view, s.counts, s.match) == (60, 1, [3, 60, 12], True)
+    assert not object_score(goal, _views([3, 59]), TableMatcher(), FEMConfig(tau_m=60)).match
+
+
+def test_sift_scores_the_same_object_above_an_unrelated_one():
+    _, frames, _ = chair_frames()
+    sift = make_matcher("sift")
+    rng = np.random.default_rng(1)
+    noise = rng.integers(0, 255, size=(2, 120, 160, 3), dtype=np.uint8)
+    same = object_score(frames[0].rgb, np.stack([noise[0], frames[0].rgb]), sift)
+    other = object_score(frames[0].rgb, noise, sift)
+    assert same.best_view == 1 and same.s_max > 50 and other.s_max < 10
+
+
+def test_bad_views_are_an_error():
+    with pytest.raises(ValueError, match="views must be"):
+        object_score(np.zeros((8, 8, 3), np.uint8), np.zeros((0, 8, 8, 3), np.uint8), TableMatcher())

@@ -1,0 +1,116 @@
+"""NVSM (paper IV.C): cameras on the hemisphere, the occlusion check, view 0, masks; run without ground truth."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from perception_scenes import chair_frames
+from splatsearch import geometry
+from splatsearch.fem import object_score
+from splatsearch.nvsm import hemisphere_poses, synthesize_views, view_elevation
+from splatsearch.perception import make_detector, make_matcher, make_segmenter
+from splatsearch.perception.config import NVSMConfig
+from splatsearch.soim import ObjectDatabase
+
+
+class FixedMatcher:
+    """E(a, b) = a constant: 0 makes every view look occluded."""
+
+    def __init__(self, n: int):
+        self.n, self.calls = n, 0
+
+    def correspondences(self, a, b) -> int:
+        self.calls += 1
+        return self.n
+
+
+@pytest.fixture(scope="module")
+def entry():
+    """The chair's database entry, built from observations whose ground truth was stripped after the
+    oracle detected and segmented them."""
+    _, frames, gmap = chair_frames()
+    db = ObjectDatabase()
+    for obs in frames:
+        dets = make_segmenter("oracle").segment(obs, make_detector("oracle").detect(obs, ["chair"]))
+        obs = dataclasses.replace(obs, gt=None)
+        db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, gmap)
+    return db.entries[0]
+
+
+def test_cameras_lie_on_the_upper_hemisphere_and_look_at_the_centroid():
+    c = np.array([1.0, 0.5, -2.0])
+    poses = hemisphere_poses(c, np.arange(0, 360, 45.0), 1.5, 20.0)
+    K = geometry.intrinsics_from_hfov(64, 64, 60.0)
+    eyes = poses[:, :3, 3]
+    np.testing.assert_allclose(np.linalg.norm(eyes - c, axis=1), 1.5)
+    np.testing.assert_allclose(eyes[:, 1], c[1] + 1.5 * np.sin(np.radians(20.0)))
+    for p in poses:
+        uv, z = geometry.project(c[None], p, K)
+        np.testing.assert_allclose(uv[0], [32.0, 32.0], atol=1e-9)
+        assert z[0] > 0
+
+
+def test_elevation_is_raised_to_keep_cameras_above_the_floor():
+    cfg = NVSMConfig(elevation_deg=0.0, radius_m=1.0, min_camera_height_m=0.3)
+    el = view_elevation(np.array([0.0, 0.1, 0.0]), cfg)
+    assert 0.1 + np.sin(np.radians(el)) == pytest.approx(0.3)
+    assert view_elevation(np.array([0.0, 1.0, 0.0]), cfg) == 0.0
+    with pytest.raises(ValueError, match="radius_m"):
+        view_elevation(np.array([0.0, -2.0, 0.0]), cfg)
+
+
+def test_views_are_what_vcicn_consumes(entry):
+    _, _, gmap = chair_frames()
+    cfg = NVSMConfig(image_size=96)
+    nv = synthesize_views(entry, gmap, FixedMatcher(10), cfg)
+    n = cfg.n_views
+    assert nv.images.shape == (n, 96, 96, 3) and nv.images.dtype == np.uint8
+    assert nv.masks.shape == (n, 96, 96) and nv.masks.dtype == bool
+    assert nv.poses_c2w.shape == (n, 4, 4) and nv.Ks.shape == (n, 3, 3)
+    assert not nv.masks[0].any()  # view 0: the robot's observation, unmasked
+    np.testing.assert_array_equal(nv.masks[1:], nv.opacity[1:] < cfg.opacity_threshold)
+    assert 0.0 < nv.masks[1:].mean() < 1.0
+    eyes = nv.poses_c2w[1:, :3, 3]
+    np.testing.assert_allclose(np.linalg.norm(eyes - entry.centroid, axis=1), cfg.radius_m)
+    assert (eyes[:, 1] >= cfg.floor_y + cfg.min_camera_height_m).all()
+    steps = np.diff(np.unwrap(np.radians(nv.azimuths_deg)))
+    np.testing.assert_allclose(np.degrees(steps), 360.0 / n)  # no view was occluded
+    # each render is the map seen from its pose
+    r = gmap.render(nv.poses_c2w[3], nv.Ks[3], 96, 96)
+    np.testing.assert_array_equal(r.rgb, nv.images[3])
+
+
+def test_view_0_is_the_robot_frame_at_its_pose_and_cropped_K(entry):
+    """So the harvester can render the simulator's complete target at every view's (pose, K)."""
+    sim, _, gmap = chair_frames()
+    nv = synthesize_views(entry, gmap, FixedMatcher(10), NVSMConfig(image_size=96))
+    target = sim.render(nv.poses_c2w[0], nv.Ks[0], (96, 96)).rgb
+    assert np.abs(target.astype(int) - nv.images[0].astype(int)).mean() < 25  # resampled, same content
+    uv, z = geometry.project(entry.centroid[None], nv.poses_c2w[0], nv.Ks[0])
+    assert z[0] > 0 and ((uv[0] > 0) & (uv[0] < 96)).all()
+
+
+def test_occluded_views_are_replaced_by_the_next_angle(entry):
+    _, _, gmap = chair_frames()
+    cfg = NVSMConfig(image_size=48, max_replacements=2, replacement_step_deg=15.0)
+    never = FixedMatcher(0)
+    nv = synthesize_views(entry, gmap, never, cfg)
+    assert never.calls == 7 * 3 and nv.occluded[1:].all() and not nv.occluded[0]
+    always = synthesize_views(entry, gmap, FixedMatcher(5), cfg)
+    np.testing.assert_allclose((nv.azimuths_deg - always.azimuths_deg)[1:] % 360.0, 30.0)
+    off = synthesize_views(entry, gmap, never, dataclasses.replace(cfg, occlusion_check=False))
+    assert not off.occluded.any()
+
+
+def test_the_recognition_chain_runs_without_ground_truth(entry):
+    """SOIM (the fixture) -> NVSM -> FEM with SIFT, on observations whose gt was stripped."""
+    sim, frames, gmap = chair_frames()
+    sift = make_matcher("sift")
+    nv = synthesize_views(entry, gmap, sift, NVSMConfig(image_size=128))
+    goal = frames[0].rgb
+    score = object_score(goal, nv.images, sift)
+    assert score.s_max == max(score.counts) and len(score.counts) == 8
+    assert score.best_view == 0  # the goal is the robot's own frame, which view 0 crops
