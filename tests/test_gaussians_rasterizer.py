@@ -98,7 +98,7 @@ def test_projection_matches_gsplat_torch_reference():
 
     g = random_gaussians(300, seed=5)
     viewmats, Ks = cameras(W, H, POSES)
-    ours = project(g.means, g.quats, g.scales, viewmats, Ks, W, H)
+    ours = project(g.means[None], g.quats[None], g.scales[None], viewmats[:, None], Ks[:, None], W, H)
     radii, means2d, depths, conics, _ = _fully_fused_projection(
         g.means, covariances(g.quats, g.scales), viewmats, Ks, W, H, eps2d=0.3, near_plane=0.01)
     visible = (radii > 0).all(-1)

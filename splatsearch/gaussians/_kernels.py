@@ -11,14 +11,24 @@ backward writes one gradient row per intersection, so threads never write to the
 
 Compiled with ``cache=True``: numba stores the machine code beside this file, or in the user-wide
 cache directory when the package directory is read-only (or in ``NUMBA_CACHE_DIR`` when set).
+
+Threads: unless ``NUMBA_THREADING_LAYER`` is set, this module selects numba's own ``workqueue`` layer
+(process-wide). On a shared 2-core CPU the OpenMP layer's spinning threads, competing with torch's,
+made a map update 5-20x slower under load; ``workqueue`` stayed within 1.5x. Its limitation: no
+concurrent parallel kernels from several Python threads.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 ALPHA_MAX = 0.999  #: alpha clamp (gsplat; Inria's original uses 0.99)
 ALPHA_MIN = 1.0 / 255.0  #: skip threshold
@@ -40,7 +50,7 @@ def _box(mx, my, rx, ry, x0, y0, x1, y1):
 def rasterize_forward(means2d, conics, colors, opacities, depths, radii, gids, offsets,
                       n_cams, height, width, tiles_x, tiles_y, tile,
                       out_rgb, out_depth, out_T, out_last):
-    """Composite every tile. Inputs are flat over cameras (index c * N + n); outputs [C, H, W(, 3)]:
+    """Composite every tile. Per-pair inputs [P, ...] (``gids`` indexes them); outputs [C, H, W(, 3)]:
     ``out_rgb`` and ``out_depth`` (alpha-weighted camera z) accumulate from zero, ``out_T`` is the final
     transmittance and ``out_last`` one past the last composited intersection of each pixel."""
     per_cam = tiles_x * tiles_y

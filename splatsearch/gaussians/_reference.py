@@ -44,8 +44,8 @@ def reference_rasterize(gaussians: Gaussians, viewmats: Tensor, Ks: Tensor, widt
     check_cameras(viewmats, Ks, width, height)
     dtype = gaussians.means.dtype
     opac = gaussians.opacities
-    proj = project(gaussians.means, gaussians.quats, gaussians.scales, viewmats.to(dtype), Ks.to(dtype),
-                   width, height, extent=opacity_extent(opac.detach()))
+    proj = project(gaussians.means[None], gaussians.quats[None], gaussians.scales[None], viewmats.to(dtype)[:, None],
+                   Ks.to(dtype)[:, None], width, height, extent=opacity_extent(opac.detach()))  # [C, N, ...]
     outs = []
     for cam in range(viewmats.shape[0]):
         vis = (proj.radii[cam] > 0).all(-1)

@@ -22,10 +22,10 @@ ALPHA_MIN = 1.0 / 255.0  #: contributions with alpha below this are skipped (gsp
 
 
 class Projected(NamedTuple):
-    means2d: Tensor  # [C, N, 2] pixels (pixel centres at +0.5)
-    conics: Tensor  # [C, N, 3] (a, b, c) of the inverse 2D covariance [[a, b], [b, c]]
-    depths: Tensor  # [C, N] camera z, metres
-    radii: Tensor  # [C, N, 2] int32 half-widths of the screen box in pixels (x, y); 0 = culled
+    means2d: Tensor  # [..., 2] pixels (pixel centres at +0.5)
+    conics: Tensor  # [..., 3] (a, b, c) of the inverse 2D covariance [[a, b], [b, c]]
+    depths: Tensor  # [...] camera z, metres
+    radii: Tensor  # [..., 2] int32 half-widths of the screen box in pixels (x, y); 0 = culled
 
 
 def quat_to_rotmat(quats: Tensor) -> Tensor:
@@ -40,8 +40,8 @@ def quat_to_rotmat(quats: Tensor) -> Tensor:
 
 
 def covariances(quats: Tensor, scales: Tensor) -> Tensor:
-    """Sigma = R S S^T R^T: [N, 4] quaternions and [N, 3] scales (metres) -> [N, 3, 3]."""
-    M = quat_to_rotmat(quats) * scales[:, None, :]
+    """Sigma = R S S^T R^T: [..., 4] quaternions and [..., 3] scales (metres) -> [..., 3, 3]."""
+    M = quat_to_rotmat(quats) * scales[..., None, :]
     return M @ M.transpose(-1, -2)
 
 
@@ -59,31 +59,32 @@ def opacity_extent(opacities: Tensor) -> Tensor:
 def project(means: Tensor, quats: Tensor, scales: Tensor, viewmats: Tensor, Ks: Tensor,
             width: int, height: int, extent: Tensor | float = EXTENT,
             eps2d: float = EPS2D, near_plane: float = NEAR_PLANE) -> Projected:
-    """Project N Gaussians into C pinhole cameras.
+    """Project Gaussians into pinhole cameras; all inputs broadcast over leading dimensions [...].
 
-    means [N, 3], quats [N, 4] (wxyz), scales [N, 3] metres, viewmats [C, 4, 4] world-to-camera
-    (OpenCV), Ks [C, 3, 3]; ``extent`` is a scalar or [N] number of sigmas for the screen box.
+    means [..., 3] world metres, quats [..., 4] (wxyz), scales [..., 3] metres, viewmats [..., 4, 4]
+    world-to-camera (OpenCV), Ks [..., 3, 3]; ``extent`` (sigmas of the screen box) a scalar or [...].
+    For N Gaussians in C cameras pass ``means[None]`` and ``viewmats[:, None]`` to get [C, N] outputs;
+    for (camera, Gaussian) pairs gather both per pair.
     """
-    R, t = viewmats[:, :3, :3], viewmats[:, :3, 3]  # [C, 3, 3], [C, 3]
-    means_c = torch.einsum("cij,nj->cni", R, means) + t[:, None, :]  # [C, N, 3]
-    covars_c = R[:, None] @ covariances(quats, scales)[None] @ R.transpose(-1, -2)[:, None]  # [C, N, 3, 3]
+    R, t = viewmats[..., :3, :3], viewmats[..., :3, 3]  # [..., 3, 3], [..., 3]
+    means_c = (R @ means[..., None])[..., 0] + t  # [..., 3]
+    covars_c = R @ covariances(quats, scales) @ R.transpose(-1, -2)  # [..., 3, 3]
 
-    x, y, z = means_c.unbind(-1)  # [C, N]
-    fx, fy = Ks[:, 0, 0, None], Ks[:, 1, 1, None]  # [C, 1]
-    cx, cy = Ks[:, 0, 2, None], Ks[:, 1, 2, None]
+    x, y, z = means_c.unbind(-1)  # [...]
+    fx, fy, cx, cy = Ks[..., 0, 0], Ks[..., 1, 1], Ks[..., 0, 2], Ks[..., 1, 2]
     # Evaluate J at the mean clamped to 1.3x the field of view (keeps off-screen Gaussians sane).
     margin_x, margin_y = 0.3 * 0.5 * width / fx, 0.3 * 0.5 * height / fy
     xc = z * torch.clamp(x / z, min=-(cx / fx + margin_x), max=(width - cx) / fx + margin_x)
     yc = z * torch.clamp(y / z, min=-(cy / fy + margin_y), max=(height - cy) / fy + margin_y)
     zero = torch.zeros_like(z)
     J = torch.stack([fx / z, zero, -fx * xc / (z * z), zero, fy / z, -fy * yc / (z * z)], -1).reshape(*z.shape, 2, 3)
-    cov2d = J @ covars_c @ J.transpose(-1, -2)  # [C, N, 2, 2]
+    cov2d = J @ covars_c @ J.transpose(-1, -2)  # [..., 2, 2]
     cov2d = cov2d + eps2d * torch.eye(2, dtype=cov2d.dtype, device=cov2d.device)
 
-    means2d = torch.stack([fx * x / z + cx, fy * y / z + cy], -1)  # [C, N, 2]
+    means2d = torch.stack([fx * x / z + cx, fy * y / z + cy], -1)  # [..., 2]
     a, b, c = cov2d[..., 0, 0], 0.5 * (cov2d[..., 0, 1] + cov2d[..., 1, 0]), cov2d[..., 1, 1]
     det = (a * c - cov2d[..., 0, 1] * cov2d[..., 1, 0]).clamp_min(1e-10)
-    conics = torch.stack([c / det, -b / det, a / det], -1)  # [C, N, 3]
+    conics = torch.stack([c / det, -b / det, a / det], -1)  # [..., 3]
 
     with torch.no_grad():
         radii = torch.ceil(torch.stack([torch.sqrt(a), torch.sqrt(c)], -1) * torch.as_tensor(extent)[..., None])

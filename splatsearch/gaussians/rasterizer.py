@@ -25,7 +25,7 @@ from torch import Tensor
 
 from . import _kernels
 from .params import Gaussians
-from .projection import EPS2D, NEAR_PLANE, opacity_extent, project
+from .projection import EPS2D, NEAR_PLANE, Projected, opacity_extent, project
 from .tiles import TILE, bin_gaussians
 
 RenderOutput = tuple[Tensor, Tensor, Tensor]  # rgb [C, H, W, 3], depth [C, H, W], alpha [C, H, W]
@@ -53,12 +53,12 @@ def expected_depth(acc_depth: Tensor, alpha: Tensor) -> Tensor:
 
 
 class _Composite(torch.autograd.Function):
-    """Numba compositing of binned screen-space Gaussians (flat over cameras, index c * N + n)."""
+    """Numba compositing of P binned screen-space (camera, Gaussian) pairs."""
 
     @staticmethod
     def forward(ctx, means2d, conics, colors, opacities, depths, radii, bins, n_cams, width, height):
         np_in = [t.detach().contiguous().numpy() for t in (means2d, conics, colors, opacities, depths, radii)]
-        gids, offsets = bins.gaussian_ids.numpy(), bins.tile_offsets.numpy()
+        gids, offsets = bins.pair_ids.numpy(), bins.tile_offsets.numpy()
         rgb = np.zeros((n_cams, height, width, 3), np.float32)
         acc_depth = np.zeros((n_cams, height, width), np.float32)
         final_T = np.ones((n_cams, height, width), np.float32)
@@ -73,16 +73,16 @@ class _Composite(torch.autograd.Function):
     def backward(ctx, v_rgb, v_depth, v_alpha):
         n_cams, width, height = ctx.dims
         bins = ctx.bins
-        gids = bins.gaussian_ids.numpy()
+        gids = bins.pair_ids.numpy()
         grads = np.zeros((gids.shape[0], _kernels.N_GRAD), np.float32)
         _kernels.rasterize_backward(*ctx.np_in, gids, bins.tile_offsets.numpy(), n_cams, height, width,
                                     bins.tiles_x, bins.tiles_y, TILE, ctx.final_T, ctx.last,
                                     v_rgb.contiguous().numpy(), v_depth.contiguous().numpy(),
                                     v_alpha.contiguous().numpy(), grads)
-        n_flat = ctx.np_in[0].shape[0]
-        per_gaussian = torch.zeros(n_flat, _kernels.N_GRAD).index_add_(0, bins.gaussian_ids.long(), torch.from_numpy(grads))
-        return (per_gaussian[:, 0:2], per_gaussian[:, 2:5], per_gaussian[:, 6:9], per_gaussian[:, 5],
-                per_gaussian[:, 9], None, None, None, None, None)
+        n_pairs = ctx.np_in[0].shape[0]
+        per_pair = torch.zeros(n_pairs, _kernels.N_GRAD).index_add_(0, bins.pair_ids.long(), torch.from_numpy(grads))
+        return (per_pair[:, 0:2], per_pair[:, 2:5], per_pair[:, 6:9], per_pair[:, 5], per_pair[:, 9],
+                None, None, None, None, None)
 
 
 class CPURasterizer:
@@ -93,16 +93,23 @@ class CPURasterizer:
 
     def __call__(self, gaussians: Gaussians, viewmats: Tensor, Ks: Tensor, width: int, height: int) -> RenderOutput:
         check_cameras(viewmats, Ks, width, height)
-        C, N = viewmats.shape[0], len(gaussians)
+        C, W, H = viewmats.shape[0], int(width), int(height)
+        viewmats, Ks = viewmats.float(), Ks.float()
         opac = gaussians.opacities
-        proj = project(gaussians.means, gaussians.quats, gaussians.scales, viewmats.float(), Ks.float(),
-                       width, height, extent=opacity_extent(opac.detach()))
-        bins = bin_gaussians(proj.means2d, proj.radii, proj.depths, width, height)
-        flat = lambda t: t.reshape(C * N, *t.shape[2:])  # noqa: E731  [C, N, ...] -> [C * N, ...]
-        colors = gaussians.colors[None].expand(C, N, 3)
-        opacities = opac[None].expand(C, N)
-        rgb, acc_depth, alpha = _Composite.apply(flat(proj.means2d), flat(proj.conics), flat(colors), flat(opacities),
-                                                 flat(proj.depths), flat(proj.radii), bins, C, int(width), int(height))
+        extent = opacity_extent(opac.detach())
+        with torch.no_grad():  # cull first, so that autograd only sees the visible (camera, Gaussian) pairs
+            full = project(gaussians.means[None], gaussians.quats[None], gaussians.scales[None],
+                           viewmats[:, None], Ks[:, None], W, H, extent=extent)  # [C, N, ...]
+            cams, ids = torch.nonzero((full.radii > 0).all(-1), as_tuple=True)  # [P] each
+        if torch.is_grad_enabled() and any(t.requires_grad for t in gaussians.tensors().values()):
+            proj = project(gaussians.means[ids], gaussians.quats[ids], gaussians.scales[ids], viewmats[cams],
+                           Ks[cams], W, H, extent=extent[ids])  # [P, ...]
+        else:
+            proj = Projected(*(t[cams, ids] for t in full))
+        radii = full.radii[cams, ids]  # [P, 2]
+        bins = bin_gaussians(proj.means2d, radii, proj.depths, cams, C, W, H)
+        rgb, acc_depth, alpha = _Composite.apply(proj.means2d, proj.conics, gaussians.colors[ids], opac[ids],
+                                                 proj.depths, radii, bins, C, W, H)
         return rgb, expected_depth(acc_depth, alpha), alpha
 
 

@@ -1,8 +1,9 @@
 """Tile binning: which projected Gaussians touch which 16x16 pixel tile, front to back.
 
-Each (camera, Gaussian, tile) overlap of a Gaussian's screen box with a tile is one *intersection*;
-intersections are sorted by the key ``tile * N + depth rank`` so that every tile's list is contiguous
-and ordered near to far (the order of Kerbl et al.'s radix sort, done with ``torch.sort``).
+Input is P visible (camera, Gaussian) pairs. Each overlap of a pair's screen box with a tile of its
+camera is one *intersection*; intersections are sorted by the key ``tile * P + depth rank`` so that
+every tile's list is contiguous and ordered near to far (the order of Kerbl et al.'s radix sort, done
+with ``torch.sort``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ TILE = 16  #: tile side in pixels
 
 
 class Bins(NamedTuple):
-    gaussian_ids: Tensor  # [M] int32 flat index c * N + n of each sorted intersection
+    pair_ids: Tensor  # [M] int32 pair index of each sorted intersection
     tile_offsets: Tensor  # [C * tiles_y * tiles_x + 1] int64: tile t's intersections are [off[t], off[t+1])
     tiles_x: int
     tiles_y: int
@@ -28,38 +29,30 @@ def tile_grid(width: int, height: int) -> tuple[int, int]:
 
 
 @torch.no_grad()
-def bin_gaussians(means2d: Tensor, radii: Tensor, depths: Tensor, width: int, height: int) -> Bins:
-    """Sort intersections of C x N screen boxes with the tile grid.
+def bin_gaussians(means2d: Tensor, radii: Tensor, depths: Tensor, cams: Tensor, n_cams: int,
+                  width: int, height: int) -> Bins:
+    """Sort the intersections of P screen boxes with the tile grids of ``n_cams`` cameras.
 
-    means2d [C, N, 2] pixels, radii [C, N, 2] int (0 = culled), depths [C, N] metres.
+    means2d [P, 2] pixels, radii [P, 2] int (> 0), depths [P] metres, cams [P] camera index of each pair.
     """
-    C, N = depths.shape
+    P = depths.shape[0]
     tx, ty = tile_grid(width, height)
-    visible = (radii > 0).all(-1)  # [C, N]
-    m = means2d.detach()
-    r = radii.to(m.dtype)
-    x0 = ((m[..., 0] - r[..., 0]) / TILE).floor().clamp(0, tx).long()
-    x1 = ((m[..., 0] + r[..., 0]) / TILE).floor().add(1).clamp(0, tx).long()
-    y0 = ((m[..., 1] - r[..., 1]) / TILE).floor().clamp(0, ty).long()
-    y1 = ((m[..., 1] + r[..., 1]) / TILE).floor().add(1).clamp(0, ty).long()
-    w, h = (x1 - x0) * visible, (y1 - y0) * visible  # [C, N]
-    counts = (w * h).reshape(-1)  # [C * N]
-    total = int(counts.sum())
+    m, r = means2d.detach(), radii.to(means2d.dtype)
+    x0 = ((m[:, 0] - r[:, 0]) / TILE).floor().clamp(0, tx).long()
+    x1 = ((m[:, 0] + r[:, 0]) / TILE).floor().add(1).clamp(0, tx).long()
+    y0 = ((m[:, 1] - r[:, 1]) / TILE).floor().clamp(0, ty).long()
+    y1 = ((m[:, 1] + r[:, 1]) / TILE).floor().add(1).clamp(0, ty).long()
+    w = x1 - x0
+    counts = w * (y1 - y0)  # [P] tiles touched by each pair
 
-    flat = torch.arange(C * N, device=depths.device)
-    gid = torch.repeat_interleave(flat, counts)  # [M] flat Gaussian index
+    pid = torch.repeat_interleave(torch.arange(P, device=depths.device), counts)  # [M]
     start = torch.cumsum(counts, 0) - counts
-    local = torch.arange(total, device=depths.device) - start[gid]  # position inside the Gaussian's rectangle
-    gw = w.reshape(-1)[gid]
-    tile_x = x0.reshape(-1)[gid] + local % gw.clamp_min(1)
-    tile_y = y0.reshape(-1)[gid] + local // gw.clamp_min(1)
-    cam = gid // N
-    tile = (cam * ty + tile_y) * tx + tile_x  # [M] global tile index
+    local = torch.arange(pid.shape[0], device=depths.device) - start[pid]  # position inside the pair's rectangle
+    w_p = w[pid].clamp_min(1)
+    tile = (cams.long()[pid] * ty + y0[pid] + local // w_p) * tx + x0[pid] + local % w_p  # [M] global tile index
 
-    rank = torch.empty_like(depths, dtype=torch.long)  # depth rank of each Gaussian within its camera
-    rank.scatter_(1, torch.argsort(depths, dim=1), torch.arange(N, device=depths.device).expand(C, N).contiguous())
-    key = tile * N + rank.reshape(-1)[gid]
-    order = torch.argsort(key)
-    tile_sorted = tile[order]
-    offsets = torch.searchsorted(tile_sorted, torch.arange(C * tx * ty + 1, device=depths.device))
-    return Bins(gid[order].to(torch.int32), offsets, tx, ty)
+    rank = torch.empty(P, dtype=torch.long, device=depths.device)
+    rank[torch.argsort(depths.detach())] = torch.arange(P, device=depths.device)
+    order = torch.argsort(tile * P + rank[pid])
+    offsets = torch.searchsorted(tile[order], torch.arange(n_cams * tx * ty + 1, device=depths.device))
+    return Bins(pid[order].to(torch.int32), offsets, tx, ty)

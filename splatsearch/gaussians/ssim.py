@@ -1,0 +1,48 @@
+"""SSIM (Wang et al. 2004) with an 11-tap Gaussian window (sigma 1.5), for the photometric loss of Eq. 3.
+
+Matches ``skimage.metrics.structural_similarity(..., gaussian_weights=True, sigma=1.5,
+use_sample_covariance=False, data_range=1)``: the mean over pixels whose window lies inside the image.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+C1, C2 = 0.01 ** 2, 0.03 ** 2  #: stabilisers for data range 1
+
+
+def gaussian_window(size: int = 11, sigma: float = 1.5) -> Tensor:
+    """Normalised 1D Gaussian taps [size]."""
+    x = torch.arange(size, dtype=torch.float64) - (size - 1) / 2
+    w = torch.exp(-0.5 * (x / sigma) ** 2)
+    return w / w.sum()
+
+
+def _blur(x: Tensor, taps: Tensor) -> Tensor:
+    """Separable 'valid' filtering of [B, 1, H, W]."""
+    k = taps.numel()
+    x = F.conv2d(x, taps.reshape(1, 1, 1, k))
+    return F.conv2d(x, taps.reshape(1, 1, k, 1))
+
+
+def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
+    """Mean SSIM of images [..., H, W, C] with values in [0, 1] (differentiable; a scalar).
+
+    H and W must be at least ``size``.
+    """
+    if img1.shape != img2.shape or img1.ndim < 3:
+        raise ValueError(f"ssim needs two images [..., H, W, C] of equal shape, got {tuple(img1.shape)} and {tuple(img2.shape)}")
+    H, W = img1.shape[-3:-1]
+    if H < size or W < size:
+        raise ValueError(f"ssim needs images of at least {size}x{size} pixels, got {W}x{H}")
+    to_planes = lambda x: x.movedim(-1, -3).reshape(-1, 1, H, W)  # noqa: E731  [..., H, W, C] -> [B*C, 1, H, W]
+    x, y = to_planes(img1), to_planes(img2)
+    taps = gaussian_window(size, sigma).to(x)
+    mu_x, mu_y = _blur(x, taps), _blur(y, taps)
+    var_x = _blur(x * x, taps) - mu_x ** 2
+    var_y = _blur(y * y, taps) - mu_y ** 2
+    cov = _blur(x * y, taps) - mu_x * mu_y
+    s = ((2 * mu_x * mu_y + C1) * (2 * cov + C2)) / ((mu_x ** 2 + mu_y ** 2 + C1) * (var_x + var_y + C2))
+    return s.mean()
