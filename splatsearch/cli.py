@@ -16,6 +16,7 @@ import sys
 COMMAND_MODULES = (
     "datagen.episodes_cli",  # episodes generate / show
     "eval.bench_sim",  # sim bench
+    "eval.bench_perception",  # perception bench
     "navigate.commands",  # navigate run / bench
 )
 
