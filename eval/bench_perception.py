@@ -50,12 +50,13 @@ def measure(cfg, scene_id: str, seed: int, forward: int = 4) -> dict:
         soim_s.append(time.perf_counter() - t)
     res = {"scene": scene_id, "frames": len(soim_s), "gaussians": len(gmap), "objects": len(db),
            "map_update_ms_per_frame": 1e3 * float(np.mean(map_s)), "soim_ms_per_frame": 1e3 * float(np.mean(soim_s))}
-    nvsm_s, fem_s, missing = [], [], []
+    nvsm_s, fem_s, missing, renders = [], [], [], []
     for entry in db.entries:
         t = time.perf_counter()
         views = synthesize_views(entry, gmap, backends.matcher, cfg.nvsm)
         nvsm_s.append(time.perf_counter() - t)
         missing.append(float(views.masks[1:].mean()))
+        renders.append(views.renders)
         goal = sim.render(views.poses_c2w[1], views.Ks[1], (cfg.nvsm.image_size,) * 2).rgb  # any goal-sized image
         t = time.perf_counter()
         object_score(goal, views.images, backends.matcher, cfg.fem)
@@ -63,7 +64,8 @@ def measure(cfg, scene_id: str, seed: int, forward: int = 4) -> dict:
     sim.close()
     if db.entries:
         res.update({"nvsm_8views_ms": 1e3 * float(np.mean(nvsm_s)), "fem_sift_8pairs_ms": 1e3 * float(np.mean(fem_s)),
-                    "mask_missing_fraction": float(np.mean(missing))})
+                    "mask_missing_fraction": float(np.mean(missing)),
+                    "nvsm_renders_per_object": float(np.mean(renders))})
     return res
 
 

@@ -37,6 +37,7 @@ class NovelViews:
     centroid: np.ndarray  # (3,)
     radius_m: float
     elevation_deg: float  # after the floor constraint
+    renders: int  # map renders made, the occlusion check's replacements included
 
 
 def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float, elevation_deg: float) -> np.ndarray:
@@ -96,7 +97,7 @@ def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMCon
     poses = hemisphere_poses(c, azimuths, cfg.radius_m, elevation)
     first = gmap.render_views(poses, K, size, size)  # 1. the fixed angular steps, in one call
     images, opac, kept_az, occluded = [image0], [np.ones((size, size), np.float32)], [az0], [False]
-    kept_poses = [entry.reference.pose_c2w]
+    kept_poses, renders = [entry.reference.pose_c2w], len(poses)
     for k in range(len(azimuths)):  # 2. the occlusion check, replacing a view by the next angle
         az, pose, rgb, alpha = azimuths[k], poses[k], first.rgb[k], first.opacity[k]
         ok = _visible_from(images[-1], rgb, matcher, cfg)
@@ -106,6 +107,7 @@ def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMCon
             az = azimuths[k] + j * cfg.replacement_step_deg
             pose = hemisphere_poses(c, [az], cfg.radius_m, elevation)[0]
             r = gmap.render(pose, K, size, size)
+            renders += 1
             rgb, alpha = r.rgb, r.opacity
             ok = _visible_from(images[-1], rgb, matcher, cfg)
         images.append(rgb)
@@ -118,7 +120,7 @@ def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMCon
     masks[0] = False
     return NovelViews(np.stack(images), masks, np.stack(kept_poses), np.stack([K0] + [K] * (cfg.n_views - 1)),
                       opacity, (np.asarray(kept_az) + 180.0) % 360.0 - 180.0, np.asarray(occluded), c,
-                      cfg.radius_m, elevation)
+                      cfg.radius_m, elevation, renders)
 
 
 def _visible_from(previous: np.ndarray, current: np.ndarray, matcher: Matcher, cfg: NVSMConfig) -> bool:

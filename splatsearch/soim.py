@@ -82,14 +82,14 @@ class ObjectDatabase:
         updated with this frame)."""
         if depth.shape != rgb.shape[:2]:
             raise ValueError(f"depth {depth.shape} and rgb {rgb.shape} differ in size")
-        out = []
+        out, index = [], _MapIndex(gmap)
         for n, det in enumerate(detections):
             points, why = self._points(det, depth, K, pose_c2w)
             if points is None:
                 out.append(Sighting(n, None, skipped=why))
                 continue
             ref = ReferenceView(rgb, det.mask, np.asarray(pose_c2w, np.float64), np.asarray(K, np.float64))
-            out.append(self._add(n, det.category, points, ref, gmap))
+            out.append(self._add(n, det.category, points, ref, index))
         return out
 
     # ---- the steps of IV.B -------------------------------------------------------------------
@@ -117,20 +117,18 @@ class ObjectDatabase:
             points = points[np.sort(self._rng.choice(len(points), self.config.max_points, replace=False))]
         return points
 
-    def _centroid(self, points: np.ndarray, gmap) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _centroid(self, points: np.ndarray, index: "_MapIndex") -> tuple[np.ndarray, np.ndarray, bool]:
         """Each point -> its nearest Gaussian within ``gaussian_radius_m`` (the pixel's Gaussian under P);
         G^(i) = those Gaussians; mu = the mean of the points' Gaussians' means, so every surface patch
         counts once whatever the map's density there. With no Gaussian near, mu = the points' mean."""
-        means = gmap.means.numpy().astype(np.float64)
-        if len(means):
-            dist, idx = cKDTree(means).query(points, distance_upper_bound=self.config.gaussian_radius_m)
-            hit = np.isfinite(dist)
-            if hit.any():
-                return np.unique(idx[hit]).astype(np.int64), means[idx[hit]].mean(axis=0), True
+        idx = index.nearest(points, self.config.gaussian_radius_m)
+        hit = idx >= 0
+        if hit.any():
+            return np.unique(idx[hit]), index.means[idx[hit]].mean(axis=0), True
         return np.zeros(0, np.int64), points.mean(axis=0), False
 
-    def _add(self, n: int, category: str, points: np.ndarray, ref: ReferenceView, gmap) -> Sighting:
-        ids, centroid, from_g = self._centroid(points, gmap)
+    def _add(self, n: int, category: str, points: np.ndarray, ref: ReferenceView, index: "_MapIndex") -> Sighting:
+        ids, centroid, from_g = self._centroid(points, index)
         entry = self._match(category, centroid)
         position = ref.pose_c2w[:3, 3].copy()
         if entry is None:
@@ -138,7 +136,7 @@ class ObjectDatabase:
             self.entries.append(entry)
             return Sighting(n, entry, merged=False, new_viewpoint=True, nvsm_due=self._due(entry))
         entry.points = self._thin(np.concatenate([entry.points, points]))
-        entry.gaussian_ids, entry.centroid, entry.centroid_from_gaussians = self._centroid(entry.points, gmap)
+        entry.gaussian_ids, entry.centroid, entry.centroid_from_gaussians = self._centroid(entry.points, index)
         entry.sightings += 1
         if ref.pixels > entry.reference.pixels:
             entry.reference = ref
@@ -172,3 +170,20 @@ class ObjectDatabase:
 
     def _due(self, entry: ObjectEntry) -> bool:
         return len(entry.positions) % self.config.f_O == 0
+
+
+class _MapIndex:
+    """A k-d tree over the map's Gaussian means, built on first use and shared by one frame's detections."""
+
+    def __init__(self, gmap):
+        self._gmap, self._tree, self.means = gmap, None, None
+
+    def nearest(self, points: np.ndarray, radius: float) -> np.ndarray:
+        """(P,) int64 index of each point's nearest Gaussian within ``radius`` metres, -1 where none."""
+        if self._tree is None:
+            self.means = self._gmap.means.numpy().astype(np.float64)
+            if len(self.means) == 0:
+                return np.full(len(points), -1, np.int64)
+            self._tree = cKDTree(self.means)
+        dist, idx = self._tree.query(points, distance_upper_bound=radius)
+        return np.where(np.isfinite(dist), idx, -1).astype(np.int64)

@@ -99,6 +99,7 @@ def test_occluded_views_are_replaced_by_the_next_angle(entry):
     never = FixedMatcher(0)
     nv = synthesize_views(entry, gmap, never, cfg)
     assert never.calls == 7 * 3 and nv.occluded[1:].all() and not nv.occluded[0]
+    assert nv.renders == 7 * 3
     always = synthesize_views(entry, gmap, FixedMatcher(5), cfg)
     np.testing.assert_allclose((nv.azimuths_deg - always.azimuths_deg)[1:] % 360.0, 30.0)
     off = synthesize_views(entry, gmap, never, dataclasses.replace(cfg, occlusion_check=False))
