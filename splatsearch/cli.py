@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "datagen.episodes_cli",  # episodes generate / show
     "eval.bench_sim",  # sim bench
     "eval.bench_perception",  # perception bench
+    "eval.bench_gaussians",  # gaussians bench
     "navigate.commands",  # navigate run / bench
 )
 

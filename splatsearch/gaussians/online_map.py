@@ -50,7 +50,7 @@ class MapConfig:
     max_depth: float = 10.0
     iterations: int = 2  # Adam iterations per frame
     keyframe_every: int = 4  # frames between keyframes
-    keyframe_window: int = 2  # keyframes optimised with the current frame each iteration
+    keyframe_window: int = 1  # keyframes optimised with the current frame each iteration
     keyframes_kept: int = 8  # most recent keyframes the window is drawn from
     depth_weight: float = 1.0  # weight of L_g against L_p
     lr_means: float = 2.0e-4
