@@ -32,9 +32,19 @@ def _sift(path, cfg: BackendsConfig):
     return SiftMatcher(cfg.sift_ratio, cfg.sift_ransac_px)
 
 
+def _blip2(path, cfg: BackendsConfig):
+    from .hf_encoders import Blip2VisionEncoder
+    return Blip2VisionEncoder(path)
+
+
+def _clip(path, cfg: BackendsConfig):
+    from .hf_encoders import ClipVisionEncoder
+    return ClipVisionEncoder(path)
+
+
 DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector}
 SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter}
-ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram}
+ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _blip2, "clip": _clip}
 MATCHERS: dict[str, Callable] = {"sift": _sift}
 
 

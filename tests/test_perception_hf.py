@@ -1,0 +1,63 @@
+"""Encoders from local transformers checkpoints: a tiny random model saved to a folder and loaded by path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from splatsearch.perception import make_encoder
+
+transformers = pytest.importorskip("transformers")
+
+_VISION = dict(hidden_size=32, intermediate_size=37, num_hidden_layers=2, num_attention_heads=4, image_size=32,
+               patch_size=8)
+
+
+def _images():
+    return np.random.default_rng(0).integers(0, 255, size=(2, 40, 48, 3), dtype=np.uint8)
+
+
+def _reference(vision_model, images, image_size):
+    from splatsearch.perception.hf_encoders import _PooledEncoder
+
+    return _PooledEncoder(vision_model, image_size).encode(images)
+
+
+def test_blip2_vision_weights_are_loaded_not_left_random(tmp_path):
+    torch.manual_seed(0)
+    cfg = transformers.Blip2Config(
+        vision_config=_VISION,
+        qformer_config=dict(hidden_size=32, num_hidden_layers=1, num_attention_heads=4, intermediate_size=37,
+                            encoder_hidden_size=32),
+        text_config=dict(model_type="opt", hidden_size=32, num_hidden_layers=1, ffn_dim=37, num_attention_heads=4,
+                         vocab_size=99, word_embed_proj_dim=32, max_position_embeddings=64),
+        num_query_tokens=4)
+    full = transformers.Blip2Model(cfg).eval()
+    full.save_pretrained(tmp_path)
+    enc = make_encoder("blip2", str(tmp_path))
+    for k, v in full.vision_model.state_dict().items():
+        torch.testing.assert_close(enc.model.state_dict()[k], v)
+    e = enc.encode(_images())
+    np.testing.assert_allclose(e, _reference(full.vision_model, _images(), 32), atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(e, axis=1), 1.0, rtol=1e-5)
+
+
+def test_clip_vision_loads_from_a_folder(tmp_path):
+    torch.manual_seed(0)
+    model = transformers.CLIPVisionModel(transformers.CLIPVisionConfig(**_VISION)).eval()
+    model.save_pretrained(tmp_path)
+    e = make_encoder("clip", str(tmp_path)).encode(_images())
+    assert e.shape == (2, 32)
+    np.testing.assert_allclose(e, _reference(model, _images(), 32), atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["blip2", "clip"])
+def test_missing_or_wrong_folder_is_a_clear_error(tmp_path, name):
+    with pytest.raises(ValueError, match="checkpoint folder"):
+        make_encoder(name, None)
+    with pytest.raises(ValueError, match="no config.json"):
+        make_encoder(name, str(tmp_path / "absent"))
+    (tmp_path / "config.json").write_text('{"model_type": "bert"}')
+    with pytest.raises(ValueError, match="'bert' checkpoint"):
+        make_encoder(name, str(tmp_path))
