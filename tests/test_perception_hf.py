@@ -61,3 +61,24 @@ def test_missing_or_wrong_folder_is_a_clear_error(tmp_path, name):
     (tmp_path / "config.json").write_text('{"model_type": "bert"}')
     with pytest.raises(ValueError, match="'bert' checkpoint"):
         make_encoder(name, str(tmp_path))
+
+
+def test_efficient_loftr_loads_from_a_folder_and_counts_matches(tmp_path):
+    torch.manual_seed(0)
+    cfg = transformers.EfficientLoFTRConfig(
+        stage_num_blocks=[1, 1, 1, 1], out_features=[8, 8, 16, 32], stage_stride=[2, 1, 2, 2], hidden_size=32,
+        num_attention_layers=1, num_attention_heads=8, num_key_value_heads=8, intermediate_size=64,
+        fine_fusion_dims=[32, 16, 8], fine_matching_slice_dim=4)
+    saved = transformers.EfficientLoFTRForKeypointMatching(cfg).eval()
+    saved.save_pretrained(tmp_path)
+    from splatsearch.perception import make_matcher
+
+    m = make_matcher("efficient_loftr", str(tmp_path))
+    for k, v in saved.state_dict().items():
+        torch.testing.assert_close(m.model.state_dict()[k], v)
+    a, b = _images()
+    n = m.correspondences(a, b)
+    assert isinstance(n, int) and n >= 0
+    with pytest.raises(ValueError, match="not EfficientLoFTR"):
+        (tmp_path / "config.json").write_text('{"model_type": "clip"}')
+        make_matcher("efficient_loftr", str(tmp_path))

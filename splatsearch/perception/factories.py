@@ -42,10 +42,15 @@ def _clip(path, cfg: BackendsConfig):
     return ClipVisionEncoder(path)
 
 
+def _efficient_loftr(path, cfg: BackendsConfig):
+    from .loftr import EfficientLoftrMatcher
+    return EfficientLoftrMatcher(path)
+
+
 DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector}
 SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter}
 ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _blip2, "clip": _clip}
-MATCHERS: dict[str, Callable] = {"sift": _sift}
+MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}
 
 
 def _make(kind: str, registry: dict, name: str, path, cfg: BackendsConfig | None):

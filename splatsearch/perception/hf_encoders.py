@@ -29,7 +29,7 @@ def checkpoint_dir(path, what: str) -> Path:
     return p
 
 
-def _model_type(p: Path) -> str:
+def model_type(p: Path) -> str:
     return json.loads((p / "config.json").read_text()).get("model_type", "?")
 
 
@@ -62,8 +62,8 @@ class ClipVisionEncoder(_PooledEncoder):
         from transformers import CLIPVisionModel
 
         p = checkpoint_dir(path, "clip encoder")
-        if _model_type(p) not in ("clip", "clip_vision_model"):
-            raise ValueError(f"clip encoder: {p} holds a {_model_type(p)!r} checkpoint, not CLIP")
+        if model_type(p) not in ("clip", "clip_vision_model"):
+            raise ValueError(f"clip encoder: {p} holds a {model_type(p)!r} checkpoint, not CLIP")
         model = CLIPVisionModel.from_pretrained(p)
         super().__init__(model, model.config.image_size)
 
@@ -74,8 +74,8 @@ class Blip2VisionEncoder(_PooledEncoder):
         from transformers import Blip2Config, Blip2VisionModel
 
         p = checkpoint_dir(path, "blip2 encoder")
-        if _model_type(p) != "blip-2":
-            raise ValueError(f"blip2 encoder: {p} holds a {_model_type(p)!r} checkpoint, not BLIP-2")
+        if model_type(p) != "blip-2":
+            raise ValueError(f"blip2 encoder: {p} holds a {model_type(p)!r} checkpoint, not BLIP-2")
         model = Blip2VisionModel(Blip2Config.from_pretrained(p).vision_config)
         files = sorted(p.glob("*.safetensors"))
         if not files:
