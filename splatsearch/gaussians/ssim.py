@@ -39,10 +39,8 @@ def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tens
         raise ValueError(f"ssim needs images of at least {size}x{size} pixels, got {W}x{H}")
     to_planes = lambda x: x.movedim(-1, -3).reshape(-1, 1, H, W)  # noqa: E731  [..., H, W, C] -> [B*C, 1, H, W]
     x, y = to_planes(img1), to_planes(img2)
-    taps = gaussian_window(size, sigma).to(x)
-    mu_x, mu_y = _blur(x, taps), _blur(y, taps)
-    var_x = _blur(x * x, taps) - mu_x ** 2
-    var_y = _blur(y * y, taps) - mu_y ** 2
-    cov = _blur(x * y, taps) - mu_x * mu_y
+    stats = _blur(torch.cat([x, y, x * x, y * y, x * y]), gaussian_window(size, sigma).to(x))  # one pass for all five
+    mu_x, mu_y, xx, yy, xy = stats.chunk(5)
+    var_x, var_y, cov = xx - mu_x ** 2, yy - mu_y ** 2, xy - mu_x * mu_y
     s = ((2 * mu_x * mu_y + C1) * (2 * cov + C2)) / ((mu_x ** 2 + mu_y ** 2 + C1) * (var_x + var_y + C2))
     return s.mean()
