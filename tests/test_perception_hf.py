@@ -82,3 +82,27 @@ def test_efficient_loftr_loads_from_a_folder_and_counts_matches(tmp_path):
     with pytest.raises(ValueError, match="not EfficientLoFTR"):
         (tmp_path / "config.json").write_text('{"model_type": "clip"}')
         make_matcher("efficient_loftr", str(tmp_path))
+
+
+def test_sam_segments_box_prompts_from_a_folder(tmp_path):
+    torch.manual_seed(0)
+    cfg = transformers.SamConfig(
+        vision_config=dict(image_size=64, patch_size=8, hidden_size=32, output_channels=16, num_hidden_layers=2,
+                           num_attention_heads=4, global_attn_indexes=[1], window_size=4, mlp_dim=64, num_pos_feats=8),
+        prompt_encoder_config=dict(image_size=64, patch_size=8, hidden_size=16, mask_input_channels=4),
+        mask_decoder_config=dict(hidden_size=16, num_hidden_layers=2, num_attention_heads=2, mlp_dim=32,
+                                 iou_head_hidden_dim=16))
+    saved = transformers.SamModel(cfg).eval()
+    saved.save_pretrained(tmp_path)
+    from splatsearch.perception import Detection, make_segmenter
+    from splatsearch.sim.base import Observation
+
+    seg = make_segmenter("sam", str(tmp_path))
+    for k, v in saved.state_dict().items():
+        torch.testing.assert_close(seg.model.state_dict()[k], v)
+    rgb = _images()[0]
+    obs = Observation(rgb, np.ones(rgb.shape[:2], np.float32), np.eye(4), np.eye(3), 0, False)  # gt=None
+    dets = [Detection("chair", 0.9, (2, 3, 30, 25)), Detection("tv", 0.8, (20, 10, 48, 40))]
+    out = seg.segment(obs, dets)
+    assert len(out) <= 2 and all(d.mask.shape == (40, 48) and d.mask.dtype == bool and d.mask.any() for d in out)
+    assert seg.segment(obs, []) == []

@@ -47,8 +47,13 @@ def _efficient_loftr(path, cfg: BackendsConfig):
     return EfficientLoftrMatcher(path)
 
 
+def _sam(path, cfg: BackendsConfig):
+    from .sam import SamSegmenter
+    return SamSegmenter(path)
+
+
 DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector}
-SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter}
+SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter, "sam": _sam}
 ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _blip2, "clip": _clip}
 MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}
 
