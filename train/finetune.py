@@ -5,7 +5,8 @@ text encoder, optional EMA / LoRA, ``get_scheduler``, ``save_state`` checkpoints
 folders, ``--resume_from_checkpoint latest``, validation and early stopping, a final
 ``VCICNPipeline.save_pretrained(output_dir)``. Every process draws its noise from a generator seeded
 by (seed, micro-step, process), and the loader is seeded too, so a resumed run continues exactly.
-Writes ``config.yaml`` and ``losses.jsonl`` (one line per optimiser step and per validation).
+Writes ``config.yaml`` and ``losses.jsonl`` (one line per optimiser step, with the seconds since the
+first batch was asked for, and one per validation).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -150,6 +152,7 @@ def train(run: Run, start_step: int) -> int:
     step, micro, running = start_step, start_step * accum, 0.0
     bar = tqdm(total=cfg.max_train_steps, initial=step, desc="steps", disable=not acc.is_local_main_process)
     run.unet.train()
+    start = time.perf_counter()
     for batch in loader:
         if step >= cfg.max_train_steps:
             break
@@ -161,7 +164,8 @@ def train(run: Run, start_step: int) -> int:
         step += 1
         if run.ema is not None:
             run.ema.step(run.unet.parameters())
-        record = {"step": step, "split": "train", "loss": running, "lr": run.lr_scheduler.get_last_lr()[0]}
+        record = {"step": step, "split": "train", "loss": running, "lr": run.lr_scheduler.get_last_lr()[0],
+                  "wall_s": round(time.perf_counter() - start, 4)}
         acc.log({"train_loss": running, "lr": record["lr"]}, step=step)
         if acc.is_main_process:
             _append_log(run.log_path, record)
