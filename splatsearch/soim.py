@@ -111,7 +111,10 @@ class ObjectDatabase:
         return self._thin(points), None
 
     def _thin(self, points: np.ndarray) -> np.ndarray:
-        _, keep = np.unique(np.floor(points / self.config.voxel_m).astype(np.int64), axis=0, return_index=True)
+        cells = np.floor(points / self.config.voxel_m).astype(np.int64)
+        cells -= cells.min(axis=0)
+        span = cells.max(axis=0) + 1
+        _, keep = np.unique((cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2], return_index=True)
         points = points[np.sort(keep)]
         if len(points) > self.config.max_points:
             points = points[np.sort(self._rng.choice(len(points), self.config.max_points, replace=False))]
