@@ -106,3 +106,32 @@ def test_sam_segments_box_prompts_from_a_folder(tmp_path):
     out = seg.segment(obs, dets)
     assert len(out) <= 2 and all(d.mask.shape == (40, 48) and d.mask.dtype == bool and d.mask.any() for d in out)
     assert seg.segment(obs, []) == []
+
+
+def test_owlv2_detects_with_a_local_tokenizer_and_model(tmp_path):
+    import json
+
+    torch.manual_seed(0)
+    words = ["a</w>", "photo</w>", "of</w>", "chair</w>", "tv</w>"]
+    # id 0 is "!" as in CLIP's vocabulary: OWL treats a query whose first id is 0 as padding
+    vocab = {"!": 0, "<|startoftext|>": 1, "<|endoftext|>": 2, **{w: i + 3 for i, w in enumerate(words)}}
+    (tmp_path / "vocab.json").write_text(json.dumps(vocab))
+    (tmp_path / "merges.txt").write_text("#version: 0.2\n")
+    transformers.CLIPTokenizer(str(tmp_path / "vocab.json"), str(tmp_path / "merges.txt")).save_pretrained(tmp_path)
+    cfg = transformers.Owlv2Config(
+        text_config=dict(vocab_size=len(vocab), hidden_size=32, intermediate_size=37, num_hidden_layers=1,
+                         num_attention_heads=4, max_position_embeddings=16, bos_token_id=1, eos_token_id=2),
+        vision_config=dict(hidden_size=32, intermediate_size=37, num_hidden_layers=1, num_attention_heads=4,
+                           image_size=64, patch_size=16), projection_dim=32)
+    transformers.Owlv2ForObjectDetection(cfg).save_pretrained(tmp_path)
+    from splatsearch.perception import make_detector
+    from splatsearch.sim.base import Observation
+
+    det = make_detector("owlv2", str(tmp_path))
+    det.threshold = 0.0  # random weights: keep every patch's best query
+    rgb = _images()[0]
+    out = det.detect(Observation(rgb, np.ones((40, 48), np.float32), np.eye(4), np.eye(3), 0, False), ["chair", "tv"])
+    assert 1 <= len(out) <= 16
+    for d in out:
+        x0, y0, x1, y1 = d.box
+        assert d.category in ("chair", "tv") and 0 <= x0 < x1 <= 48 and 0 <= y0 < y1 <= 40

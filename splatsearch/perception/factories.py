@@ -52,7 +52,12 @@ def _sam(path, cfg: BackendsConfig):
     return SamSegmenter(path)
 
 
-DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector}
+def _owlv2(path, cfg: BackendsConfig):
+    from .owlv2 import Owlv2Detector
+    return Owlv2Detector(path)
+
+
+DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector, "owlv2": _owlv2}
 SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter, "sam": _sam}
 ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _blip2, "clip": _clip}
 MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 #: OpenAI CLIP's pixel mean / std, used by both CLIP and BLIP-2 image processors.
-_MEAN = np.array([0.48145466, 0.4578275, 0.40821073], np.float32)
-_STD = np.array([0.26862954, 0.26130258, 0.27577711], np.float32)
+CLIP_MEAN = np.array([0.48145466, 0.4578275, 0.40821073], np.float32)
+CLIP_STD = np.array([0.26862954, 0.26130258, 0.27577711], np.float32)
 
 
 def checkpoint_dir(path, what: str) -> Path:
@@ -50,7 +50,7 @@ class _PooledEncoder:
             raise ValueError(f"expected RGB uint8 images (N, H, W, 3), got {images.dtype} {images.shape}")
         s = self.image_size
         x = np.stack([cv2.resize(im, (s, s), interpolation=cv2.INTER_CUBIC) for im in images]).astype(np.float32)
-        x = (x / 255.0 - _MEAN) / _STD  # (N, S, S, 3)
+        x = (x / 255.0 - CLIP_MEAN) / CLIP_STD  # (N, S, S, 3)
         with torch.no_grad():
             out = self.model(pixel_values=torch.from_numpy(x).permute(0, 3, 1, 2))  # (N, 3, S, S)
         e = out.pooler_output.float().numpy()
