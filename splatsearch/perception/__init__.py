@@ -2,7 +2,8 @@
 
 The defaults need no weights and are named for what they are: ``oracle`` detector and segmenter
 (simulator ground truth, in place of YOLOv7 and MobileSAM), ``color_histogram`` encoder (in place of
-BLIP-2) and ``sift`` matcher (in place of Efficient LoFTR).
+BLIP-2) and ``sift`` matcher (in place of Efficient LoFTR). From a local transformers checkpoint folder:
+``owlv2`` detector, ``sam`` segmenter, ``blip2`` / ``clip`` encoders, ``efficient_loftr`` matcher.
 """
 
 from .base import Detection, Detector, ImageEncoder, Matcher, Segmenter
