@@ -44,3 +44,14 @@ def test_sift_scores_the_same_object_above_an_unrelated_one():
 def test_bad_views_are_an_error():
     with pytest.raises(ValueError, match="views must be"):
         object_score(np.zeros((8, 8, 3), np.uint8), np.zeros((0, 8, 8, 3), np.uint8), TableMatcher())
+
+
+def test_tau_m_calibration_separates_positive_from_negative_pairs():
+    from splatsearch.fem import calibrate_tau_m
+
+    c = calibrate_tau_m([80, 120, 95, 40], [3, 10, 0, 45])
+    assert c.tau_m == 40 and c.precision == 0.8 and c.recall == 1.0  # F1 0.89 beats 0.86 at tau_m = 80
+    assert calibrate_tau_m([80, 120, 95], [3, 10, 0, 45]).tau_m == 80  # separable: the lowest positive
+    assert c.roc[0] == (0, 1.0, 1.0) and [t for t, _, _ in c.roc] == sorted(t for t, _, _ in c.roc)
+    with pytest.raises(ValueError, match="positive and negative"):
+        calibrate_tau_m([], [1])
