@@ -1,8 +1,9 @@
-"""``splatsearch navigate run``: IIN episodes with an agent preset, resumable and shardable."""
+"""``splatsearch navigate run|bench``: IIN episodes with an agent preset, resumable and shardable."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -11,8 +12,6 @@ from splatsearch.sim.embedded import SimConfig
 
 from .metrics import SUCCESS_DISTANCE
 
-AGENTS = ("oracle",)
-
 
 @dataclass
 class NavigateConfig:
@@ -20,13 +19,45 @@ class NavigateConfig:
     success_distance: float = SUCCESS_DISTANCE
 
 
-def make_agent_factory(name: str, cfg: NavigateConfig):
-    """``sim -> agent`` for an agent preset name."""
+def agent_names() -> list[str]:
+    from splatsearch.config import CONFIG_ROOT
+
+    return ["oracle"] + sorted(p.stem for p in (CONFIG_ROOT / "agent").glob("*.yaml"))
+
+
+def load_agent_config(name: str, overrides=()):
+    """``configs/agent/<name>.yaml`` on top of ``splatsearch.yaml`` (ablations list only what differs)."""
+    from splatsearch.agent import AgentConfig
+    from splatsearch.config import load_config
+
+    presets = ["splatsearch"] if name == "splatsearch" else ["splatsearch", name]
+    return load_config(AgentConfig, "agent", presets, overrides)
+
+
+def make_agent_factory(name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
+    """``(sim, episode) -> agent`` for an agent preset; the episode is read only by the oracle."""
     if name == "oracle":
         from .oracle import OracleAgent
 
-        return lambda sim: OracleAgent(sim, cfg.success_distance)
-    raise ValueError(f"unknown agent {name!r}; available: {AGENTS}")
+        return lambda sim, episode: OracleAgent(sim, episode, cfg.success_distance), None
+    if name not in agent_names():
+        raise ValueError(f"unknown agent {name!r}; available: {agent_names()}")
+    from splatsearch.agent import SplatSearchAgent
+    from splatsearch.perception.factories import make_backends
+
+    acfg = load_agent_config(name, agent_overrides)
+    pipeline = None
+    if acfg.use_vcicn:
+        if checkpoint is None:
+            print(f"{name}: no --checkpoint given, so VCICN is off and FEM scores the raw NVSM renders "
+                  "(the no_vcicn ablation)", file=sys.stderr)
+            acfg.use_vcicn = False
+        else:
+            from splatsearch.vcicn.pipeline import VCICNPipeline
+
+            pipeline = VCICNPipeline.from_pretrained(checkpoint)
+    backends = make_backends(acfg.backends)
+    return (lambda sim, episode: SplatSearchAgent(acfg, backends, pipeline)), acfg
 
 
 def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> list:
@@ -36,54 +67,92 @@ def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> 
     return episodes[:limit] if limit is not None else episodes
 
 
-def run(args: argparse.Namespace) -> int:
-    from splatsearch.config import load_config, save_config
-    from splatsearch.sim.episodes import load_episodes
+def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpoint=None, agent_overrides=(),
+              pictures: bool = False) -> dict:
+    """Run one agent preset over ``episodes`` into ``out``; returns the summary."""
+    from splatsearch.config import save_config
 
     from .runner import RunConfig, run_episodes, write_summary
-    from .visualize import save_rgb, topdown
+
+    factory, acfg = make_agent_factory(name, cfg, checkpoint, agent_overrides)
+    save_config(cfg, out)
+    if acfg is not None:
+        save_config(acfg, out, "agent_config.yaml")
+    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance))
+    if pictures:
+        from .visualize import save_episode_pictures
+
+        save_episode_pictures(rows, episodes, out / "pictures")
+    return write_summary(rows, out, f"{name}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from splatsearch.config import load_config
+    from splatsearch.sim.episodes import load_episodes
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
-    factory = make_agent_factory(args.agent, cfg)
     episodes = select(load_episodes(args.episodes, args.split), args.shard, args.limit)
-    out = Path(args.out)
-    save_config(cfg, out)
-    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance))
-    summary = write_summary(rows, out, f"{args.agent} on {args.episodes}")
-    if args.pictures:
-        _pictures(rows, episodes, out / "pictures", topdown, save_rgb)
-    print(f"{args.agent}: {summary['episodes']} episodes, SR {summary['success_rate']:.3f}, SPL {summary['spl']:.3f} "
-          f"({summary['errors']} errors) -> {out / 'summary.json'}")
+    s = run_agent(args.agent, episodes, Path(args.out), cfg, args.checkpoint, args.agent_overrides, args.pictures)
+    print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
+          f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
     return 0
 
 
-def _pictures(rows, episodes, folder: Path, topdown, save_rgb) -> None:
-    from splatsearch.sim import EmbeddedSimulator
+def bench(args: argparse.Namespace) -> int:
+    """The paper's Table II/III layout: SR and SPL per agent and split, with 95% intervals."""
+    import json
 
-    folder.mkdir(parents=True, exist_ok=True)
-    by_key = {f"{e.scene_id}#{e.episode_id}": e for e in episodes}
-    sims = {}
-    for r in rows:
-        ep = by_key.get(f"{r['scene_id']}#{r['episode_id']}")
-        if ep is None or "trajectory" not in r:
-            continue
-        sim = sims.setdefault(ep.scene_id, EmbeddedSimulator(ep.scene_id))
-        save_rgb(folder / f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}.png",
-                 topdown(sim, ep, [[x, 0.0, z] for x, z in r["trajectory"]]))
-    for s in sims.values():
-        s.close()
+    from splatsearch.config import load_config
+    from splatsearch.sim.episodes import load_episodes
+
+    cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    splits = args.splits.split(",")
+    agents = args.agents.split(",")
+    table = {}
+    for split in splits:
+        episodes = select(load_episodes(args.episodes, split), args.shard, args.limit)
+        for name in agents:
+            out = Path(args.out) / name / split
+            table.setdefault(name, {})[split] = run_agent(name, episodes, out, cfg, args.checkpoint,
+                                                          args.agent_overrides)
+    lines = ["| agent | " + " | ".join(f"{s} SR | {s} SPL" for s in splits) + " |",
+             "|---|" + "---|---|" * len(splits)]
+    for name in agents:
+        cells = [f"{table[name][s]['success_rate']:.3f} ± {table[name][s]['success_rate_ci95']:.3f} | "
+                 f"{table[name][s]['spl']:.3f} ± {table[name][s]['spl_ci95']:.3f}" for s in splits]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    md = "\n".join(lines) + "\n\n± is the half-width of a 95% confidence interval; n = " + \
+        ", ".join(f"{s}: {table[agents[0]][s]['episodes']}" for s in splits) + " episodes.\n"
+    Path(args.out, "table.md").write_text(md)
+    Path(args.out, "table.json").write_text(json.dumps(table, indent=2))
+    print(md)
+    return 0
+
+
+def _common(p) -> None:
+    p.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    p.add_argument("--out", required=True)
+    p.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (from train/finetune.py)")
+    p.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
+    p.add_argument("--limit", type=int, default=None, help="at most N episodes per split (after sharding)")
+    p.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
+    add_config_args(p, "navigate", "default")
 
 
 def register(sub) -> None:
     p = sub.add_parser("navigate", help="run Instance Image Goal Navigation episodes")
     s = p.add_subparsers(dest="navigate_command", metavar="ACTION", required=True)
     r = s.add_parser("run", help="run an agent over an episode set (episodes.jsonl, summary.json, summary.md)")
-    r.add_argument("--agent", default="oracle", help=f"agent preset: {', '.join(AGENTS)}")
-    r.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    r.add_argument("--agent", default="splatsearch",
+                   help="oracle, or a preset of configs/agent/ (splatsearch, no_nvsm, no_vcicn, no_scs, no_vcs, "
+                        "n_r4, n_r12, r_v0.5, r_v2, frontier_greedy)")
     r.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
-    r.add_argument("--out", required=True)
-    r.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
-    r.add_argument("--limit", type=int, default=None, help="at most N episodes (after sharding)")
     r.add_argument("--pictures", action="store_true", help="a top-down picture per episode")
-    add_config_args(r, "navigate", "default")
+    _common(r)
     r.set_defaults(func=run)
+    b = s.add_parser("bench", help="Table II/III: SR and SPL per agent and split with 95% intervals")
+    b.add_argument("--agents", default="splatsearch,no_nvsm,no_vcicn,no_scs,no_vcs,frontier_greedy,oracle")
+    b.add_argument("--splits", default="val,val_hard")
+    _common(b)
+    b.set_defaults(func=bench)

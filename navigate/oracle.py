@@ -22,14 +22,15 @@ from .metrics import SUCCESS_DISTANCE
 class OracleAgent:
     name = "oracle"
 
-    def __init__(self, sim, success_distance: float = SUCCESS_DISTANCE, max_expansions: int = 100_000, greed: float = 1.3):
+    def __init__(self, sim, episode, success_distance: float = SUCCESS_DISTANCE, max_expansions: int = 100_000,
+                 greed: float = 1.3):
         self.sim, self.success_distance, self.max_expansions = sim, success_distance, max_expansions
         self.greed = greed  # weighted A*: a little suboptimality for far fewer expansions
         self.plan: list[Action] = []
         self.expected: tuple | None = None
-
-    def reset(self, episode, goal_image=None) -> None:
         self.ends = episode.goal.view_point_positions()[:, [0, 2]]
+
+    def reset(self, goal_image=None, category=None) -> None:
         self.field = self.sim.nav.distance_field(self.ends)
         self.plan, self.expected = [], None
 

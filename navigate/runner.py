@@ -36,7 +36,7 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     goal_image = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
     d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
     t0 = time.perf_counter()
-    agent.reset(episode, goal_image)
+    agent.reset(goal_image, episode.object_category)
     while not sim.episode_over:
         obs = sim.step(agent.act(obs))
     seconds = time.perf_counter() - t0
@@ -48,8 +48,17 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
            "distance_to_goal": dist, "start_distance": d0, "path_length": length, "steps": sim.steps,
            "stop_reason": "stop" if sim.stopped else "step_budget", "seconds": seconds,
            "trajectory": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in sim.state.trajectory]}
-    out["module_seconds"] = getattr(agent, "module_seconds", {}) or {"agent_total": seconds}
+    out["module_seconds"] = dict(getattr(agent, "module_seconds", {})) or {"agent_total": seconds}
+    for k in ("stop_reason", "recognitions"):
+        if getattr(agent, k, None) is not None:
+            out[f"agent_{k}"] = _jsonable(getattr(agent, k))
     return out
+
+
+def _jsonable(v):
+    if isinstance(v, list):
+        return [vars(x) if hasattr(x, "__dict__") else x for x in v]
+    return v
 
 
 def _done_keys(path: Path) -> set[str]:
@@ -84,7 +93,12 @@ def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLik
                         s.close()
                     sims = {ep.scene_id: EmbeddedSimulator(ep.scene_id, cfg.sim)}
                 sim = sims[ep.scene_id]
-                rec = run_episode(sim, make_agent(sim), ep, cfg)
+                agent = make_agent(sim, ep)
+                try:
+                    rec = run_episode(sim, agent, ep, cfg)
+                finally:
+                    if hasattr(agent, "close"):
+                        agent.close()
             except Exception as e:  # record and go on: one bad episode must not end the run
                 rec = {"scene_id": ep.scene_id, "episode_id": ep.episode_id, "object_category": ep.object_category,
                        "success": 0.0, "spl": 0.0, "error": f"{type(e).__name__}: {e}",

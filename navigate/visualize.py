@@ -47,3 +47,24 @@ def topdown(sim, episode=None, trajectory=None, scale: int = 3) -> np.ndarray:
 def save_rgb(path, rgb: np.ndarray) -> None:
     if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
         raise OSError(f"could not write image {path}")
+
+
+def save_episode_pictures(rows: list[dict], episodes: list, folder) -> None:
+    """One top-down picture per finished episode, with its trajectory."""
+    from pathlib import Path
+
+    from splatsearch.sim import EmbeddedSimulator
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    by_key = {f"{e.scene_id}#{e.episode_id}": e for e in episodes}
+    sims = {}
+    for r in rows:
+        ep = by_key.get(f"{r['scene_id']}#{r['episode_id']}")
+        if ep is None or "trajectory" not in r:
+            continue
+        sim = sims.setdefault(ep.scene_id, EmbeddedSimulator(ep.scene_id))
+        save_rgb(folder / f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}.png",
+                 topdown(sim, ep, [[x, 0.0, z] for x, z in r["trajectory"]]))
+    for s in sims.values():
+        s.close()

@@ -143,12 +143,15 @@ def parse_overrides(overrides: list[str] | tuple[str, ...]) -> dict:
     return out
 
 
-def load_config(cls: type[T], group: str | None = None, preset: str | os.PathLike | None = None,
+def load_config(cls: type[T], group: str | None = None,
+                preset: str | os.PathLike | list[str | os.PathLike] | None = None,
                 overrides: list[str] | tuple[str, ...] = ()) -> T:
-    """Defaults of ``cls`` <- preset YAML (``configs/<group>/<preset>.yaml`` or a path) <- overrides."""
+    """Defaults of ``cls`` <- preset YAML(s) (``configs/<group>/<preset>.yaml`` or paths, applied in
+    order: a list puts a variant on top of its base) <- overrides."""
     data = to_dict(cls())
-    if preset is not None:
-        path = preset_path(group or "", preset)
+    presets = [] if preset is None else preset if isinstance(preset, (list, tuple)) else [preset]
+    for p in presets:
+        path = preset_path(group or "", p)
         loaded = yaml.safe_load(path.read_text()) or {}
         if not isinstance(loaded, dict):
             raise ConfigError(f"{path} must hold a mapping at its top level")

@@ -84,21 +84,21 @@ def test_view_points_are_navigable_and_near_the_object(dataset):
 
 def test_oracle_reaches_every_goal(dataset, tmp_path):
     eps = load_episodes(dataset)
-    rows = run_episodes(eps, lambda sim: OracleAgent(sim), tmp_path, RunConfig(SimConfig()), progress=False)
+    rows = run_episodes(eps, lambda sim, ep: OracleAgent(sim, ep), tmp_path, RunConfig(SimConfig()), progress=False)
     s = summarize(rows)
     assert s["errors"] == 0 and s["success_rate"] == 1.0 and s["spl"] >= 0.9, s
     # resume: a rerun finds every episode done and adds nothing
-    again = run_episodes(eps, lambda sim: OracleAgent(sim), tmp_path, RunConfig(SimConfig()), progress=False)
+    again = run_episodes(eps, lambda sim, ep: OracleAgent(sim, ep), tmp_path, RunConfig(SimConfig()), progress=False)
     assert len(again) == len(rows)
 
 
 def test_crashing_agent_is_recorded_and_run_goes_on(dataset, tmp_path):
     class Broken:
-        def reset(self, episode, goal_image):
+        def reset(self, goal_image, category):
             raise RuntimeError("boom")
 
     eps = load_episodes(dataset, "val")[:2]
-    rows = run_episodes(eps, lambda sim: Broken(), tmp_path, RunConfig(SimConfig()), progress=False)
+    rows = run_episodes(eps, lambda sim, ep: Broken(), tmp_path, RunConfig(SimConfig()), progress=False)
     assert len(rows) == 2 and all("boom" in r["error"] for r in rows)
 
 

@@ -1,0 +1,3 @@
+# Table III: N_R = 12 views.
+nvsm:
+  n_views: 12

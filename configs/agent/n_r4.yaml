@@ -1,0 +1,3 @@
+# Table III: N_R = 4 views.
+nvsm:
+  n_views: 4

@@ -1,0 +1,2 @@
+# Table III ablation: SplatSearch w/o scs (use_scs: false).
+use_scs: false

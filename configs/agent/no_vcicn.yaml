@@ -1,0 +1,2 @@
+# Table III ablation: SplatSearch w/o vcicn (use_vcicn: false).
+use_vcicn: false

@@ -1,0 +1,3 @@
+# Table III: r_v = 0.5 m.
+nvsm:
+  radius_m: 0.5

@@ -1,0 +1,310 @@
+"""SplatSearchAgent: MGM, SOIM, NVSM, VCICN, FEM and EP composed per timestep (paper IV, Fig. 2).
+
+Per observation (RGB-D, pose):
+1. MGM: occupancy and frontiers from depth; the online 3DGS map (Eq. 2-5); the value map from the
+   image encoder's cosine score v_t against the goal image, with VLFM's confidence.
+2. SOIM: detections of the goal's class -> masks -> object database D_O; NVSM is due for an object
+   seen from f_O new viewpoints.
+3. NVSM renders N_R views around its centroid from the map (main thread: the map is consistent),
+   VCICN completes them beside the main loop (a worker thread, as in the paper), FEM scores them
+   (s_max, Eq. in IV.E); if NVSM or VCICN fails, FEM falls back to the robot's own view.
+4. EP: after a match, FMM to the matched centroid and STOP within tau_succ; otherwise the frontier
+   maximising Eq. 9 (d_t, E_t from Eq. 10, V(f)).
+
+Ablations of Table III are switches (``use_nvsm``, ``use_vcicn``, ``use_scs``, ``use_vcs``; N_R and
+r_v are ``nvsm.n_views`` / ``nvsm.radius_m``). ``frontier_greedy`` (Mod-IIN-like) is
+``recognition="frame"`` with beta = delta = 0 and no 3DGS map. The agent never reads ``obs.gt``:
+only the oracle perception backends do, and ``perception`` is the one place it is passed to.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections import defaultdict
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import geometry
+from .fem import object_score
+from .gaussians.online_map import MapConfig, OnlineGaussianMap
+from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
+from .nvsm import NovelViews, synthesize_views
+from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
+from .perception.factories import Backends, make_backends
+from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
+from .sim.base import Action, Observation
+from .sim.objects import GOAL_CLASSES
+from .soim import ObjectDatabase, ObjectEntry
+
+
+@dataclass
+class VCICNRunConfig:
+    checkpoint: str | None = None  # a VCICN diffusers folder; None: no inpainting available
+    num_inference_steps: int = 20  # the paper's MVInpainter runs 50 DDIM steps
+    guidance_scale: float = 1.0  # ours for the tiny model; MVInpainter uses 7.5 for novel views
+    asynchronous: bool = True  # run beside the main loop (paper); False: wait, for reproducible runs
+    seed: int = 0
+
+
+@dataclass
+class AgentConfig:
+    recognition: str = "nvsm"  # "nvsm": NVSM (+ VCICN) + FEM; "frame": FEM on the robot's frame I_t
+    use_nvsm: bool = True  # False = the paper's "w/o NVSM": visual context from I_t
+    use_vcicn: bool = True  # False = "w/o VCICN": FEM on the raw NVSM renders
+    use_scs: bool = True  # False = "w/o SCS": delta = 0
+    use_vcs: bool = True  # False = "w/o VCS": beta = 0
+    use_gaussian_map: bool = True
+    initial_turns: int = 11  # look around once at the start (VLFM does the same); 0 to skip
+    tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
+    frontier_min_cells: int = 8
+    frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
+    map_every: int = 1  # update the 3DGS map every N steps
+    backends: BackendsConfig = field(default_factory=BackendsConfig)
+    gaussians: MapConfig = field(default_factory=MapConfig)
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    value_map: ValueMapConfig = field(default_factory=ValueMapConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    utility: UtilityWeights = field(default_factory=UtilityWeights)
+    soim: SOIMConfig = field(default_factory=SOIMConfig)
+    nvsm: NVSMConfig = field(default_factory=NVSMConfig)
+    fem: FEMConfig = field(default_factory=FEMConfig)
+    vcicn: VCICNRunConfig = field(default_factory=VCICNRunConfig)
+
+    def effective_weights(self) -> UtilityWeights:
+        w = self.utility
+        return UtilityWeights(w.alpha, w.beta if self.use_vcs else 0.0, w.delta if self.use_scs else 0.0, w.C,
+                              w.min_object_distance)
+
+
+@dataclass
+class Recognition:
+    """One FEM decision about an object, and how its views were made."""
+
+    entry: int
+    s_max: int
+    match: bool
+    source: str  # "vcicn", "nvsm" (raw renders), "frame" (robot view), "fallback:<why>"
+    step: int
+
+
+class SplatSearchAgent:
+    name = "splatsearch"
+
+    def __init__(self, cfg: AgentConfig, backends: Backends | None = None, pipeline=None):
+        if cfg.recognition not in ("nvsm", "frame"):
+            raise ValueError(f"recognition must be 'nvsm' or 'frame', got {cfg.recognition!r}")
+        self.cfg = cfg
+        self.backends = backends or make_backends(cfg.backends)
+        self.pipeline = pipeline if cfg.use_vcicn else None
+        self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
+        self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline is not None else None
+
+    # ---- episode life cycle ------------------------------------------------------------------
+    def reset(self, goal_image: np.ndarray | None, category: str | None) -> None:
+        """A new episode: the goal image I^g and its class (IIN's task input). ``goal_image`` None
+        means explore only (the harvester's mode), looking for every goal class."""
+        self.goal_image, self.category = goal_image, category
+        self.classes = [category] if category else list(GOAL_CLASSES)
+        cfg = self.cfg
+        self.occupancy = self.value_map = self.planner = None  # built around the first observation
+        self.gmap = OnlineGaussianMap(cfg.gaussians) if cfg.use_gaussian_map else None
+        self.db = ObjectDatabase(cfg.soim)
+        self.goal_embedding = (self.backends.encoder.encode(goal_image[None])[0]
+                               if goal_image is not None and cfg.use_scs else None)
+        self.scores: dict[int, int] = {}
+        self.recognitions: list[Recognition] = []
+        self.pending: list[tuple[int, Future]] = []
+        self.matched: ObjectEntry | None = None
+        self.visited_frontiers: list[np.ndarray] = []
+        self.steps, self.last_action, self.last_position = 0, None, None
+        self.module_seconds: dict[str, float] = defaultdict(float)
+        self.stop_reason: str | None = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
+    # ---- one timestep --------------------------------------------------------------------------
+    def act(self, obs: Observation) -> Action:
+        self.steps += 1
+        pose = obs.pose_c2w
+        xz, yaw = pose[:3, 3][[0, 2]], self._yaw(pose)
+        if self.occupancy is None:  # maps are centred on where the robot starts
+            self.occupancy = OccupancyMap(self.cfg.occupancy, xz)
+            self.value_map = ValueMap(self.occupancy.grid, self.cfg.value_map)
+            self.planner = FMMPlanner(self.occupancy.grid, self.cfg.planner)
+        if self.last_action == Action.MOVE_FORWARD and self.last_position is not None and \
+                np.linalg.norm(xz - self.last_position) < self.cfg.planner.collision_step_m:
+            self.planner.mark_collision(xz, yaw)
+        self._mgm(obs)
+        entries = self._soim(obs)
+        self._recognise(obs, entries)
+        with self._timer("ep"):
+            action = self._ep(xz, yaw)
+        self.last_action, self.last_position = action, xz
+        return action
+
+    @contextlib.contextmanager
+    def _timer(self, name: str):
+        t = time.perf_counter()
+        yield
+        self.module_seconds[name] += time.perf_counter() - t
+
+    @staticmethod
+    def _yaw(pose: np.ndarray) -> float:
+        f = pose[:3, 2]
+        return math.atan2(-f[0], -f[2])
+
+    # ---- MGM ----------------------------------------------------------------------------------
+    def _mgm(self, obs: Observation) -> None:
+        with self._timer("mgm_occupancy"):
+            self.occupancy.update(obs.depth, obs.K, obs.pose_c2w)
+        if self.gmap is not None and (self.steps - 1) % self.cfg.map_every == 0:
+            with self._timer("mgm_gaussians"):
+                self.gmap.update(obs.rgb, obs.depth, obs.K, obs.pose_c2w)
+        if self.goal_embedding is not None:
+            with self._timer("mgm_value_map"):
+                v = float(self.backends.encoder.encode(obs.rgb[None])[0] @ self.goal_embedding)
+                hfov = 2 * math.atan(0.5 * obs.rgb.shape[1] / obs.K[0, 0])
+                f = obs.pose_c2w[:3, 2][[0, 2]]
+                self.value_map.update(v, self.occupancy.last_fov, self.occupancy.free, obs.pose_c2w[:3, 3][[0, 2]],
+                                      f, hfov)
+
+    # ---- SOIM ---------------------------------------------------------------------------------
+    def _soim(self, obs: Observation) -> list[tuple[ObjectEntry, bool]]:
+        """Entries seen in this frame, with whether NVSM is due for them."""
+        with self._timer("soim"):
+            dets = self.backends.detector.detect(obs, self.classes)
+            if not dets:
+                return []
+            dets = self.backends.segmenter.segment(obs, dets)
+            sightings = self.db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, self.gmap)
+        return [(s.entry, s.nvsm_due) for s in sightings if s.entry is not None]
+
+    # ---- NVSM + VCICN + FEM ------------------------------------------------------------------------
+    def _recognise(self, obs: Observation, entries: list[tuple[ObjectEntry, bool]]) -> None:
+        self._collect(block=False)
+        for entry, due in entries:
+            if self.matched is not None:
+                break
+            if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or self.gmap is None:
+                if self.goal_image is not None:
+                    self._score(entry, obs.rgb[None], "frame")
+                continue
+            if not due:
+                continue
+            try:
+                with self._timer("nvsm"):
+                    views = synthesize_views(entry, self.gmap, self.backends.matcher, self.cfg.nvsm)
+            except ValueError as e:  # the paper's fallback: match the robot's own view
+                if self.goal_image is not None:
+                    self._score(entry, obs.rgb[None], f"fallback:nvsm:{e}")
+                continue
+            for hook in self.on_nvsm:
+                hook(entry, views, obs)
+            if self.goal_image is None:
+                continue
+            if self.pipeline is None:
+                self._score(entry, views.images, "nvsm")
+            elif self._pool is not None and self.cfg.vcicn.asynchronous:
+                self.pending.append((entry.index, self._pool.submit(self._complete, entry, views)))
+            else:
+                self._finish(entry.index, *self._complete(entry, views))
+        self._collect(block=not self.cfg.vcicn.asynchronous)
+
+    def _complete(self, entry: ObjectEntry, views: NovelViews) -> tuple[np.ndarray, str, float]:
+        """VCICN on one object's views (worker thread); returns the views FEM should score."""
+        import torch
+
+        t = time.perf_counter()
+        try:
+            out = self.pipeline(views.images[None], views.masks[None], f"a photo of a {entry.category}",
+                                num_inference_steps=self.cfg.vcicn.num_inference_steps,
+                                guidance_scale=self.cfg.vcicn.guidance_scale,
+                                generator=torch.Generator().manual_seed(self.cfg.vcicn.seed))
+            return out.images[0], "vcicn", time.perf_counter() - t
+        except Exception as e:  # noqa: BLE001 - the paper's fallback: the robot's own view
+            return views.images[:1], f"fallback:vcicn:{type(e).__name__}: {e}", time.perf_counter() - t
+
+    def _finish(self, index: int, images: np.ndarray, source: str, seconds: float) -> None:
+        self.module_seconds["vcicn"] += seconds
+        self._score(self.db.entries[index], images, source)
+
+    def _collect(self, block: bool) -> None:
+        still = []
+        for index, fut in self.pending:
+            if block or fut.done():
+                self._finish(index, *fut.result())
+            else:
+                still.append((index, fut))
+        self.pending = still
+
+    def _score(self, entry: ObjectEntry, images: np.ndarray, source: str) -> None:
+        with self._timer("fem"):
+            s = object_score(self.goal_image, images, self.backends.matcher, self.cfg.fem)
+        self.scores[entry.index] = max(self.scores.get(entry.index, 0), s.s_max)
+        self.recognitions.append(Recognition(entry.index, s.s_max, s.match, source, self.steps))
+        if s.match and self.matched is None:
+            self.matched = entry
+
+    # ---- EP -------------------------------------------------------------------------------------
+    def _ep(self, xz: np.ndarray, yaw: float) -> Action:
+        if self.steps <= self.cfg.initial_turns:
+            return Action.TURN_LEFT
+        occ = self.occupancy
+        if self.matched is not None:
+            goal = self._disk_cells(self.matched.centroid[[0, 2]], self.cfg.tau_succ - 0.1)
+            action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=0.0)
+            if action is None:
+                self.stop_reason = "matched"
+                return Action.STOP
+            return action
+        for _ in range(8):  # choose a frontier, set it aside when reached or unreachable, retry
+            target = self._best_frontier(xz)
+            if target is None:
+                self.stop_reason = "explored"
+                return Action.STOP
+            action, dist = self.planner.act(occ.occupied, xz, yaw, occ.grid.to_cells(target[None]),
+                                            stop_distance=self.cfg.frontier_reached_m)
+            if action is not None:
+                return action
+            self.visited_frontiers.append(target)
+        self.stop_reason = "no reachable frontier"
+        return Action.STOP
+
+    def _disk_cells(self, centre_xz: np.ndarray, radius: float) -> np.ndarray:
+        g = self.occupancy.grid
+        rad = int(radius / g.resolution)
+        c = g.to_cells(centre_xz)
+        rr, cc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
+        keep = rr ** 2 + cc ** 2 <= rad ** 2
+        return np.stack([rr[keep] + c[0], cc[keep] + c[1]], axis=1)
+
+    def _best_frontier(self, xz: np.ndarray) -> np.ndarray | None:
+        occ = self.occupancy
+        frontiers = detect_frontiers(occ.free, occ.explored, self.cfg.frontier_min_cells)
+        cells = np.array([f.cell for f in frontiers]).reshape(-1, 2)
+        pts = occ.grid.to_world(cells) if len(cells) else np.zeros((0, 2))
+        if self.visited_frontiers and len(pts):
+            v = np.array(self.visited_frontiers)
+            far = np.linalg.norm(pts[:, None] - v[None], axis=2).min(axis=1) > self.cfg.frontier_reached_m
+            pts, cells = pts[far], cells[far]
+        if len(pts) == 0:
+            return None
+        w = self.cfg.effective_weights()
+        here = tuple(int(v) for v in occ.grid.to_cells(xz))
+        field = self.planner.distance_field(self.planner.traversible(occ.occupied, here), np.array([here]))
+        dist = field[cells[:, 0], cells[:, 1]]
+        ids = [i for i in self.scores]
+        cents = np.array([self.db.entries[i].centroid[[0, 2]] for i in ids]).reshape(-1, 2)
+        E = object_score_term(pts, cents, np.array([self.scores[i] for i in ids], float), self.cfg.fem.tau_m, w)
+        V = np.array([self.value_map.frontier_value(tuple(c)) for c in cells]) if w.delta else np.zeros(len(pts))
+        u = frontier_utilities(dist, E, V, w)
+        if not np.isfinite(u).any():
+            return None
+        return pts[int(np.argmax(u))]
