@@ -1,4 +1,5 @@
-"""``splatsearch perception bench``: speed of SOIM, NVSM and FEM, and how much of NVSM's views is missing.
+"""``splatsearch perception bench``: speed of SOIM, NVSM and FEM, and how much of NVSM's views is missing;
+``splatsearch perception calibrate``: tau_m from goal-image pairs (IV.E).
 
 A short exploration of one embedded home (turn a full circle, walk a few steps, turn again) builds the
 online 3DGS map and the object database with the configured backends (oracle + SIFT by default).
@@ -83,8 +84,54 @@ def bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def goal_pairs(scene_ids, split: str, seed: int, matcher) -> tuple[list[int], list[int]]:
+    """E between two goal images of one instance (positives) and between a goal image and one of every
+    other instance of its class in the same home (negatives), from the episode generator's goal views."""
+    import numpy as np
+
+    from splatsearch.sim import GOAL_CLASSES, EmbeddedSimulator
+    from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
+
+    pos, neg = [], []
+    for i, scene_id in enumerate(scene_ids):
+        sim = EmbeddedSimulator(scene_id)
+        gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=2), split, np.random.default_rng([seed, i]))
+        images = {}
+        for o in sim.objects():
+            goals = gen.image_goals(o) if o.category in GOAL_CLASSES else []
+            if len(goals) == 2:
+                images[o.object_id] = (o.category, [sim.render(g.pose_c2w(), g.intrinsics(),
+                                                               g.image_dimensions[::-1]).rgb for g in goals])
+        for oid, (cat, (a, b)) in images.items():
+            rivals = [v[1][1] for k, v in images.items() if k != oid and v[0] == cat]
+            if rivals:
+                pos.append(matcher.correspondences(a, b))
+                neg.extend(matcher.correspondences(a, r) for r in rivals)
+        sim.close()
+    return pos, neg
+
+
+def calibrate(args: argparse.Namespace) -> int:
+    from splatsearch.config import load_config
+    from splatsearch.fem import calibrate_tau_m
+    from splatsearch.perception import make_matcher
+    from splatsearch.perception.config import PerceptionConfig
+
+    from .report import write_json
+
+    cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)
+    matcher = make_matcher(cfg.backends.matcher, cfg.backends.matcher_path, cfg.backends)
+    pos, neg = goal_pairs([f"embedded/{args.split}/{i}" for i in args.scenes], args.split, args.seed, matcher)
+    c = calibrate_tau_m(pos, neg)
+    print(f"tau_m = {c.tau_m} ({cfg.backends.matcher}): precision {c.precision:.3f}, recall {c.recall:.3f}, "
+          f"F1 {c.f1:.3f} on {len(pos)} positive / {len(neg)} negative pairs; set fem.tau_m={c.tau_m}")
+    write_json(args.json, {"matcher": cfg.backends.matcher, "positive_pairs": len(pos), "negative_pairs": len(neg),
+                           "tau_m": c.tau_m, "precision": c.precision, "recall": c.recall, "f1": c.f1, "roc": c.roc})
+    return 0
+
+
 def register(sub) -> None:
-    from splatsearch.cli import add_config_args
+    from splatsearch.cli import add_config_args, parse_range
 
     p = sub.add_parser("perception", help="SOIM / NVSM / FEM tools")
     s = p.add_subparsers(dest="perception_command", metavar="ACTION", required=True)
@@ -96,3 +143,11 @@ def register(sub) -> None:
     b.add_argument("--forward", type=int, default=4, help="steps walked between the two full turns")
     b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     b.set_defaults(func=bench)
+    c = s.add_parser("calibrate", help="pick fem.tau_m from same-instance / other-instance goal-image pairs "
+                                       "(ROC, precision, recall at tau_m)")
+    add_config_args(c, "perception", "default")
+    c.add_argument("--split", default="val", help="embedded split whose homes give the pairs (default: val)")
+    c.add_argument("--scenes", type=parse_range, default=range(0, 4), help="scene indices A:B (default: 0:4)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--json", default=None, help="also write the numbers and the ROC to this JSON file")
+    c.set_defaults(func=calibrate)

@@ -72,3 +72,11 @@ def test_the_preset_is_the_defaults_and_builds_every_backend():
     assert cfg == PerceptionConfig()
     assert cfg.nvsm.n_views == 8  # the paper's N_R
     assert len(make_backends(cfg.backends)) == 4
+
+
+def test_perception_commands_are_registered():
+    from splatsearch.cli import build_parser
+
+    args = build_parser().parse_args(["perception", "calibrate", "--scenes", "0:1", "--set", "fem.tau_m=5"])
+    assert args.func.__name__ == "calibrate" and list(args.scenes) == [0] and args.overrides == ["fem.tau_m=5"]
+    assert build_parser().parse_args(["perception", "bench"]).func.__name__ == "bench"
