@@ -12,7 +12,7 @@ The database only sees RGB-D, pose, K, masks and the map: never simulator ground
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np

@@ -7,15 +7,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from perception_scenes import chair_frames, observe
-from splatsearch import geometry
+from perception_scenes import chair_frames
 from splatsearch.config import load_config
 from splatsearch.perception import make_backends, make_detector, make_encoder, make_matcher, make_segmenter
 from splatsearch.perception.config import BackendsConfig, PerceptionConfig
 
 
 def test_oracle_sees_only_visible_instances_of_the_wanted_classes():
-    sim, frames, _ = chair_frames()
+    _, frames, _ = chair_frames()
     obs = frames[0]
     gt = obs.gt
     det = make_detector("oracle")
@@ -34,7 +33,7 @@ def test_oracle_sees_only_visible_instances_of_the_wanted_classes():
 
 
 def test_sift_many_correspondences_for_the_same_view_few_for_unrelated_images():
-    sim, frames, _ = chair_frames()
+    _, frames, _ = chair_frames()
     sift = make_matcher("sift")
     a = frames[0].rgb
     assert sift.correspondences(a, a) > 50  # ~80 keypoints in a 160x120 frame

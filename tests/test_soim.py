@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from perception_scenes import chair_frames, ideal_map, observe
+from perception_scenes import chair_frames, ideal_map, observe, orbit_pose
 from splatsearch import geometry
 from splatsearch.gaussians.online_map import OnlineGaussianMap
 from splatsearch.perception import Detection, make_detector, make_segmenter
@@ -65,8 +65,6 @@ def test_sightings_of_one_object_merge_and_two_chairs_stay_apart():
 def test_nvsm_is_due_every_f_O_new_viewpoints():
     sim, frames, gmap = chair_frames()
     center = np.asarray(sim.scene.object(1).center)
-    from perception_scenes import orbit_pose
-
     near_first = observe(sim, orbit_pose(center, 5.0))  # 0.14 m and 5 deg from the first: not distinct
     db = ObjectDatabase(SOIMConfig(f_O=2))
     sightings = _feed(db, [frames[0], near_first, *frames[1:]], gmap)
