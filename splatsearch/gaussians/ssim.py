@@ -7,7 +7,6 @@ use_sample_covariance=False, data_range=1)``: the mean over pixels whose window 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 C1, C2 = 0.01 ** 2, 0.03 ** 2  #: stabilisers for data range 1
@@ -20,11 +19,18 @@ def gaussian_window(size: int = 11, sigma: float = 1.5) -> Tensor:
     return w / w.sum()
 
 
-def _blur(x: Tensor, taps: Tensor) -> Tensor:
-    """Separable 'valid' filtering of [B, 1, H, W]."""
+def _band(n: int, taps: Tensor) -> Tensor:
+    """[n - k + 1, n] matrix applying ``taps`` (k of them) in 'valid' mode along one axis."""
     k = taps.numel()
-    x = F.conv2d(x, taps.reshape(1, 1, 1, k))
-    return F.conv2d(x, taps.reshape(1, 1, k, 1))
+    rows = torch.arange(n - k + 1)[:, None] + torch.arange(k)[None]  # [n - k + 1, k] source index per tap
+    band = torch.zeros(n - k + 1, n, dtype=taps.dtype)
+    return band.scatter_(1, rows, taps.expand(n - k + 1, k).contiguous())
+
+
+def _blur(x: Tensor, taps: Tensor) -> Tensor:
+    """Separable 'valid' filtering of [B, H, W] as two banded matrix products (much faster on a CPU, and
+    in backward, than a one-channel convolution)."""
+    return _band(x.shape[-2], taps) @ x @ _band(x.shape[-1], taps).T
 
 
 def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
@@ -37,7 +43,7 @@ def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tens
     H, W = img1.shape[-3:-1]
     if H < size or W < size:
         raise ValueError(f"ssim needs images of at least {size}x{size} pixels, got {W}x{H}")
-    to_planes = lambda x: x.movedim(-1, -3).reshape(-1, 1, H, W)  # noqa: E731  [..., H, W, C] -> [B*C, 1, H, W]
+    to_planes = lambda x: x.movedim(-1, -3).reshape(-1, H, W)  # noqa: E731  [..., H, W, C] -> [B*C, H, W]
     x, y = to_planes(img1), to_planes(img2)
     stats = _blur(torch.cat([x, y, x * x, y * y, x * y]), gaussian_window(size, sigma).to(x))  # one pass for all five
     mu_x, mu_y, xx, yy, xy = stats.chunk(5)
