@@ -15,6 +15,7 @@ import sys
 #: Command groups: dotted module path of each ``register(subparsers)``.
 COMMAND_MODULES = (
     "datagen.episodes_cli",  # episodes generate / show
+    "datagen.commands",  # datagen harvest / check / export / import-multiview
     "eval.bench_sim",  # sim bench
     "eval.bench_perception",  # perception bench
     "eval.bench_gaussians",  # gaussians bench

@@ -1,0 +1,81 @@
+"""``splatsearch datagen harvest|check|export|import-multiview``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from splatsearch.cli import add_config_args, parse_range, parse_shard
+
+
+def _harvest_one(job) -> dict:
+    from .harvest import harvest_home
+
+    scene_id, out, cfg, seed, index = job
+    return harvest_home(scene_id, Path(out), cfg, seed, index)
+
+
+def harvest(args: argparse.Namespace) -> int:
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    from splatsearch.config import load_config, save_config, to_dict
+    from splatsearch.sim.scene import SPLITS
+
+    from .harvest import HarvestConfig, record_path, write_manifest
+
+    if args.split not in SPLITS:
+        raise ValueError(f"unknown split {args.split!r}; choose one of {SPLITS}")
+    cfg = load_config(HarvestConfig, "datagen", args.config, args.overrides)
+    out = Path(args.out)
+    save_config(cfg, out, "harvest_config.yaml")
+    homes = list(args.scenes)
+    if args.shard is not None:
+        homes = homes[args.shard[0]::args.shard[1]]
+    todo = [i for i in homes if not record_path(out, i).exists()]
+    print(f"harvest: {len(homes) - len(todo)} of {len(homes)} homes already done, {len(todo)} to go", file=sys.stderr)
+    home_split = "val" if args.split == "val_hard" else args.split
+    jobs = [(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo]
+    bar = tqdm(total=len(jobs), desc="homes")
+    total = 0
+    if args.num_workers > 1:  # spawn: every worker needs its own EGL context
+        with mp.get_context("spawn").Pool(args.num_workers) as pool:
+            for rec in pool.imap_unordered(_harvest_one, jobs):
+                total += rec["samples"]
+                bar.update()
+                bar.set_postfix(samples=total)
+    else:
+        for job in jobs:
+            total += _harvest_one(job)["samples"]
+            bar.update()
+            bar.set_postfix(samples=total)
+    bar.close()
+    m = write_manifest(out, to_dict(cfg), args.seed)
+    print(f"{m['samples']} samples from {m['homes']} homes ({len(m['skipped'])} skipped) in {out}; "
+          f"per class {m['classes']}")
+    return 0
+
+
+def check(args: argparse.Namespace) -> int:
+    from .check import check_dataset
+
+    return check_dataset(Path(args.dir))
+
+
+def register(sub) -> None:
+    p = sub.add_parser("datagen", help="harvest, check and export VCICN training data")
+    s = p.add_subparsers(dest="datagen_command", metavar="ACTION", required=True)
+    h = s.add_parser("harvest", help="run SplatSearch without VCICN over homes; every NVSM trigger is a sample")
+    h.add_argument("--split", default="train")
+    h.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
+    h.add_argument("--out", required=True)
+    h.add_argument("--seed", type=int, default=0)
+    h.add_argument("--shard", type=parse_shard, default=None, help="i/n: take every n-th home from i")
+    h.add_argument("--num-workers", type=int, default=1, help="homes harvested in parallel processes")
+    add_config_args(h, "datagen", "default")
+    h.set_defaults(func=harvest)
+    c = s.add_parser("check", help="validate every shard; non-zero exit naming the first bad sample")
+    c.add_argument("dir")
+    c.set_defaults(func=check)

@@ -1,0 +1,153 @@
+"""Harvesting VCICN training data (paper V.A): SplatSearch without VCICN explores each training home;
+at every NVSM trigger the N_R masked 3DGS renders around the object become one sample, together
+with the simulator's complete render at the same cameras (the target the paper needed but does not
+spell out).
+
+One shard per home (``shard-<home>.tar``, written under a temporary name and renamed) and then a
+record ``homes/home-<home>.json``, so a rerun skips homes already done; ``manifest.json`` sums up counts per class, missing-pixel statistics,
+skipped samples with their reasons, the config, seed and code version.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from splatsearch import __version__
+from splatsearch.agent import AgentConfig, SplatSearchAgent
+from splatsearch.sim import EmbeddedSimulator, SimConfig
+from splatsearch.sim.objects import prompt_for
+
+from .shards import HarvestedSample, SampleMeta, ShardWriter
+
+GENERATOR = f"splatsearch-harvest/{__version__}"
+
+
+@dataclass
+class HarvestConfig:
+    sim: SimConfig = field(default_factory=lambda: SimConfig(max_steps=300))
+    agent: AgentConfig = field(default_factory=lambda: AgentConfig(use_vcicn=False, use_scs=False, use_vcs=False))
+    min_missing: float = 0.02  # views 1.. missing less than this on average: nothing to inpaint, skipped
+    max_missing: float = 0.97  # ... more than this: nothing to condition on, skipped
+    min_object_fraction: float = 0.02  # the object must cover this much of the targets (views 1..) on average
+
+
+def _gt_object(sim: EmbeddedSimulator, category: str, centroid: np.ndarray):
+    """The simulator object of this class nearest the SOIM centroid (metadata only; the agent never sees it)."""
+    same = [o for o in sim.objects() if o.category == category]
+    return min(same, key=lambda o: float(np.linalg.norm(np.asarray(o.center) - centroid)), default=None)
+
+
+def make_sample(sim: EmbeddedSimulator, key: str, entry, views, cfg: HarvestConfig) -> tuple[HarvestedSample | None, str | None, dict]:
+    """Targets at the NVSM cameras, degeneracy checks; returns (sample or None, skip reason, stats)."""
+    size = views.images.shape[1:3]
+    targets, inst = [], []
+    for pose, K in zip(views.poses_c2w, views.Ks):
+        r = sim.render(pose, K, (size[1], size[0]))
+        targets.append(r.rgb)
+        inst.append(r.instance)
+    targets = np.stack(targets)
+    obj = _gt_object(sim, entry.category, entry.centroid)
+    missing = float(views.masks[1:].mean())
+    object_fraction = float(np.mean([(i == obj.object_id).mean() for i in inst[1:]])) if obj else 0.0
+    observed = ~views.masks[1:]
+    diff = (views.images[1:].astype(np.float64) - targets[1:].astype(np.float64)) ** 2
+    mse = float(diff[observed].mean()) if observed.any() else math.nan
+    stats = {"missing": missing, "object_fraction": object_fraction,
+             "psnr_observed": 10 * math.log10(255.0 ** 2 / mse) if mse and mse > 0 else math.nan}
+    reason = None
+    if missing < cfg.min_missing:
+        reason = f"masks nearly empty beyond view 0 (missing {missing:.3f})"
+    elif missing > cfg.max_missing:
+        reason = f"masks nearly full (missing {missing:.3f})"
+    elif object_fraction < cfg.min_object_fraction:
+        reason = f"object mostly outside the views (covers {object_fraction:.3f})"
+    if reason:
+        return None, reason, stats
+    meta = SampleMeta(object_class=entry.category, prompt=prompt_for(entry.category), scene_id=sim.scene_id,
+                      object_id=int(obj.object_id) if obj else -1, poses=views.poses_c2w, K=views.Ks[1],
+                      centroid=views.centroid, r_v=float(views.radius_m),
+                      opacity_threshold=float(cfg.agent.nvsm.opacity_threshold), generator_version=GENERATOR,
+                      extra={"K_view0": views.Ks[0].tolist(), "soim_entry": int(entry.index),
+                             "elevation_deg": float(views.elevation_deg), **stats})
+    return HarvestedSample(key, views.images, views.masks, targets, meta), None, stats
+
+
+def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, home_index: int) -> dict:
+    """Explore one home and write its shard; returns this home's record for the manifest."""
+    sim = EmbeddedSimulator(scene_id, cfg.sim)
+    agent = SplatSearchAgent(cfg.agent)
+    rng = np.random.default_rng([seed, home_index])
+    record = {"scene_id": scene_id, "samples": 0, "skipped": [], "classes": {}, "missing": [], "psnr_observed": []}
+    samples: list[HarvestedSample] = []
+
+    def on_nvsm(entry, views, obs):
+        key = f"{scene_id.replace('/', '_')}_{len(samples) + len(record['skipped']):04d}"
+        sample, reason, stats = make_sample(sim, key, entry, views, cfg)
+        if sample is None:
+            record["skipped"].append({"key": key, "class": entry.category, "reason": reason})
+            return
+        samples.append(sample)
+        record["classes"][entry.category] = record["classes"].get(entry.category, 0) + 1
+        record["missing"].append(stats["missing"])
+        record["psnr_observed"].append(stats["psnr_observed"])
+
+    agent.on_nvsm.append(on_nvsm)
+    try:
+        obs = sim.reset_to(sim.random_navigable_point(rng), float(rng.uniform(-math.pi, math.pi)))
+        agent.reset(None, None)
+        while not sim.episode_over:
+            obs = sim.step(agent.act(obs))
+        record["steps"] = sim.steps
+    finally:
+        agent.close()
+        sim.close()
+    if samples:
+        with ShardWriter(out_dir, max_samples=1 << 30, start_index=home_index) as writer:
+            for s in samples:
+                writer.write(s)
+    record["samples"] = len(samples)
+    _write_json(record_path(out_dir, home_index), record)  # last: a home with a record is done
+    return record
+
+
+def record_path(out_dir: Path, home_index: int) -> Path:
+    return out_dir / "homes" / f"home-{home_index:06d}.json"
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)
+
+
+def read_records(out_dir: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted((out_dir / "homes").glob("home-*.json"))]
+
+
+def write_manifest(out_dir: Path, cfg_dict: dict, seed: int) -> dict:
+    """``manifest.json``: counts per class, missing-pixel statistics, skipped samples, shards, config."""
+    records = read_records(out_dir)
+    classes: dict[str, int] = {}
+    missing, psnr, skipped = [], [], []
+    for r in records:
+        for k, v in r["classes"].items():
+            classes[k] = classes.get(k, 0) + v
+        missing += r["missing"]
+        psnr += [p for p in r["psnr_observed"] if p == p]
+        skipped += [dict(s, scene_id=r["scene_id"]) for s in r["skipped"]]
+    manifest = {
+        "samples": int(sum(r["samples"] for r in records)), "homes": len(records), "classes": classes,
+        "samples_per_home": {r["scene_id"]: r["samples"] for r in records},
+        "missing_fraction": {"mean": float(np.mean(missing)) if missing else None,
+                             "median": float(np.median(missing)) if missing else None},
+        "target_render_psnr_on_observed": float(np.mean(psnr)) if psnr else None,
+        "skipped": skipped, "shards": sorted(p.name for p in out_dir.glob("shard-*.tar")),
+        "config": cfg_dict, "seed": seed, "generator_version": GENERATOR}
+    _write_json(out_dir / "manifest.json", manifest)
+    return manifest
