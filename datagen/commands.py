@@ -58,6 +58,49 @@ def harvest(args: argparse.Namespace) -> int:
     return 0
 
 
+def export(args: argparse.Namespace) -> int:
+    from .export import export_hf, export_webdataset
+
+    src = str(Path(args.inp) / "shard-*.tar") if Path(args.inp).is_dir() else args.inp
+    if args.format == "webdataset":
+        n = export_webdataset(src, Path(args.out), args.samples_per_shard)
+    else:
+        n = export_hf(src, Path(args.out))
+    print(f"exported {n} samples to {args.out} ({args.format})")
+    return 0
+
+
+def import_multiview(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .import_multiview import import_sequence
+    from .shards import ShardWriter
+
+    root = Path(args.inp)
+    if not root.is_dir():
+        raise FileNotFoundError(f"--in {root} is not a folder of sequence folders")
+    seqs = sorted(p for p in root.iterdir() if p.is_dir())
+    rng = np.random.default_rng(args.seed)
+    n, bad = 0, []
+    with ShardWriter(args.out, max_samples=args.samples_per_shard) as w:
+        for seq in seqs:
+            try:
+                w.write(import_sequence(seq, args.size, rng))
+                n += 1
+            except ValueError as e:  # record and skip a bad sequence
+                bad.append(str(e))
+    for b in bad:
+        print(f"skipped: {b}", file=sys.stderr)
+    print(f"imported {n} sequences into {args.out} ({len(bad)} skipped)")
+    return 0 if n else 1
+
+
+def bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    return run_bench(args)
+
+
 def check(args: argparse.Namespace) -> int:
     from .check import check_dataset
 
@@ -76,6 +119,24 @@ def register(sub) -> None:
     h.add_argument("--num-workers", type=int, default=1, help="homes harvested in parallel processes")
     add_config_args(h, "datagen", "default")
     h.set_defaults(func=harvest)
+    e = s.add_parser("export", help="reshard as webdataset, or write a Hugging Face dataset with a card")
+    e.add_argument("--in", dest="inp", required=True, help="harvest folder or shard glob")
+    e.add_argument("--out", required=True)
+    e.add_argument("--format", choices=("webdataset", "hf"), default="hf")
+    e.add_argument("--samples-per-shard", type=int, default=1000)
+    e.set_defaults(func=export)
+    m = s.add_parser("import-multiview", help="turn folders of multi-view images into samples with generated masks")
+    m.add_argument("--in", dest="inp", required=True, help="FOLDER/<sequence>/*.png|jpg")
+    m.add_argument("--out", required=True)
+    m.add_argument("--size", type=int, default=256)
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--samples-per-shard", type=int, default=1000)
+    m.set_defaults(func=import_multiview)
+    b = s.add_parser("bench", help="harvest speed (1 and 2 workers), missing fraction, render/target alignment")
+    b.add_argument("--json", default=None)
+    b.add_argument("--homes", type=int, default=2, help="homes per measurement")
+    b.add_argument("--steps", type=int, default=60, help="exploration steps per home")
+    b.set_defaults(func=bench)
     c = s.add_parser("check", help="validate every shard; non-zero exit naming the first bad sample")
     c.add_argument("dir")
     c.set_defaults(func=check)

@@ -1,0 +1,133 @@
+"""Datagen: a tiny harvest, its resume, check, export to Hugging Face, multi-view import, and the
+trainer's loader on harvested data."""
+
+from __future__ import annotations
+
+import shutil
+import tarfile
+
+import numpy as np
+import pytest
+
+from datagen.shards import iter_samples
+from splatsearch.cli import main
+
+#: A harvest small enough for the default test run (seconds per home).
+TINY = ["sim.max_steps=30", "sim.camera.width=96", "sim.camera.height=72", "agent.initial_turns=11",
+        "agent.nvsm.image_size=32", "agent.nvsm.occlusion_check=false", "agent.soim.f_O=1",
+        "agent.gaussians.iterations=1", "min_missing=0.0", "min_object_fraction=0.0"]
+
+
+def _harvest(out, scenes="0:2", extra=()):
+    args = ["datagen", "harvest", "--scenes", scenes, "--out", str(out), "--config", "tiny"]
+    for o in TINY + list(extra):
+        args += ["--set", o]
+    assert main(args) == 0
+
+
+@pytest.fixture(scope="module")
+def harvested(tmp_path_factory):
+    out = tmp_path_factory.mktemp("harvest")
+    _harvest(out)
+    return out
+
+
+def test_harvest_samples_are_sane(harvested):
+    samples = list(iter_samples(str(harvested / "shard-*.tar")))
+    assert len(samples) >= 2
+    missing = np.mean([s.masks[1:].mean() for s in samples])
+    assert 0.0 < missing < 1.0
+    for s in samples:
+        assert not s.masks[0].any()  # view 0 is the robot's own observation
+        assert s.renders.shape == s.targets.shape == (8, 32, 32, 3)
+        assert s.meta.poses.shape == (8, 4, 4) and s.meta.object_class in ("tv", "sofa", "chair", "table", "plant",
+                                                                             "monitor")
+    # renders and simulator targets agree where the map says it has observed the scene
+    obs = [(s.renders[1:][~s.masks[1:]].astype(float), s.targets[1:][~s.masks[1:]].astype(float)) for s in samples]
+    mse = np.mean(np.concatenate([((a - b) ** 2).ravel() for a, b in obs]))
+    assert 10 * np.log10(255 ** 2 / mse) > 12.0
+    import json
+
+    manifest = json.loads((harvested / "manifest.json").read_text())
+    assert manifest["samples"] == len(samples) and manifest["homes"] == 2
+    assert sum(manifest["classes"].values()) == len(samples)
+
+
+def test_resume_after_a_killed_run_gives_the_same_dataset(harvested, tmp_path):
+    shutil.copytree(harvested, tmp_path / "h", ignore=shutil.ignore_patterns("manifest.json"))
+    # a run killed while harvesting home 1: its record and shard never got written (a half shard is .tmp)
+    (tmp_path / "h" / "homes" / "home-000001.json").unlink()
+    shard = tmp_path / "h" / "shard-000001.tar"
+    if shard.exists():
+        shard.rename(tmp_path / "h" / "shard-000001.tar.tmp")
+    _harvest(tmp_path / "h")
+    for name in ("shard-000000.tar", "shard-000001.tar"):
+        a, b = harvested / name, tmp_path / "h" / name
+        assert a.exists() == b.exists()
+        if a.exists():
+            assert [s.renders.tobytes() for s in iter_samples(str(a))] == [s.renders.tobytes()
+                                                                          for s in iter_samples(str(b))]
+
+
+def test_check_catches_truncated_shards_and_missing_views(harvested, tmp_path, capsys):
+    assert main(["datagen", "check", str(harvested)]) == 0
+    shard = sorted(harvested.glob("shard-*.tar"))[0]
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    data = shard.read_bytes()
+    (cut / shard.name).write_bytes(data[: len(data) // 2])
+    assert main(["datagen", "check", str(cut)]) == 1
+    lacking = tmp_path / "lacking"
+    lacking.mkdir()
+    with tarfile.open(shard) as src, tarfile.open(lacking / shard.name, "w") as dst:
+        for m in src.getmembers():
+            if not m.name.endswith("view3.target.png"):
+                dst.addfile(m, src.extractfile(m))
+    assert main(["datagen", "check", str(lacking)]) == 1
+    assert "view 3" in capsys.readouterr().err
+
+
+def test_export_to_hf_roundtrips_the_arrays(harvested, tmp_path):
+    from datasets import load_from_disk
+
+    from datagen.export import sample_from_row
+
+    assert main(["datagen", "export", "--in", str(harvested), "--out", str(tmp_path / "hf"), "--format", "hf"]) == 0
+    ds = load_from_disk(str(tmp_path / "hf"))
+    originals = list(iter_samples(str(harvested / "shard-*.tar")))
+    assert len(ds) == len(originals)
+    back = sample_from_row(ds[0])
+    assert np.array_equal(back.renders, originals[0].renders) and np.array_equal(back.masks, originals[0].masks)
+    assert np.array_equal(back.targets, originals[0].targets)
+    assert (tmp_path / "hf" / "README.md").exists() and (tmp_path / "hf" / "sample_grid.png").exists()
+    assert main(["datagen", "export", "--in", str(harvested), "--out", str(tmp_path / "wds"), "--format",
+                 "webdataset", "--samples-per-shard", "2"]) == 0
+    assert len(list(iter_samples(str(tmp_path / "wds" / "shard-*.tar")))) == len(originals)
+
+
+def test_import_multiview(tmp_path):
+    import cv2
+
+    rng = np.random.default_rng(0)
+    for name in ("person_001", "chair_002"):
+        d = tmp_path / "in" / name
+        d.mkdir(parents=True)
+        for i in range(4):
+            cv2.imwrite(str(d / f"{i:02d}.png"), rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    (tmp_path / "in" / "empty_003").mkdir()
+    assert main(["datagen", "import-multiview", "--in", str(tmp_path / "in"), "--out", str(tmp_path / "out"),
+                 "--size", "32"]) == 0
+    samples = list(iter_samples(str(tmp_path / "out" / "shard-*.tar")))
+    assert [s.meta.object_class for s in samples] == ["chair", "person"]
+    for s in samples:
+        assert not s.masks[0].any() and s.masks[1:].any()
+        assert (s.renders[s.masks] == 0).all() and np.array_equal(s.renders[~s.masks], s.targets[~s.masks])
+
+
+def test_trainer_loader_reads_a_harvested_dataset(harvested):
+    from train.data import SequenceTransform, make_train_loader
+
+    loader = make_train_loader(str(harvested / "shard-*.tar"), SequenceTransform(resolution=32), batch_size=2,
+                               num_workers=0, seed=0)
+    batch = next(iter(loader))
+    assert batch["inputs"].shape[0] == 2 and batch["inputs"].shape[1] == 8
