@@ -9,8 +9,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 SUCCESS_DISTANCE = 0.1
@@ -35,12 +33,3 @@ def spl(is_success: float, d0: float, length: float) -> float:
     if d0 <= 0.0:
         return 1.0
     return float(d0 / max(d0, length))
-
-
-def mean_ci95(values) -> tuple[float, float]:
-    """Mean and the half-width of its normal-approximation 95% confidence interval."""
-    v = np.asarray(list(values), dtype=np.float64)
-    if len(v) == 0:
-        return math.nan, math.nan
-    half = 1.96 * v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else math.nan
-    return float(v.mean()), float(half)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Callable
 
 from splatsearch.sim import EmbeddedSimulator, SimConfig
+from splatsearch.stats import mean_ci95
 from splatsearch.sim.base import Action
 
 from . import metrics
@@ -121,8 +122,8 @@ def read_results(path: str | os.PathLike) -> list[dict]:
 
 
 def summarize(rows: list[dict]) -> dict:
-    sr, sr_ci = metrics.mean_ci95(r["success"] for r in rows)
-    spl, spl_ci = metrics.mean_ci95(r["spl"] for r in rows)
+    sr, sr_ci = mean_ci95(r["success"] for r in rows)
+    spl, spl_ci = mean_ci95(r["spl"] for r in rows)
     ok = [r for r in rows if "error" not in r]
     return {"episodes": len(rows), "errors": len(rows) - len(ok), "success_rate": sr, "success_rate_ci95": sr_ci,
             "spl": spl, "spl_ci95": spl_ci, "successes": int(sum(r["success"] for r in rows)),

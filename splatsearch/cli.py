@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "eval.bench_perception",  # perception bench
     "eval.bench_gaussians",  # gaussians bench
     "navigate.commands",  # navigate run / bench
+    "eval.commands",  # eval inpaint
     "eval.bench_vcicn",  # vcicn bench / convert
 )
 

@@ -44,9 +44,15 @@ class SiftMatcher:
             return 0
         pairs = self._bf.knnMatch(da, db, k=2)
         good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < self.ratio * p[1].distance]
+        best: dict[int, cv2.DMatch] = {}  # one match per keypoint of b: many-to-one matches are not evidence
+        for m in good:
+            if m.trainIdx not in best or m.distance < best[m.trainIdx].distance:
+                best[m.trainIdx] = m
+        good = list(best.values())
         if len(good) < _MIN_MATCHES:
             return 0
         pa = np.float32([ka[m.queryIdx].pt for m in good])
         pb = np.float32([kb[m.trainIdx].pt for m in good])
-        _, inliers = cv2.findFundamentalMat(pa, pb, cv2.FM_RANSAC, self.ransac_px, 0.999)
-        return 0 if inliers is None else int(inliers.sum())
+        F, inliers = cv2.findFundamentalMat(pa, pb, cv2.FM_RANSAC, self.ransac_px, 0.999)
+        # without a model OpenCV leaves the mask uninitialised: no fit, no correspondences
+        return 0 if F is None or inliers is None else int(np.count_nonzero(inliers))
