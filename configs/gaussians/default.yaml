@@ -7,7 +7,8 @@ depth_error_factor: 10.0    # [ours] tau_M = factor x median |D - D^|; the paper
 downsample: 2               # [ours] render for Eq. 5, densify and optimise at 160x120 for 320x240 frames
 depth_edge_tolerance: 0.05  # [ours] a 2x2 depth block spreading > 5% of its depth is an edge: invalid
 densify_stride: 4           # [ours] new Gaussians on a 4x4-pixel grid of the Eq. 5 mask (offset rotates per frame)
-init_scale_factor: 1.0      # [ours] initial scale = factor x stride x depth / focal (pixel footprint, as SplaTAM)
+init_scale_factor: 0.5      # [ours] initial scale = factor x stride x depth / focal; 0.5 beat 1.0 (SplaTAM: 1 px at stride 1)
+                            #   on held-out PSNR (29.2 vs 27.4 dB) and depth (4 vs 20 mm), and is faster
 init_opacity: 0.95          # [ours]
 min_depth: 0.1              # [ours] metres; observed depth outside [min, max] is invalid
 max_depth: 10.0             # [ours] = the embedded camera's max depth

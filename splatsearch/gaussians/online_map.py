@@ -44,7 +44,7 @@ class MapConfig:
     downsample: int = 2  # the map renders (Eq. 5), densifies and optimises on frames downsampled by this
     depth_edge_tolerance: float = 0.05  # a downsampled depth block straddling an edge (spread > this x depth) is invalid
     densify_stride: int = 4  # full-resolution pixels: densify on a stride x stride grid of the Eq. 5 mask
-    init_scale_factor: float = 1.0  # initial scale = factor x stride x depth / focal (metres)
+    init_scale_factor: float = 0.5  # initial scale = factor x stride x depth / focal (metres)
     init_opacity: float = 0.95
     min_depth: float = 0.1  # metres; observed depth outside [min, max] is invalid
     max_depth: float = 10.0

@@ -68,7 +68,6 @@ def project(means: Tensor, quats: Tensor, scales: Tensor, viewmats: Tensor, Ks: 
     """
     R, t = viewmats[..., :3, :3], viewmats[..., :3, 3]  # [..., 3, 3], [..., 3]
     means_c = (R @ means[..., None])[..., 0] + t  # [..., 3]
-    covars_c = R @ covariances(quats, scales) @ R.transpose(-1, -2)  # [..., 3, 3]
 
     x, y, z = means_c.unbind(-1)  # [...]
     fx, fy, cx, cy = Ks[..., 0, 0], Ks[..., 1, 1], Ks[..., 0, 2], Ks[..., 1, 2]
@@ -78,7 +77,10 @@ def project(means: Tensor, quats: Tensor, scales: Tensor, viewmats: Tensor, Ks: 
     yc = z * torch.clamp(y / z, min=-(cy / fy + margin_y), max=(height - cy) / fy + margin_y)
     zero = torch.zeros_like(z)
     J = torch.stack([fx / z, zero, -fx * xc / (z * z), zero, fy / z, -fy * yc / (z * z)], -1).reshape(*z.shape, 2, 3)
-    cov2d = J @ covars_c @ J.transpose(-1, -2)  # [..., 2, 2]
+    # Sigma' = J R Sigma R^T J^T with Sigma = (R_q S)(R_q S)^T, i.e. A A^T for A = J R R_q S: three small
+    # products instead of five (batched 3x3 matmuls dominate this function on a CPU).
+    A = (J @ R) @ quat_to_rotmat(quats) * scales[..., None, :]  # [..., 2, 3]
+    cov2d = A @ A.transpose(-1, -2)  # [..., 2, 2]
     cov2d = cov2d + eps2d * torch.eye(2, dtype=cov2d.dtype, device=cov2d.device)
 
     means2d = torch.stack([fx * x / z + cx, fy * y / z + cy], -1)  # [..., 2]
