@@ -1,5 +1,5 @@
 """train/finetune.py end to end on the tiny preset: resume, checkpoints, validation, early stopping,
-final pipeline folder, LoRA; the long ones (overfitting, 2 processes) are marked slow."""
+final pipeline folder, LoRA, 2 processes; overfitting (minutes) is marked slow."""
 
 import json
 import os
@@ -100,10 +100,11 @@ def test_overfitting_four_samples_halves_the_loss(tmp_path):
     assert np.mean(values[-10:]) < 0.5 * np.mean(values[:10])
 
 
-@pytest.mark.slow
 def test_two_process_cpu_training(tmp_path, shards):
     out = tmp_path / "ddp"
-    cmd = [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "2", "--num_machines", "1",
+    # accelerate's --cpu flag would start one process (multi-CPU needs MPI there); --multi_gpu starts torchrun,
+    # and the script joins a gloo group on the CPU when no accelerator is present.
+    cmd = [sys.executable, "-m", "accelerate.commands.launch", "--multi_gpu", "--num_processes", "2", "--num_machines", "1",
            "--mixed_precision", "no", "--dynamo_backend", "no", str(ROOT / "train" / "finetune.py"),
            "--config", "tiny", "--train_data", shards[0], "--validation_data", shards[1], "--output_dir", str(out),
            "--max_train_steps", "3", "--checkpointing_steps", "2", "--validation_steps", "3",

@@ -1,5 +1,8 @@
 """Fine-tune VCICN (paper V.B): ``accelerate launch train/finetune.py --config configs/train/<preset>.yaml``.
 
+Several processes on a CPU-only machine: ``accelerate launch --multi_gpu --num_processes 2 train/finetune.py``
+(torchrun + gloo; accelerate's ``--cpu`` flag starts a single process unless MPI is set up).
+
 Diffusers conventions: Accelerator with gradient accumulation and mixed precision, frozen VAE and
 text encoder, optional EMA / LoRA, ``get_scheduler``, ``save_state`` checkpoints written as diffusers
 folders, ``--resume_from_checkpoint latest``, validation and early stopping, a final
@@ -34,7 +37,7 @@ from train.checkpoints import (EarlyStopping, checkpoint_step, register_checkpoi
                                save_checkpoint)
 from train.config import TrainConfig, parse_args
 from train.data import SequenceTransform, make_train_loader, make_validation_batches, to_device
-from train.setup import configure_trainable, freeze_frozen, load_components, make_ema, merged_unet
+from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
 from train.validation import completion_grid, save_grid, validation_loss
 
 WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
@@ -58,12 +61,13 @@ class Run:
 def setup(cfg: TrainConfig) -> Run:
     out = Path(cfg.output_dir)
     accelerator = Accelerator(
+        cpu=not _has_accelerator(),  # lets torchrun-launched processes on a CPU-only machine form a gloo group
         gradient_accumulation_steps=cfg.gradient_accumulation_steps, mixed_precision=cfg.mixed_precision,
         log_with=None if cfg.report_to == "none" else cfg.report_to,
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
     set_seed(cfg.seed)
     components = load_components(cfg)
-    freeze_frozen(components, accelerator.device, WEIGHT_DTYPES[cfg.mixed_precision])
+    prepare_frozen(components, accelerator.device, WEIGHT_DTYPES[cfg.mixed_precision])
     unet = components["unet"]
     params = configure_trainable(unet, cfg)
     ema = make_ema(unet, cfg)
@@ -149,6 +153,8 @@ def train(run: Run, start_step: int) -> int:
     val_batches = (make_validation_batches(cfg.validation_data, transform, cfg.train_batch_size,
                                            cfg.validation_batches)
                    if cfg.validation_data and acc.is_main_process else [])
+    if cfg.validation_data and acc.is_main_process and not val_batches:
+        raise ValueError(f"--validation_data {cfg.validation_data} holds no sample")
     step, micro, running = start_step, start_step * accum, 0.0
     bar = tqdm(total=cfg.max_train_steps, initial=step, desc="steps", disable=not acc.is_local_main_process)
     run.unet.train()
@@ -220,6 +226,11 @@ def _pipeline(run: Run, unet):
                          scheduler=c["scheduler"], ref_kv=_uses_ref_kv(unet))
     pipe.set_progress_bar_config(disable=True)
     return pipe
+
+
+def _has_accelerator() -> bool:
+    backend = getattr(torch, "accelerator", None)  # torch >= 2.6
+    return backend.is_available() if backend is not None else torch.cuda.is_available()
 
 
 def _uses_ref_kv(unet) -> bool:

@@ -38,7 +38,7 @@ def configure_trainable(unet: UNetMotionModel, cfg: TrainConfig) -> list[torch.n
     return [p for p in unet.parameters() if p.requires_grad]
 
 
-def freeze_frozen(components: dict, device: torch.device, dtype: torch.dtype) -> None:
+def prepare_frozen(components: dict, device: torch.device, dtype: torch.dtype) -> None:
     """The VAE and the text encoder do not train: no grad, eval mode, in the mixed-precision dtype."""
     for name in ("vae", "text_encoder"):
         components[name].requires_grad_(False).eval().to(device)

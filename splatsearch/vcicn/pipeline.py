@@ -59,6 +59,7 @@ class VCICNPipeline(DiffusionPipeline):
         images: (B, F, 3, H, W) tensor in [-1, 1], or uint8 (B, F, H, W, 3) array / nested lists.
         masks: (B, F, 1, H, W) or (B, F, H, W), tensor or array; nonzero = missing. View 0's is ignored.
         prompt: one per sequence (or one for all). H and W must be multiples of 8.
+        Returns uint8 views whose known pixels are the input's (for tensor input: its uint8 rounding).
         """
         # 1. Check and normalise inputs
         views, known_u8, m = self._prepare_inputs(images, masks)
