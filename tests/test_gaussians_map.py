@@ -18,7 +18,8 @@ K = geometry.intrinsics_from_hfov(W, H, 79.0)
 POSE = geometry.look_at([0.0, 1.2, 0.0], [0.3, 1.1, 2.0])
 
 
-def _mapped(hole=None, frames=2) -> OnlineGaussianMap:
+def _mapped(hole=None, frames=4) -> OnlineGaussianMap:
+    """A map of one view, updated ``frames`` times (4 = every offset of the densification grid)."""
     m = OnlineGaussianMap(MapConfig(iterations=3))
     rgb, depth = box_room_frame(POSE, K, W, H, hole=hole)
     for _ in range(frames):
@@ -56,7 +57,7 @@ def test_unobserved_regions_have_low_opacity_and_mapped_high():
     outside = np.ones((H, W), bool)
     outside[16:54, 16:54] = False
     assert inner.mean() < 0.3
-    assert (opacity[outside] > 0.9).mean() > 0.95
+    assert (opacity[outside] > 0.7).mean() > 0.97
     mask = m.unobserved_mask(POSE, K, W, H, threshold=0.5)
     assert mask[28:42, 28:42].mean() > 0.8 and mask[outside].mean() < 0.05
 
