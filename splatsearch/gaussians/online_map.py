@@ -120,10 +120,12 @@ class OnlineGaussianMap:
     """M_t^GS: the online sparse 3DGS map. Explicit state: :attr:`gaussians`, keyframes, frame count."""
 
     def __init__(self, config: MapConfig | None = None, rasterizer: Rasterizer | None = None,
-                 gaussians: Gaussians | None = None) -> None:
+                 gaussians: Gaussians | None = None, device: torch.device | str | None = None) -> None:
+        """``rasterizer`` defaults to :func:`default_rasterizer` and ``device`` to CUDA when available."""
         self.config = config or MapConfig()
         self.rasterizer = rasterizer or default_rasterizer()
-        self.gaussians = gaussians if gaussians is not None else Gaussians.empty()
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.gaussians = (gaussians if gaussians is not None else Gaussians.empty()).to(self.device)
         self.keyframes: list[_Frame] = []
         self.frames_seen = 0
         self._rng = np.random.default_rng(self.config.seed)
@@ -145,15 +147,15 @@ class OnlineGaussianMap:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if len(self) == 0 or len(points) == 0:
             return np.zeros(0, dtype=np.int64)
-        hits = cKDTree(self.means.numpy()).query_ball_point(points, r=radius)
+        hits = cKDTree(self.means.cpu().numpy()).query_ball_point(points, r=radius)
         return np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]))
 
     @torch.no_grad()
     def render_views(self, poses_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
         """Render C cameras (poses [C, 4, 4] OpenCV c2w, one K [3, 3]) in one rasterizer call: [C, ...]."""
         poses_c2w = np.asarray(poses_c2w, dtype=np.float64).reshape(-1, 4, 4)
-        viewmats = torch.tensor(np.stack([geometry.invert_pose(p) for p in poses_c2w]), dtype=torch.float32)
-        Ks = torch.tensor(np.asarray(K, dtype=np.float64), dtype=torch.float32).expand(len(poses_c2w), 3, 3)
+        viewmats = self._tensor(np.stack([geometry.invert_pose(p) for p in poses_c2w]))
+        Ks = self._tensor(K).expand(len(poses_c2w), 3, 3)
         rgb, depth, alpha = self.rasterizer(self.gaussians, viewmats, Ks, width, height)
         rgb_u8 = (rgb.clamp(0, 1) * 255 + 0.5).to(torch.uint8)
         return MapRender(rgb_u8.cpu().numpy(), depth.cpu().numpy(), alpha.cpu().numpy())
@@ -178,21 +180,20 @@ class OnlineGaussianMap:
         cfg = self.config
         rgb_t, depth_t = self._check_frame(rgb, depth, K, pose_c2w)
         pose_c2w = np.asarray(pose_c2w, dtype=np.float64)
-        viewmat = torch.tensor(geometry.invert_pose(pose_c2w), dtype=torch.float32)
-        frame = self._prepare(rgb_t, depth_t, viewmat, torch.tensor(np.asarray(K, dtype=np.float64), dtype=torch.float32))
+        frame = self._prepare(rgb_t, depth_t, self._tensor(geometry.invert_pose(pose_c2w)), self._tensor(K))
         h, w = frame.depth.shape
 
         # 1. render the map at this pose
         with torch.no_grad():
-            _, depth_hat, opacity = self.rasterizer(self.gaussians, viewmat[None], frame.K[None], w, h)
+            _, depth_hat, opacity = self.rasterizer(self.gaussians, frame.viewmat[None], frame.K[None], w, h)
         # 2. densify where Eq. 5 holds
         mask, tau_m = densify_mask(opacity[0], depth_hat[0], frame.depth, frame.depth > 0, cfg.tau_o,
                                    cfg.depth_error_factor)
         added = self._densify(mask, frame, pose_c2w)
-        # 3. optimise on the current frame and a window of keyframes
+        # 3. optimise on the current frame and a window of earlier keyframes
+        loss = self._optimise(frame) if len(self) else 0.0
         if self.frames_seen % cfg.keyframe_every == 0:
             self.keyframes = (self.keyframes + [frame])[-cfg.keyframes_kept:]
-        loss = self._optimise(frame) if len(self) else 0.0
         # 4. prune transparent Gaussians
         keep = self.gaussians.opacities.detach() >= cfg.prune_opacity
         pruned = int((~keep).sum())
@@ -216,9 +217,13 @@ class OnlineGaussianMap:
             raise ValueError(f"K must be 3x3 and pose_c2w 4x4, got {np.shape(K)} and {np.shape(pose_c2w)}")
         if not (np.isfinite(K).all() and np.isfinite(pose_c2w).all()):
             raise ValueError("K and pose_c2w must be finite")
-        d = torch.from_numpy(np.nan_to_num(depth.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0))
+        d = self._tensor(np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0))
         valid = (d >= self.config.min_depth) & (d <= self.config.max_depth)
-        return torch.from_numpy(rgb).float() / 255.0, torch.where(valid, d, torch.zeros_like(d))
+        return self._tensor(rgb) / 255.0, torch.where(valid, d, torch.zeros_like(d))
+
+    def _tensor(self, array) -> Tensor:
+        """float32 tensor on the map's device."""
+        return torch.as_tensor(np.asarray(array, dtype=np.float32), device=self.device)
 
     def _densify(self, mask: Tensor, frame: _Frame, pose_c2w: np.ndarray) -> int:
         """Add Gaussians on a grid of the Eq. 5 ``mask`` [h, w] (the grid's offset rotates per frame)."""
@@ -229,11 +234,10 @@ class OnlineGaussianMap:
         v, u = torch.nonzero(mask & grid, as_tuple=True)
         if len(u) == 0:
             return 0
-        K = frame.K.double().numpy()
-        points = geometry.backproject(frame.depth.numpy(), K, pose_c2w, torch.stack([u, v], 1).numpy())
+        K = frame.K.double().cpu().numpy()
+        points = geometry.backproject(frame.depth.cpu().numpy(), K, pose_c2w, torch.stack([u, v], 1).cpu().numpy())
         scales = self.config.init_scale_factor * s * frame.depth[v, u] / (0.5 * (K[0, 0] + K[1, 1]))
-        self.gaussians.grow(Gaussians.from_points(torch.from_numpy(points).float(), frame.rgb[v, u], scales,
-                                                  self.config.init_opacity))
+        self.gaussians.grow(Gaussians.from_points(self._tensor(points), frame.rgb[v, u], scales, self.config.init_opacity))
         return len(u)
 
     def _prepare(self, rgb: Tensor, depth: Tensor, viewmat: Tensor, K: Tensor) -> _Frame:
@@ -247,8 +251,8 @@ class OnlineGaussianMap:
         lo, hi, mean = blocks.amin(-1), blocks.amax(-1), blocks.mean(-1)
         valid = (lo > 0) & (hi - lo <= self.config.depth_edge_tolerance * mean)
         rgb_s = F.avg_pool2d(rgb[:h, :w].permute(2, 0, 1)[None], f)[0].permute(1, 2, 0)
-        K_s = torch.diag(torch.tensor([1.0 / f, 1.0 / f, 1.0])) @ K
-        return _Frame(rgb_s.contiguous(), torch.where(valid, mean, torch.zeros(())), viewmat, K_s)
+        K_s = torch.diag(self._tensor([1.0 / f, 1.0 / f, 1.0])) @ K
+        return _Frame(rgb_s.contiguous(), torch.where(valid, mean, torch.zeros_like(mean)), viewmat, K_s)
 
     def _optimise(self, frame: _Frame) -> float:
         """Adam on L_p + L_g over the current frame and a random window of keyframes; a fresh optimiser
@@ -283,9 +287,10 @@ class OnlineGaussianMap:
         return save_safetensors(path, self.gaussians, meta)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, rasterizer: Rasterizer | None = None) -> "OnlineGaussianMap":
+    def load(cls, path: str | os.PathLike, rasterizer: Rasterizer | None = None,
+             device: torch.device | str | None = None) -> "OnlineGaussianMap":
         gaussians, meta = load_safetensors(path)
         config = from_dict(MapConfig, json.loads(meta["config"])) if "config" in meta else MapConfig()
-        m = cls(config, rasterizer, gaussians)
+        m = cls(config, rasterizer, gaussians, device)
         m.frames_seen = int(meta.get("frames_seen", 0))
         return m

@@ -78,6 +78,9 @@ class Gaussians:
     def detach(self) -> "Gaussians":
         return Gaussians(**{name: t.detach().clone() for name, t in self.tensors().items()})
 
+    def to(self, device: torch.device | str) -> "Gaussians":
+        return Gaussians(**{name: t.to(device) for name, t in self.tensors().items()})
+
     def requires_grad_(self, flag: bool = True) -> "Gaussians":
         for t in self.tensors().values():
             t.requires_grad_(flag)
