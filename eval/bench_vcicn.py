@@ -29,6 +29,8 @@ def register(subparsers) -> None:
     bench.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     bench.add_argument("--steps", type=int, default=20, help="timed training steps (after 3 warm-up steps)")
     bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--threads", type=int, default=None,
+                       help="torch intra-op threads (default: torch's); 1 is steadier on a CPU shared with other jobs")
     bench.set_defaults(func=_bench)
     convert = sub.add_parser("convert", help="MVInpainter-O checkpoint -> VCICN diffusers folder")
     convert.add_argument("--checkpoint", required=True, help="MVInpainter-O checkpoint folder or .pt/.safetensors")
@@ -43,6 +45,8 @@ def register(subparsers) -> None:
 def _bench(args: argparse.Namespace) -> int:
     import torch
 
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     results = {"device": "cpu", "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
                "load_average_1min_at_start": round(os.getloadavg()[0], 2),
                "batch": f"{TRAIN_BATCH} sequences x {VIEWS} views x {TRAIN_RES}x{TRAIN_RES}"}

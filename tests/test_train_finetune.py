@@ -1,5 +1,5 @@
 """train/finetune.py end to end on the tiny preset: resume, checkpoints, validation, early stopping,
-final pipeline folder, LoRA, 2 processes; overfitting (minutes) is marked slow."""
+final pipeline folder, LoRA, 2 processes, overfitting four samples."""
 
 import json
 import os
@@ -17,6 +17,15 @@ from train.finetune import main
 from train.synthetic import write_synthetic_shards
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One intra-op thread: on a CPU shared with other jobs, two threads can make steps 10x slower."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +99,6 @@ def test_lora_trains_motion_modules_and_merges(tmp_path, shards):
     assert not torch.equal(tuned[q], base[q]) and not torch.equal(tuned[mm], base[mm])
 
 
-@pytest.mark.slow
 def test_overfitting_four_samples_halves_the_loss(tmp_path):
     write_synthetic_shards(tmp_path / "four", 4, size=32)
     losses = _train(tmp_path / "run", (str(tmp_path / "four" / "shard-*.tar"),), "--max_train_steps", "100",
