@@ -141,20 +141,29 @@ def validate(run: Run, batches: list[dict], step: int) -> bool:
     return bool(acc.reduce(stop, reduction="sum").item() > 0)
 
 
-def train(run: Run, start_step: int) -> int:
+def make_loaders(run: Run, start_step: int):
+    """The endless training loader (resumed past ``start_step``) and the validation batches (main process)."""
     cfg, acc = run.cfg, run.accelerator
     resolution = cfg.resolution or run.components["unet"].config.sample_size * 8
     transform = SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
                                   cfg.target_masked_prob, cfg.seed)
-    accum = cfg.gradient_accumulation_steps
     loader = make_train_loader(cfg.train_data, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
                                cfg.shuffle_buffer, cfg.seed, acc.process_index, acc.num_processes,
-                               skip_batches=start_step * accum)
-    val_batches = (make_validation_batches(cfg.validation_data, transform, cfg.train_batch_size,
-                                           cfg.validation_batches)
-                   if cfg.validation_data and acc.is_main_process else [])
-    if cfg.validation_data and acc.is_main_process and not val_batches:
-        raise ValueError(f"--validation_data {cfg.validation_data} holds no sample")
+                               skip_batches=start_step * cfg.gradient_accumulation_steps)
+    val_batches = []
+    if cfg.validation_data and acc.is_main_process:
+        val_batches = make_validation_batches(cfg.validation_data, transform, cfg.train_batch_size,
+                                              cfg.validation_batches)
+        if not val_batches:
+            raise ValueError(f"--validation_data {cfg.validation_data} holds no sample")
+    return loader, val_batches
+
+
+def train(run: Run, start_step: int) -> int:
+    """The loop: micro-steps, then per optimiser step EMA, logging, checkpoints, validation, early stopping."""
+    cfg, acc = run.cfg, run.accelerator
+    accum = cfg.gradient_accumulation_steps
+    loader, val_batches = make_loaders(run, start_step)
     step, micro, running = start_step, start_step * accum, 0.0
     bar = tqdm(total=cfg.max_train_steps, initial=step, desc="steps", disable=not acc.is_local_main_process)
     run.unet.train()
