@@ -37,6 +37,7 @@ from .nvsm import NovelViews, synthesize_views
 from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
 from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
+from .planner.fmm import yaw_towards
 from .sim.base import Action, Observation
 from .sim.objects import GOAL_CLASSES
 from .soim import ObjectDatabase, ObjectEntry
@@ -63,6 +64,7 @@ class AgentConfig:
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
     frontier_min_cells: int = 8
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
+    verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
     map_every: int = 1  # update the 3DGS map every N steps
     backends: BackendsConfig = field(default_factory=BackendsConfig)
     gaussians: MapConfig = field(default_factory=MapConfig)
@@ -121,6 +123,7 @@ class SplatSearchAgent:
         self.pending: list[tuple[int, Future]] = []
         self.matched: ObjectEntry | None = None
         self.visited_frontiers: list[np.ndarray] = []
+        self.verified: set[int] = set()
         self.steps, self.last_action, self.last_position = 0, None, None
         self.module_seconds: dict[str, float] = defaultdict(float)
         self.stop_reason: str | None = None
@@ -267,8 +270,7 @@ class SplatSearchAgent:
         for _ in range(8):  # choose a frontier, set it aside when reached or unreachable, retry
             target = self._best_frontier(xz)
             if target is None:
-                self.stop_reason = "explored"
-                return Action.STOP
+                return self._verify_candidates(xz, yaw)
             action, dist = self.planner.act(occ.occupied, xz, yaw, occ.grid.to_cells(target[None]),
                                             stop_distance=self.cfg.frontier_reached_m)
             if action is not None:
@@ -276,6 +278,27 @@ class SplatSearchAgent:
             self.visited_frontiers.append(target)
         self.stop_reason = "no reachable frontier"
         return Action.STOP
+
+    def _verify_candidates(self, xz: np.ndarray, yaw: float) -> Action:
+        """Explored everything without a match: visit the unverified candidates of the goal's class,
+        best score first, and face each from ``verify_distance`` so SOIM and FEM see it up close."""
+        if self.goal_image is None:
+            self.stop_reason = "explored"
+            return Action.STOP
+        todo = [e for e in self.db.entries if e.index not in self.verified]
+        if not todo:
+            self.stop_reason = "explored"
+            return Action.STOP
+        entry = max(todo, key=lambda e: self.scores.get(e.index, 0))
+        goal = self._disk_cells(entry.centroid[[0, 2]], self.cfg.verify_distance)
+        action, _ = self.planner.act(self.occupancy.occupied, xz, yaw, goal, stop_distance=0.0)
+        if action is not None:
+            return action
+        diff = geometry.wrap_angle(yaw_towards(entry.centroid[[0, 2]] - xz) - yaw)
+        if abs(diff) > math.radians(self.cfg.planner.turn_deg) / 2:
+            return Action.TURN_LEFT if diff > 0 else Action.TURN_RIGHT
+        self.verified.add(entry.index)  # facing it now: this frame's sighting rescored it
+        return Action.TURN_LEFT
 
     def _disk_cells(self, centre_xz: np.ndarray, radius: float) -> np.ndarray:
         g = self.occupancy.grid

@@ -79,7 +79,7 @@ class ObjectDatabase:
                 detections: list[Detection], gmap) -> list[Sighting]:
         """Add one frame's segmented detections (rgb (H, W, 3) uint8, z-depth (H, W) metres, 0 = invalid)
         using ``gmap`` (an :class:`~splatsearch.gaussians.online_map.OnlineGaussianMap`, already
-        updated with this frame)."""
+        updated with this frame; None without a map: centroids are then the points' means)."""
         if depth.shape != rgb.shape[:2]:
             raise ValueError(f"depth {depth.shape} and rgb {rgb.shape} differ in size")
         out, index = [], _MapIndex(gmap)
@@ -184,7 +184,8 @@ class _MapIndex:
     def nearest(self, points: np.ndarray, radius: float) -> np.ndarray:
         """(P,) int64 index of each point's nearest Gaussian within ``radius`` metres, -1 where none."""
         if self._tree is None:
-            self.means = self._gmap.means.numpy().astype(np.float64)
+            # no 3DGS map at all (the frontier_greedy baseline): every centroid comes from the points
+            self.means = np.zeros((0, 3)) if self._gmap is None else self._gmap.means.numpy().astype(np.float64)
             if len(self.means) == 0:
                 return np.full(len(points), -1, np.int64)
             self._tree = cKDTree(self.means)

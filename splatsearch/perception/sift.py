@@ -9,8 +9,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-#: RANSAC needs at least this many putative matches to fit a fundamental matrix.
-_MIN_MATCHES = 8
+#: Fewer putative matches are no evidence: a fundamental matrix fits 7-8 arbitrary matches exactly.
+_MIN_MATCHES = 12
 
 
 def _gray(image: np.ndarray, name: str) -> np.ndarray:

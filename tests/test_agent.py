@@ -1,0 +1,130 @@
+"""The SplatSearch agent: it finds the goal in a small easy home, its ablation switches change what
+they claim, it runs without ground truth, and NVSM fires for the harvester."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agent_scenes import small_sim
+from navigate.commands import load_agent_config
+from navigate.runner import RunConfig, run_episode
+from splatsearch.agent import AgentConfig, SplatSearchAgent
+from splatsearch.perception.oracle import OracleDetector, OracleSegmenter
+from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
+
+
+@pytest.fixture(scope="module")
+def home():
+    sim = small_sim()
+    eps = EpisodeGenerator(sim, EpisodeConfig(min_geodesic_m=1.5), "val", np.random.default_rng(0)).generate(3)
+    yield sim, eps
+    sim.close()
+
+
+def _goal(sim, ep):
+    ig = ep.image_goal
+    return sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+
+
+def test_agent_finds_the_goal_in_a_small_home(home):
+    """Frame recognition with the oracle detector (fast): the goal chair is matched and reached."""
+    sim, eps = home
+    ep = next(e for e in eps if e.object_category == "chair")
+    cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
+    cfg.fem.tau_m = 12
+    agent = SplatSearchAgent(cfg)
+    r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
+    assert agent.matched is not None and agent.stop_reason == "matched"
+    true = np.asarray(sim.scene.object(int(ep.goal_object_id)).center)
+    assert np.linalg.norm(agent.matched.centroid[[0, 2]] - true[[0, 2]]) < 0.4  # the right chair
+    assert r["success"] == 1.0, r
+
+
+@pytest.mark.parametrize("name,check", [
+    ("no_vcs", lambda c: c.effective_weights().beta == 0.0 and c.effective_weights().delta == 1.0),
+    ("no_scs", lambda c: c.effective_weights().delta == 0.0 and c.effective_weights().beta == 1.0),
+    ("no_nvsm", lambda c: not c.use_nvsm and c.use_gaussian_map),
+    ("no_vcicn", lambda c: not c.use_vcicn and c.use_nvsm),
+    ("n_r4", lambda c: c.nvsm.n_views == 4),
+    ("r_v2", lambda c: c.nvsm.radius_m == 2.0),
+    ("frontier_greedy", lambda c: c.recognition == "frame" and not c.use_gaussian_map
+     and c.effective_weights().beta == 0 and c.effective_weights().delta == 0),
+])
+def test_ablation_presets_switch_what_they_claim(name, check):
+    cfg = load_agent_config(name)
+    assert check(cfg)
+    base = load_agent_config("splatsearch")
+    assert base.use_nvsm and base.use_vcicn and base.use_scs and base.use_vcs and base.nvsm.n_views == 8
+
+
+def test_ablation_switches_change_behaviour(home):
+    sim, eps = home
+    ep = eps[0]
+    goal = _goal(sim, ep)
+    seen = {}
+    fast = {"use_gaussian_map": False}  # the value map and frame recognition need no 3DGS map
+    for name, kw in {"full": fast, "no_scs": {**fast, "use_scs": False}, "no_nvsm": {"use_nvsm": False}}.items():
+        cfg = AgentConfig(**kw)
+        cfg.gaussians.iterations = 1
+        agent = SplatSearchAgent(cfg)
+        obs = sim.reset(ep)
+        agent.reset(goal, ep.object_category)
+        for _ in range(12):
+            obs = sim.step(agent.act(obs))
+        seen[name] = agent
+    assert seen["full"].value_map.confidence.max() > 0 and seen["no_scs"].value_map.confidence.max() == 0
+    assert all(r.source == "frame" for r in seen["no_nvsm"].recognitions) and seen["no_nvsm"].recognitions
+
+
+class _Precomputed:
+    """Oracle detections computed outside the agent, so that the agent itself gets no ground truth."""
+
+    def __init__(self):
+        self.detections = []
+
+    def detect(self, obs, classes=None):
+        assert obs.gt is None
+        return list(self.detections)
+
+    def segment(self, obs, detections):
+        return detections
+
+
+def test_agent_runs_with_ground_truth_stripped(home):
+    from dataclasses import replace
+
+    from splatsearch.perception.factories import Backends, make_encoder, make_matcher
+
+    sim, eps = home
+    ep = eps[1]
+    pre = _Precomputed()
+    backends = Backends(pre, pre, make_encoder("color_histogram"), make_matcher("sift"))
+    cfg = AgentConfig()
+    cfg.gaussians.iterations = 1
+    agent = SplatSearchAgent(cfg, backends)
+    agent.reset(_goal(sim, ep), ep.object_category)
+    oracle_det, oracle_seg = OracleDetector(200), OracleSegmenter()
+    obs = sim.reset(ep)
+    for _ in range(12):
+        pre.detections = oracle_seg.segment(obs, oracle_det.detect(obs, [ep.object_category]))
+        action = agent.act(replace(obs, gt=None))
+        obs = sim.step(action)
+    assert len(agent.db) >= 1 and len(agent.gmap) > 0
+
+
+def test_nvsm_fires_for_the_harvester(home):
+    sim, eps = home
+    cfg = AgentConfig(use_vcicn=False, use_scs=False, use_vcs=False)
+    cfg.soim.f_O = 1
+    cfg.nvsm.image_size = 32
+    cfg.nvsm.occlusion_check = False
+    cfg.gaussians.iterations = 1
+    agent = SplatSearchAgent(cfg)
+    events = []
+    agent.on_nvsm.append(lambda entry, views, obs: events.append((entry.category, views.images.shape)))
+    obs = sim.reset(eps[0])
+    agent.reset(None, None)  # explore only: every goal class
+    for _ in range(12):
+        obs = sim.step(agent.act(obs))
+    assert events and all(shape == (8, 32, 32, 3) for _, shape in events)
