@@ -4,14 +4,15 @@ Rasterizer: a synthetic room of Gaussians on five walls (deterministic), timed f
 forward + backward, and against the dense pure-torch reference on a scene small enough for it.
 Map: an embedded-simulator trajectory (a turn on the spot, then forward runs with turns), one
 :meth:`OnlineGaussianMap.update` per frame; quality at held-out poses near the trajectory (position
-+-0.15 m, yaw +-15 deg), on pixels the map renders with opacity >= 0.5. Take the minimum of repeated
-timings: the CPU is shared.
++-0.15 m, yaw +-15 deg), on pixels the map renders with opacity >= 0.5. Timings are minima over
+repeats (the CPU is shared); the 1-minute load average at start and end says how contended they were.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 
 TARGETS = {"fwd_ms_100k_320x240": "<= 100", "fwdbwd_ms_100k_320x240": "<= 250", "map_update_ms_320x240": "<= 150",
@@ -126,7 +127,8 @@ def map_quality(m, sim, poses, K, width: int, height: int) -> dict:
             "heldout_coverage": float(np.mean(cover)), "heldout_views": len(poses)}
 
 
-def bench_map(cfg, scene_id: str, n_frames: int, seed: int) -> dict:
+def bench_map(cfg, scene_id: str, n_frames: int, seed: int, repeats: int) -> dict:
+    """Map the trajectory ``repeats`` times (updates are deterministic); a frame's time is its minimum."""
     import numpy as np
 
     from splatsearch import geometry
@@ -136,10 +138,11 @@ def bench_map(cfg, scene_id: str, n_frames: int, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     sim = EmbeddedSimulator(scene_id)
     obs = trajectory(sim, rng, n_frames)
-    m = OnlineGaussianMap(cfg)
-    ms = []
-    for o in obs:
-        ms.append(1e3 * m.update(o.rgb, o.depth, o.K, o.pose_c2w).seconds)
+    ms = np.full(len(obs), np.inf)
+    for _ in range(repeats):
+        m = OnlineGaussianMap(cfg)
+        for i, o in enumerate(obs):
+            ms[i] = min(ms[i], 1e3 * m.update(o.rgb, o.depth, o.K, o.pose_c2w).seconds)
     h, w = obs[0].depth.shape
     res = {"map_update_ms_320x240" if (w, h) == (320, 240) else f"map_update_ms_{w}x{h}": float(np.median(ms)),
            "map_update_ms_max": float(np.max(ms[1:])), "frames": len(obs), "gaussians_after_episode": len(m)}
@@ -166,14 +169,15 @@ def bench(args: argparse.Namespace) -> int:
 
     cfg = load_config(MapConfig, "gaussians", args.config, args.overrides)
     fast = CPURasterizer()
-    res = {}
+    res = {"load_avg_1min_at_start": os.getloadavg()[0]}  # the CPU is shared: > 1 means contended timings
     res["fwd_ms_100k_320x240"], res["fwdbwd_ms_100k_320x240"] = rasterizer_timings(fast, wall_scene(100_000), 320, 240, args.repeats)
     res["fwd_ms_20k_160x120"], res["fwdbwd_ms_20k_160x120"] = rasterizer_timings(fast, wall_scene(20_000), 160, 120, args.repeats)
     small = wall_scene(2_000)
     _, fast_ms = rasterizer_timings(fast, small, 160, 120, args.repeats)
     _, ref_ms = rasterizer_timings(reference_rasterize, small, 160, 120, 1)
     res["speedup_vs_reference"] = ref_ms / fast_ms  # forward + backward, 2k Gaussians, 160x120
-    res.update(bench_map(cfg, args.scene, args.frames, args.seed))
+    res.update(bench_map(cfg, args.scene, args.frames, args.seed, max(1, args.repeats // 2)))
+    res["load_avg_1min_at_end"] = os.getloadavg()[0]
     print_table(res, TARGETS, f"3DGS rasterizer (CPU) and online map ({args.scene}, {res['frames']} frames)")
     write_json(args.json, res, TARGETS)
     return 0
