@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "eval.bench_gaussians",  # gaussians bench
     "navigate.commands",  # navigate run / bench
     "eval.commands",  # eval inpaint
+    "eval.quickstart",  # quickstart
     "eval.bench_vcicn",  # vcicn bench / convert
 )
 

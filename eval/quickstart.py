@@ -1,0 +1,150 @@
+"""``splatsearch quickstart --out DIR``: the whole toolkit once, small, on this CPU.
+
+generate episodes -> harvest a small training set -> fine-tune the tiny VCICN with
+``accelerate launch train/finetune.py`` -> evaluate it offline -> run a handful of val_hard episodes
+with it -> one summary (``summary.md``). Each step is the command a user would run (printed before
+it runs), so the quickstart doubles as a worked example; a rerun resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from splatsearch.cli import add_config_args
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class QuickstartConfig:
+    train_homes: int = 3  # harvested for training
+    heldout_homes: int = 1  # harvested for validation and the offline evaluation
+    harvest_preset: str = "tiny"
+    harvest_steps: int = 120
+    view_size: int = 64  # NVSM / VCICN resolution (MVInpainter-O: 256)
+    train_steps: int = 150
+    eval_limit: int = 8
+    episode_homes: int = 2
+    episodes_per_home: int = 2
+    navigate_limit: int = 4
+    seed: int = 0
+
+
+def _run(cmd: list[str], log: list[str]) -> None:
+    line = " ".join(shlex.quote(c) for c in cmd)
+    print(f"\n$ {line}", flush=True)
+    log.append(line)
+    subprocess.run(cmd, check=True, cwd=REPO)
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "splatsearch.cli", *args]
+
+
+def loss_curve(losses_jsonl: Path, png: Path) -> float | None:
+    """Plot the training loss of ``losses.jsonl``; returns the last logged loss."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(x) for x in losses_jsonl.read_text().splitlines() if x.strip()]
+    train = [(r["step"], r["loss"]) for r in rows if r.get("split") == "train"]
+    val = [(r["step"], r["loss"]) for r in rows if r.get("split") == "validation"]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    if train:
+        ax.plot(*zip(*train), label="train", lw=0.8)
+    if val:
+        ax.plot(*zip(*val), "o-", label="validation")
+    ax.set_xlabel("step")
+    ax.set_ylabel("L_D (Eq. 8)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return train[-1][1] if train else None
+
+
+def quickstart(args: argparse.Namespace) -> int:
+    from splatsearch.config import load_config, save_config
+
+    cfg = load_config(QuickstartConfig, "quickstart", args.config, args.overrides)
+    out = Path(args.out).resolve()
+    save_config(cfg, out)
+    t0, log, times = time.perf_counter(), [], {}
+    size = str(cfg.view_size)
+    harvest_set = ["--config", cfg.harvest_preset, "--set", f"sim.max_steps={cfg.harvest_steps}",
+                   "--set", f"agent.nvsm.image_size={size}", "--seed", str(cfg.seed)]
+
+    def step(name: str, *cmds: list[str]) -> None:
+        t = time.perf_counter()
+        for c in cmds:
+            _run(c, log)
+        times[name] = time.perf_counter() - t
+
+    n_train, n_held = cfg.train_homes, cfg.heldout_homes
+    step("episodes", _cli("episodes", "generate", "--split", "val_hard", "--scenes", f"0:{cfg.episode_homes}",
+                          "--per-scene", str(cfg.episodes_per_home), "--seed", str(cfg.seed), "--out",
+                          str(out / "episodes")))
+    step("harvest", _cli("datagen", "harvest", "--split", "train", "--scenes", f"0:{n_train}", "--out",
+                         str(out / "data" / "train"), *harvest_set),
+         _cli("datagen", "harvest", "--split", "train", "--scenes", f"{n_train}:{n_train + n_held}", "--out",
+              str(out / "data" / "heldout"), *harvest_set),
+         _cli("datagen", "check", str(out / "data" / "train")))
+    ckpt = out / "vcicn"
+    step("finetune", [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "1",
+                      "--num_machines", "1", "--mixed_precision", "no", "--dynamo_backend", "no",
+                      str(REPO / "train" / "finetune.py"), "--config", "tiny",
+                      "--train_data", str(out / "data" / "train" / "shard-*.tar"),
+                      "--validation_data", str(out / "data" / "heldout" / "shard-*.tar"),
+                      "--output_dir", str(ckpt), "--resolution", size, "--max_train_steps", str(cfg.train_steps),
+                      "--seed", str(cfg.seed), "--resume_from_checkpoint", "latest"])
+    step("evaluate", _cli("eval", "inpaint", "--checkpoint", str(ckpt), "--data", str(out / "data" / "heldout"),
+                          "--out", str(out / "eval"), "--methods", "vcicn,telea,none", "--limit",
+                          str(cfg.eval_limit)))
+    step("navigate", _cli("navigate", "run", "--agent", "splatsearch", "--checkpoint", str(ckpt), "--episodes",
+                          str(out / "episodes"), "--split", "val_hard", "--limit", str(cfg.navigate_limit),
+                          "--out", str(out / "navigate"), "--pictures",
+                          "--agent-set", f"nvsm.image_size={size}", "--agent-set", "vcicn.asynchronous=false"))
+    summary = write_summary(out, cfg, times, time.perf_counter() - t0, log)
+    print("\n" + summary)
+    return 0
+
+
+def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float, log: list[str]) -> str:
+    manifest = json.loads((out / "data" / "train" / "manifest.json").read_text())
+    last = loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
+    inpaint = (out / "eval" / "summary.md").read_text().split("\n", 2)[2].strip()
+    nav = json.loads((out / "navigate" / "summary.json").read_text())
+    pictures = sorted((out / "navigate" / "pictures").glob("*.png"))
+    lines = [
+        "# SplatSearch quickstart", "",
+        f"Wall time {total_s / 60:.1f} min: " + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()) + ".", "",
+        f"- dataset: {manifest['samples']} training samples from {manifest['homes']} homes, per class "
+        f"{manifest['classes']}; mean missing fraction {manifest['missing_fraction']['mean']:.3f}",
+        f"- fine-tuning: {cfg.train_steps} steps of the tiny VCICN, last loss {last:.4f}; curve: "
+        f"{out / 'loss_curve.png'}", "",
+        "## Offline inpainting (held-out home)", "", inpaint, "",
+        f"Grids: {out / 'eval' / 'grids'}", "",
+        f"## Navigation: {nav['episodes']} val_hard episodes with the checkpoint", "",
+        f"SR {nav['success_rate']:.3f} ± {nav['success_rate_ci95']:.3f}, SPL {nav['spl']:.3f} ± "
+        f"{nav['spl_ci95']:.3f} ({nav['errors']} errors)", "",
+        "Trajectories: " + ", ".join(str(p) for p in pictures), "",
+        "## Commands run", "", "```", *log, "```"]
+    text = "\n".join(lines) + "\n"
+    (out / "summary.md").write_text(text)
+    return text
+
+
+def register(sub) -> None:
+    p = sub.add_parser("quickstart", help="harvest -> fine-tune -> evaluate -> navigate, small, on this CPU")
+    p.add_argument("--out", required=True)
+    add_config_args(p, "quickstart", "default")
+    p.set_defaults(func=quickstart)
