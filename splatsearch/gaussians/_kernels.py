@@ -50,8 +50,8 @@ def _box(mx, my, rx, ry, x0, y0, x1, y1):
 def rasterize_forward(means2d, conics, colors, opacities, depths, radii, gids, offsets,
                       n_cams, height, width, tiles_x, tiles_y, tile,
                       out_rgb, out_depth, out_T, out_last):
-    """Composite every tile. Per-pair inputs [P, ...] (``gids`` indexes them); outputs [C, H, W(, 3)]:
-    ``out_rgb`` and ``out_depth`` (alpha-weighted camera z) accumulate from zero, ``out_T`` is the final
+    """Composite every tile. Per-pair inputs [P, ...] (``gids`` indexes them); outputs [C, H, W(, 3)]
+    (every pixel is written): ``out_rgb``, ``out_depth`` (alpha-weighted camera z), ``out_T`` the final
     transmittance and ``out_last`` one past the last composited intersection of each pixel."""
     per_cam = tiles_x * tiles_y
     for t in prange(n_cams * per_cam):
@@ -61,26 +61,32 @@ def rasterize_forward(means2d, conics, colors, opacities, depths, radii, gids, o
         x0, y0 = tx * tile, ty * tile
         x1, y1 = min(x0 + tile, width), min(y0 + tile, height)
         T = np.ones((tile, tile), dtype=np.float32)
+        acc = np.zeros((tile, tile, 4), dtype=np.float32)  # colour (3) and alpha-weighted depth
+        last_k = np.zeros((tile, tile), dtype=np.int64)
         done = np.zeros((tile, tile), dtype=np.bool_)
         n_pix = (x1 - x0) * (y1 - y0)
         n_done = 0
-        start = offsets[t]
-        for k in range(start, offsets[t + 1]):
+        for k in range(offsets[t], offsets[t + 1]):
             g = gids[k]
             mx, my = means2d[g, 0], means2d[g, 1]
             bx0, bx1, by0, by1 = _box(mx, my, radii[g, 0], radii[g, 1], x0, y0, x1, y1)
             ca, cb, cc = conics[g, 0], conics[g, 1], conics[g, 2]
             o = opacities[g]
+            sigma_max = math.log(o / ALPHA_MIN)  # alpha < 1/255 beyond it: skip without exp
+            r, gg, b, z = colors[g, 0], colors[g, 1], colors[g, 2], depths[g]
             for py in range(by0, by1):
                 dy = py + 0.5 - my
+                ly = py - y0
                 for px in range(bx0, bx1):
-                    ly, lx = py - y0, px - x0
+                    lx = px - x0
                     if done[ly, lx]:
                         continue
                     dx = px + 0.5 - mx
                     sigma = 0.5 * (ca * dx * dx + cc * dy * dy) + cb * dx * dy
+                    if sigma < 0.0 or sigma > sigma_max:
+                        continue
                     alpha = min(ALPHA_MAX, o * math.exp(-sigma))
-                    if sigma < 0.0 or alpha < ALPHA_MIN:
+                    if alpha < ALPHA_MIN:
                         continue
                     t_next = T[ly, lx] * (1.0 - alpha)
                     if t_next <= T_MIN:
@@ -88,17 +94,23 @@ def rasterize_forward(means2d, conics, colors, opacities, depths, radii, gids, o
                         n_done += 1
                         continue
                     w = alpha * T[ly, lx]
-                    out_rgb[c, py, px, 0] += w * colors[g, 0]
-                    out_rgb[c, py, px, 1] += w * colors[g, 1]
-                    out_rgb[c, py, px, 2] += w * colors[g, 2]
-                    out_depth[c, py, px] += w * depths[g]
+                    acc[ly, lx, 0] += w * r
+                    acc[ly, lx, 1] += w * gg
+                    acc[ly, lx, 2] += w * b
+                    acc[ly, lx, 3] += w * z
                     T[ly, lx] = t_next
-                    out_last[c, py, px] = k + 1
+                    last_k[ly, lx] = k + 1
             if n_done == n_pix:
                 break
         for py in range(y0, y1):
             for px in range(x0, x1):
-                out_T[c, py, px] = T[py - y0, px - x0]
+                ly, lx = py - y0, px - x0
+                out_rgb[c, py, px, 0] = acc[ly, lx, 0]
+                out_rgb[c, py, px, 1] = acc[ly, lx, 1]
+                out_rgb[c, py, px, 2] = acc[ly, lx, 2]
+                out_depth[c, py, px] = acc[ly, lx, 3]
+                out_T[c, py, px] = T[ly, lx]
+                out_last[c, py, px] = last_k[ly, lx]
 
 
 @njit(parallel=True, fastmath=True, cache=True)
@@ -132,6 +144,7 @@ def rasterize_backward(means2d, conics, colors, opacities, depths, radii, gids, 
             bx0, bx1, by0, by1 = _box(mx, my, radii[g, 0], radii[g, 1], x0, y0, x1, y1)
             ca, cb, cc = conics[g, 0], conics[g, 1], conics[g, 2]
             o = opacities[g]
+            sigma_max = math.log(o / ALPHA_MIN)
             r, gg, b, z = colors[g, 0], colors[g, 1], colors[g, 2], depths[g]
             g_mx = g_my = g_a = g_b = g_c = g_o = g_r = g_g = g_bl = g_z = 0.0
             for py in range(by0, by1):
@@ -141,6 +154,8 @@ def rasterize_backward(means2d, conics, colors, opacities, depths, radii, gids, 
                         continue
                     dx = px + 0.5 - mx
                     sigma = 0.5 * (ca * dx * dx + cc * dy * dy) + cb * dx * dy
+                    if sigma < 0.0 or sigma > sigma_max:
+                        continue
                     vis = math.exp(-sigma)
                     alpha = min(ALPHA_MAX, o * vis)
                     if sigma < 0.0 or alpha < ALPHA_MIN:

@@ -59,10 +59,10 @@ class _Composite(torch.autograd.Function):
     def forward(ctx, means2d, conics, colors, opacities, depths, radii, bins, n_cams, width, height):
         np_in = [t.detach().contiguous().numpy() for t in (means2d, conics, colors, opacities, depths, radii)]
         gids, offsets = bins.pair_ids.numpy(), bins.tile_offsets.numpy()
-        rgb = np.zeros((n_cams, height, width, 3), np.float32)
-        acc_depth = np.zeros((n_cams, height, width), np.float32)
-        final_T = np.ones((n_cams, height, width), np.float32)
-        last = np.zeros((n_cams, height, width), np.int64)
+        rgb = np.empty((n_cams, height, width, 3), np.float32)
+        acc_depth = np.empty((n_cams, height, width), np.float32)
+        final_T = np.empty((n_cams, height, width), np.float32)
+        last = np.empty((n_cams, height, width), np.int64)
         _kernels.rasterize_forward(*np_in, gids, offsets, n_cams, height, width, bins.tiles_x, bins.tiles_y, TILE,
                                    rgb, acc_depth, final_T, last)
         ctx.np_in, ctx.bins, ctx.dims = np_in, bins, (n_cams, width, height)
