@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 #: Command groups: dotted module path of each ``register(subparsers)``.
@@ -56,11 +57,22 @@ def parse_range(text: str) -> range:
     return range(a, b)
 
 
+def set_torch_threads(n: int) -> None:
+    """Torch's intra-op threads for this process and the processes it spawns (through OMP_NUM_THREADS)."""
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    import torch
+
+    torch.set_num_threads(n)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="splatsearch",
         description="SplatSearch toolkit: embedded simulator, 3DGS mapping, VCICN data/training/evaluation, "
                     "and Instance Image Goal Navigation.")
+    parser.add_argument("--torch-threads", type=int, default=int(os.environ.get("SPLATSEARCH_TORCH_THREADS", 1)),
+                        help="torch intra-op threads (default 1: on a 2-core CPU, torch's threads fighting numba's "
+                             "and the simulator's make the online map 10-20x slower)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:
@@ -71,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    set_torch_threads(args.torch_threads)
     try:
         rc = args.func(args)
     except (ValueError, FileNotFoundError) as e:  # user errors: one clear line, no traceback

@@ -28,6 +28,7 @@ class PlannerConfig:
     turn_deg: float = 30.0
     collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
     collision_box_m: float = 0.25
+    window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin
 
 
 def yaw_towards(dxz) -> float:
@@ -53,19 +54,35 @@ class FMMPlanner:
         trav[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = True
         return trav
 
-    def distance_field(self, trav: np.ndarray, goal_cells: np.ndarray) -> np.ndarray:
-        """Arrival distance (m) from the goal cells over traversible cells (inf elsewhere)."""
-        phi = np.ones(trav.shape)
+    def distance_field(self, trav: np.ndarray, goal_cells: np.ndarray, include=None) -> np.ndarray:
+        """Arrival distance (m) from the goal cells over traversible cells (inf elsewhere); the
+        marching window also covers the ``include`` cell (the robot)."""
         g = goal_cells[self.grid.inside(goal_cells)]
+        out = np.full(trav.shape, np.inf)
         if len(g) == 0:
-            return np.full(trav.shape, np.inf)
+            return out
+        win = self._window(trav, g if include is None else np.vstack([g, np.atleast_2d(include)]))
+        sub = trav[win].copy()
+        g = g - np.array([win[0].start, win[1].start])
+        phi = np.ones(sub.shape)
         phi[g[:, 0], g[:, 1]] = 0.0
-        trav = trav.copy()
-        trav[g[:, 0], g[:, 1]] = True
-        d = skfmm.distance(np.ma.MaskedArray(phi, mask=~trav), dx=self.grid.resolution)
-        out = np.where(np.ma.getmaskarray(d), np.inf, np.ma.getdata(d))
-        out[~trav] = np.inf
+        sub[g[:, 0], g[:, 1]] = True
+        d = skfmm.distance(np.ma.MaskedArray(phi, mask=~sub), dx=self.grid.resolution)
+        field = np.where(np.ma.getmaskarray(d), np.inf, np.ma.getdata(d))
+        field[~sub] = np.inf
+        out[win] = field
         return out
+
+    def _window(self, trav: np.ndarray, cells: np.ndarray) -> tuple[slice, slice]:
+        """The part of the map worth marching over: known obstacles and ``cells``, plus a margin
+        (FMM over the whole 30 m map every step would dominate the main loop)."""
+        blocked = ~trav
+        rows, cols = np.nonzero(blocked.any(axis=1))[0], np.nonzero(blocked.any(axis=0))[0]
+        r = np.concatenate([rows[[0, -1]] if len(rows) else [], cells[:, 0]]).astype(int)
+        c = np.concatenate([cols[[0, -1]] if len(cols) else [], cells[:, 1]]).astype(int)
+        m = int(round(self.cfg.window_margin_m / self.grid.resolution))
+        n = trav.shape[0]
+        return slice(max(r.min() - m, 0), min(r.max() + m + 1, n)), slice(max(c.min() - m, 0), min(c.max() + m + 1, n))
 
     def act(self, occupied: np.ndarray, position_xz, yaw: float, goal_cells: np.ndarray,
             stop_distance: float) -> tuple[Action | None, float]:
@@ -73,7 +90,7 @@ class FMMPlanner:
         ``stop_distance`` or when the goal is unreachable (distance inf)."""
         here = tuple(int(v) for v in self.grid.to_cells(np.asarray(position_xz)))
         for scale in (1.0, 0.6):  # replan with a thinner obstacle dilation when boxed in
-            field = self.distance_field(self.traversible(occupied, here, scale), np.atleast_2d(goal_cells))
+            field = self.distance_field(self.traversible(occupied, here, scale), np.atleast_2d(goal_cells), here)
             d_here = field[here] if self.grid.inside(np.array(here)) else math.inf
             if math.isfinite(d_here):
                 break
