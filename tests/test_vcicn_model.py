@@ -11,15 +11,6 @@ from splatsearch.vcicn.loss import diffusion_loss
 from splatsearch.vcicn.ref_kv import RefKVAttnProcessor, set_ref_kv
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: on a CPU shared with other jobs, two threads can make steps 10x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def tiny():
     torch.manual_seed(0)

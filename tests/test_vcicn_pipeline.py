@@ -12,15 +12,6 @@ from splatsearch.vcicn.config import load_model_config
 from splatsearch.vcicn.pipeline import VCICNPipeline
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: on a CPU shared with other jobs, two threads can make steps 10x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def pipe():
     torch.manual_seed(0)

@@ -257,36 +257,28 @@ def build_scene(scene_id: str) -> Scene:
 
 
 def _place(furnisher: _Furnisher, room: Room, cat: str, add) -> None:
-    """Place one object of ``cat``; a tv stands on a low cabinet, a monitor on a table."""
-    if cat == "tv":
-        stand = furnisher.place(room, "cabinet")
-        if stand is None:
+    """Place one object of ``cat``; a tv stands on a low cabinet facing the room, a monitor on a table."""
+    if cat in ("tv", "monitor"):
+        support = furnisher.place(room, "cabinet" if cat == "tv" else "table")
+        if support is None:
             return
-        add("cabinet", stand, room)
-        slo, shi = _footprint(stand)
-        tv = furnisher.builder.build("tv")
-        front = _facing(stand)
-        tlo, thi = _footprint(transform_parts(tv, front, np.zeros(3)))
-        centre = 0.5 * (slo + shi)
-        off = np.array([centre[0] - 0.5 * (tlo[0] + thi[0]), shi[1], centre[2] - 0.5 * (tlo[2] + thi[2])])
-        add("tv", transform_parts(tv, front, off), room)
-        return
-    if cat == "monitor":
-        desk = furnisher.place(room, "table")
-        if desk is None:
-            return
-        add("table", desk, room)
-        dlo, dhi = _footprint(desk)
-        mon = furnisher.builder.build("monitor")
-        turns = int(furnisher.rng.integers(0, 4))
-        mlo, mhi = _footprint(transform_parts(mon, turns, np.zeros(3)))
-        centre = 0.5 * (dlo + dhi)
-        off = np.array([centre[0] - 0.5 * (mlo[0] + mhi[0]), dhi[1], centre[2] - 0.5 * (mlo[2] + mhi[2])])
-        add("monitor", transform_parts(mon, turns, off), room)
+        add("cabinet" if cat == "tv" else "table", support, room)
+        local = furnisher.builder.build(cat)
+        turns = _facing(support) if cat == "tv" else int(furnisher.rng.integers(0, 4))
+        add(cat, _on_top_of(support, local, turns), room)
         return
     placed = furnisher.place(room, cat)
     if placed is not None:
         add(cat, placed, room)
+
+
+def _on_top_of(support: list[Part], local: list[Part], turns: int) -> list[Part]:
+    """``local`` parts turned by ``turns`` quarter turns and centred on top of ``support``."""
+    slo, shi = _footprint(support)
+    lo, hi = _footprint(transform_parts(local, turns, np.zeros(3)))
+    centre = 0.5 * (slo + shi)
+    return transform_parts(local, turns, np.array([centre[0] - 0.5 * (lo[0] + hi[0]), shi[1],
+                                                   centre[2] - 0.5 * (lo[2] + hi[2])]))
 
 
 def _facing(parts: list[Part]) -> int:
