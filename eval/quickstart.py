@@ -29,11 +29,14 @@ class QuickstartConfig:
     harvest_preset: str = "tiny"
     harvest_steps: int = 120
     view_size: int = 64  # NVSM / VCICN resolution (MVInpainter-O: 256)
-    train_steps: int = 150
+    train_steps: int = 300
+    vae_pretrain_steps: int = 300
     eval_limit: int = 8
     episode_homes: int = 2
     episodes_per_home: int = 2
-    navigate_limit: int = 4
+    navigate_limit: int = 3
+    navigate_camera: tuple[int, int] = (160, 120)  # robot camera while navigating (default: 320x240)
+    navigate_steps: int = 250
     seed: int = 0
 
 
@@ -101,18 +104,22 @@ def quickstart(args: argparse.Namespace) -> int:
     ckpt = out / "vcicn"
     step("finetune", [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "1",
                       "--num_machines", "1", "--mixed_precision", "no", "--dynamo_backend", "no",
-                      str(REPO / "train" / "finetune.py"), "--config", "tiny",
+                      "--num_cpu_threads_per_process", "1", str(REPO / "train" / "finetune.py"), "--config", "tiny",
                       "--train_data", str(out / "data" / "train" / "shard-*.tar"),
                       "--validation_data", str(out / "data" / "heldout" / "shard-*.tar"),
                       "--output_dir", str(ckpt), "--resolution", size, "--max_train_steps", str(cfg.train_steps),
-                      "--seed", str(cfg.seed), "--resume_from_checkpoint", "latest"])
+                      "--vae_pretrain_steps", str(cfg.vae_pretrain_steps), "--seed", str(cfg.seed),
+                      "--resume_from_checkpoint", "latest"])
     step("evaluate", _cli("eval", "inpaint", "--checkpoint", str(ckpt), "--data", str(out / "data" / "heldout"),
                           "--out", str(out / "eval"), "--methods", "vcicn,telea,none", "--limit",
                           str(cfg.eval_limit)))
     step("navigate", _cli("navigate", "run", "--agent", "splatsearch", "--checkpoint", str(ckpt), "--episodes",
                           str(out / "episodes"), "--split", "val_hard", "--limit", str(cfg.navigate_limit),
                           "--out", str(out / "navigate"), "--pictures",
-                          "--agent-set", f"nvsm.image_size={size}", "--agent-set", "vcicn.asynchronous=false"))
+                          "--agent-set", f"nvsm.image_size={size}", "--agent-set", "vcicn.asynchronous=false",
+                          "--set", f"sim.camera.width={cfg.navigate_camera[0]}",
+                          "--set", f"sim.camera.height={cfg.navigate_camera[1]}",
+                          "--set", f"sim.max_steps={cfg.navigate_steps}"))
     summary = write_summary(out, cfg, times, time.perf_counter() - t0, log)
     print("\n" + summary)
     return 0
@@ -129,7 +136,8 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         f"Wall time {total_s / 60:.1f} min: " + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()) + ".", "",
         f"- dataset: {manifest['samples']} training samples from {manifest['homes']} homes, per class "
         f"{manifest['classes']}; mean missing fraction {manifest['missing_fraction']['mean']:.3f}",
-        f"- fine-tuning: {cfg.train_steps} steps of the tiny VCICN, last loss {last:.4f}; curve: "
+        f"- fine-tuning: VAE pretrained {cfg.vae_pretrain_steps} steps, then {cfg.train_steps} steps of the tiny "
+        f"VCICN, last loss {last:.4f}; curve: "
         f"{out / 'loss_curve.png'}", "",
         "## Offline inpainting (held-out home)", "", inpaint, "",
         f"Grids: {out / 'eval' / 'grids'}", "",

@@ -30,7 +30,7 @@ def shards(tmp_path_factory):
 def _train(out, shards, *extra):
     AcceleratorState._reset_state(True)
     args = ["--config", "tiny", "--train_data", shards[0], "--output_dir", str(out), "--report_to", "none",
-            "--dataloader_num_workers", "0", "--lr_warmup_steps", "2", *extra]
+            "--dataloader_num_workers", "0", "--lr_warmup_steps", "2", "--vae_pretrain_steps", "0", *extra]
     assert main(args) == 0
     return _losses(out)
 
@@ -107,10 +107,12 @@ def test_two_process_cpu_training(tmp_path, shards):
            "--mixed_precision", "no", "--dynamo_backend", "no", str(ROOT / "train" / "finetune.py"),
            "--config", "tiny", "--train_data", shards[0], "--validation_data", shards[1], "--output_dir", str(out),
            "--max_train_steps", "3", "--checkpointing_steps", "2", "--validation_steps", "3",
-           "--validation_inference_steps", "2", "--report_to", "none", "--dataloader_num_workers", "1"]
+           "--validation_inference_steps", "2", "--report_to", "none", "--dataloader_num_workers", "1",
+           "--vae_pretrain_steps", "2"]  # the main process fits the VAE, the other waits and loads it
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert json.loads((out / "training_summary.json").read_text())["num_processes"] == 2
     assert sorted(_losses(out)) == [1, 2, 3] and (out / "checkpoint-2" / "unet").is_dir()
+    assert (out / "vae_pretrained" / "config.json").is_file()
     assert (out / "model_index.json").is_file()

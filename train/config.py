@@ -68,6 +68,10 @@ class TrainConfig:
     validation_guidance_scale: float = _f(7.5, "CFG scale of the validation grid (MVInpainter: 7.5 for novel views)")
     early_stopping_patience: int | None = _f(None, "stop after this many validations without a lower loss")
     early_stopping_min_delta: float = _f(0.0, "improvement smaller than this does not count")
+    vae_pretrain_steps: int = _f(0, "fit a randomly initialised VAE (tiny preset) as an autoencoder of the "
+                                    "training views for this many steps first (ours; 0 = keep the VAE as loaded)")
+    vae_learning_rate: float = _f(1e-3, "AdamW learning rate of the VAE pretraining")
+    vae_kl_weight: float = _f(1e-6, "weight of the KL term in the VAE pretraining")
     report_to: str = _f("tensorboard", "accelerate tracker: tensorboard | wandb | all | none")
 
 

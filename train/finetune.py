@@ -38,6 +38,7 @@ from train.checkpoints import (EarlyStopping, checkpoint_step, register_checkpoi
 from train.config import TrainConfig, parse_args
 from train.data import SequenceTransform, make_train_loader, make_validation_batches, to_device
 from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
+from train.vae import pretrained_vae
 from train.validation import completion_grid, save_grid, validation_loss
 
 WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
@@ -67,6 +68,10 @@ def setup(cfg: TrainConfig) -> Run:
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
     set_seed(cfg.seed)
     components = load_components(cfg)
+    if cfg.vae_pretrain_steps > 0:
+        pretrained_vae(components, cfg, accelerator,
+                       lambda: make_train_loader(cfg.train_data, _transform(cfg, components), cfg.train_batch_size,
+                                                 0, cfg.shuffle_buffer, cfg.seed))
     prepare_frozen(components, accelerator.device, WEIGHT_DTYPES[cfg.mixed_precision])
     unet = components["unet"]
     params = configure_trainable(unet, cfg)
@@ -144,9 +149,7 @@ def validate(run: Run, batches: list[dict], step: int) -> bool:
 def make_loaders(run: Run, start_step: int):
     """The endless training loader (resumed past ``start_step``) and the validation batches (main process)."""
     cfg, acc = run.cfg, run.accelerator
-    resolution = cfg.resolution or run.components["unet"].config.sample_size * 8
-    transform = SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
-                                  cfg.target_masked_prob, cfg.seed)
+    transform = _transform(cfg, run.components)
     loader = make_train_loader(cfg.train_data, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
                                cfg.shuffle_buffer, cfg.seed, acc.process_index, acc.num_processes,
                                skip_batches=start_step * cfg.gradient_accumulation_steps)
@@ -157,6 +160,12 @@ def make_loaders(run: Run, start_step: int):
         if not val_batches:
             raise ValueError(f"--validation_data {cfg.validation_data} holds no sample")
     return loader, val_batches
+
+
+def _transform(cfg: TrainConfig, components: dict) -> SequenceTransform:
+    resolution = cfg.resolution or components["unet"].config.sample_size * 8
+    return SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
+                             cfg.target_masked_prob, cfg.seed)
 
 
 def train(run: Run, start_step: int) -> int:

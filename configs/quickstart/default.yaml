@@ -4,9 +4,12 @@ heldout_homes: 1        # validation + offline evaluation
 harvest_preset: tiny    # configs/datagen/tiny.yaml
 harvest_steps: 120      # exploration steps per home
 view_size: 64           # NVSM / VCICN resolution (MVInpainter-O: 256)
-train_steps: 150        # the paper: 10k steps at batch 64
+train_steps: 300        # the paper: 10k steps at batch 64
+vae_pretrain_steps: 300 # ours: the tiny VAE starts random (train/vae.py)
 eval_limit: 8           # held-out samples evaluated
 episode_homes: 2
 episodes_per_home: 2
-navigate_limit: 4       # val_hard episodes navigated with the checkpoint
+navigate_limit: 3       # val_hard episodes navigated with the checkpoint
+navigate_camera: [160, 120]  # robot camera while navigating (default 320x240)
+navigate_steps: 250     # step budget per episode (default 500)
 seed: 0

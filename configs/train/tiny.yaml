@@ -21,4 +21,6 @@ validation_inference_steps: 10
 validation_guidance_scale: 3.0 # not from the paper
 early_stopping_patience: 3
 report_to: tensorboard
+vae_pretrain_steps: 300        # ours: the tiny VAE starts random (SD/MVInpainter bring a trained one)
+vae_learning_rate: 2.0e-3
 seed: 0
