@@ -6,7 +6,9 @@
 - :class:`OnlineGaussianMap` and :class:`MapConfig`: the online sparse map of ActiveSplat (Eq. 3-5).
 """
 
+from .online_map import MapConfig, MapRender, OnlineGaussianMap, UpdateStats
 from .params import Gaussians
 from .rasterizer import CPURasterizer, CUDARasterizer, Rasterizer, default_rasterizer
 
-__all__ = ["Gaussians", "Rasterizer", "CPURasterizer", "CUDARasterizer", "default_rasterizer"]
+__all__ = ["Gaussians", "Rasterizer", "CPURasterizer", "CUDARasterizer", "default_rasterizer",
+           "MapConfig", "MapRender", "OnlineGaussianMap", "UpdateStats"]

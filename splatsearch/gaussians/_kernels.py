@@ -13,9 +13,9 @@ Compiled with ``cache=True``: numba stores the machine code beside this file, or
 cache directory when the package directory is read-only (or in ``NUMBA_CACHE_DIR`` when set).
 
 Threads: unless ``NUMBA_THREADING_LAYER`` is set, this module selects numba's own ``workqueue`` layer
-(process-wide). On a shared 2-core CPU the OpenMP layer's spinning threads, competing with torch's,
-made a map update 5-20x slower under load; ``workqueue`` stayed within 1.5x. Its limitation: no
-concurrent parallel kernels from several Python threads.
+(process-wide). On our shared 2-core CPU under load, map updates with the OpenMP layer (whose idle
+threads spin, competing with torch's) took 1-8 s in several runs against ~0.3 s with ``workqueue``.
+Its limitation: no concurrent parallel kernels from several Python threads.
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from .projection import ALPHA_MIN
+
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
 ALPHA_MAX = 0.999  #: alpha clamp (gsplat; Inria's original uses 0.99)
-ALPHA_MIN = 1.0 / 255.0  #: skip threshold
 T_MIN = 1e-4  #: transmittance at which a pixel stops
 N_GRAD = 10  #: per-intersection gradient row: mean2d (2), conic (3), opacity, colour (3), depth
 

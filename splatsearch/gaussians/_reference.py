@@ -10,9 +10,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ._kernels import ALPHA_MAX, ALPHA_MIN, T_MIN
+from ._kernels import ALPHA_MAX, T_MIN
 from .params import Gaussians
-from .projection import opacity_extent, project
+from .projection import ALPHA_MIN, opacity_extent, project
 from .rasterizer import RenderOutput, check_cameras, expected_depth
 
 
