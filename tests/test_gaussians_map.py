@@ -11,7 +11,7 @@ from gaussians_scenes import box_room_frame
 from splatsearch import geometry
 from splatsearch.gaussians.io import load_ply, save_ply
 from splatsearch.gaussians.online_map import MapConfig, OnlineGaussianMap, densify_mask
-from splatsearch.gaussians.ssim import ssim
+from splatsearch.gaussians.ssim import ssim, ssim_map
 
 W, H = 96, 72
 K = geometry.intrinsics_from_hfov(W, H, 79.0)
@@ -34,6 +34,9 @@ def test_ssim_matches_skimage():
     ref = structural_similarity(a, b, gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
                                 data_range=1.0, channel_axis=2)
     assert ssim(torch.tensor(a), torch.tensor(b)).item() == pytest.approx(ref, abs=1e-6)
+    _, full = structural_similarity(a, b, gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
+                                    data_range=1.0, channel_axis=2, full=True)
+    np.testing.assert_allclose(ssim_map(torch.tensor(a), torch.tensor(b)).numpy(), full[5:-5, 5:-5].mean(-1), atol=1e-6)
     assert ssim(torch.tensor(a), torch.tensor(a)).item() == pytest.approx(1.0, abs=1e-6)
 
 
