@@ -38,5 +38,5 @@ nvsm:
   max_replacements: 2        # ours
   crop_margin: 1.5           # ours
 fem:
-  tau_m: 11                  # ours: `splatsearch perception calibrate` (SIFT, val homes 0:4, goal-image pairs:
-                             # precision 0.48, recall 0.74); the paper sets tau_m "through simulated experiments"
+  tau_m: 7                   # ours: `splatsearch perception calibrate` (SIFT, val homes 0:4, goal-image pairs:
+                             # best F1 0.60 at precision 0.51, recall 0.74); the paper sets tau_m "through simulated experiments"

@@ -64,7 +64,7 @@ class NVSMConfig:
 class FEMConfig:
     """Object score s_max and match threshold tau_m (IV.E)."""
 
-    tau_m: int = 11  # ours, from `splatsearch perception calibrate` (SIFT, val 0:4); the paper gives no number
+    tau_m: int = 7  # ours, from `splatsearch perception calibrate` (SIFT, val 0:4); the paper gives no number
 
 
 @dataclass
