@@ -34,30 +34,47 @@ def load_agent_config(name: str, overrides=()):
     return load_config(AgentConfig, "agent", presets, overrides)
 
 
-def make_agent_factory(name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
-    """``(sim, episode) -> agent`` for an agent preset; the episode is read only by the oracle."""
-    if name == "oracle":
-        from .oracle import OracleAgent
+class AgentFactory:
+    """``(sim, episode) -> agent`` for an agent preset; picklable, so worker processes can build their
+    own (the VCICN pipeline and the backends are loaded once per process, on first use). The
+    episode is read only by the oracle."""
 
-        return lambda sim, episode: OracleAgent(sim, episode, cfg.success_distance), None
-    if name not in agent_names():
-        raise ValueError(f"unknown agent {name!r}; available: {agent_names()}")
-    from splatsearch.agent import SplatSearchAgent
-    from splatsearch.perception.factories import make_backends
-
-    acfg = load_agent_config(name, agent_overrides)
-    pipeline = None
-    if acfg.use_vcicn:
-        if checkpoint is None:
+    def __init__(self, name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
+        if name not in agent_names():
+            raise ValueError(f"unknown agent {name!r}; available: {agent_names()}")
+        self.name, self.cfg, self.checkpoint = name, cfg, checkpoint
+        self.agent_cfg = None if name == "oracle" else load_agent_config(name, agent_overrides)
+        if self.agent_cfg is not None and self.agent_cfg.use_vcicn and checkpoint is None:
             print(f"{name}: no --checkpoint given, so VCICN is off and FEM scores the raw NVSM renders "
                   "(the no_vcicn ablation)", file=sys.stderr)
-            acfg.use_vcicn = False
-        else:
-            from splatsearch.vcicn.pipeline import VCICNPipeline
+            self.agent_cfg.use_vcicn = False
+        if self.agent_cfg is not None and self.agent_cfg.use_vcicn:
+            from splatsearch.vcicn.pipeline import check_vcicn_folder
 
-            pipeline = VCICNPipeline.from_pretrained(checkpoint)
-    backends = make_backends(acfg.backends)
-    return (lambda sim, episode: SplatSearchAgent(acfg, backends, pipeline)), acfg
+            check_vcicn_folder(checkpoint)  # fail now, not in every episode
+        self._loaded = None
+
+    def __getstate__(self):
+        return {**self.__dict__, "_loaded": None}
+
+    def __call__(self, sim, episode):
+        if self.name == "oracle":
+            from .oracle import OracleAgent
+
+            return OracleAgent(sim, episode, self.cfg.success_distance)
+        from splatsearch.agent import SplatSearchAgent
+
+        if self._loaded is None:
+            from splatsearch.perception.factories import make_backends
+
+            pipeline = None
+            if self.agent_cfg.use_vcicn:
+                from splatsearch.vcicn.pipeline import VCICNPipeline
+
+                pipeline = VCICNPipeline.from_pretrained(self.checkpoint)
+                pipeline.set_progress_bar_config(disable=True)
+            self._loaded = (make_backends(self.agent_cfg.backends), pipeline)
+        return SplatSearchAgent(self.agent_cfg, *self._loaded)
 
 
 def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> list:
@@ -68,17 +85,17 @@ def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> 
 
 
 def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpoint=None, agent_overrides=(),
-              pictures: bool = False) -> dict:
+              pictures: bool = False, num_workers: int = 1) -> dict:
     """Run one agent preset over ``episodes`` into ``out``; returns the summary."""
     from splatsearch.config import save_config
 
     from .runner import RunConfig, run_episodes, write_summary
 
-    factory, acfg = make_agent_factory(name, cfg, checkpoint, agent_overrides)
+    factory = AgentFactory(name, cfg, checkpoint, agent_overrides)
     save_config(cfg, out)
-    if acfg is not None:
-        save_config(acfg, out, "agent_config.yaml")
-    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance))
+    if factory.agent_cfg is not None:
+        save_config(factory.agent_cfg, out, "agent_config.yaml")
+    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance), num_workers=num_workers)
     if pictures:
         from .visualize import save_episode_pictures
 
@@ -92,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
     episodes = select(load_episodes(args.episodes, args.split), args.shard, args.limit)
-    s = run_agent(args.agent, episodes, Path(args.out), cfg, args.checkpoint, args.agent_overrides, args.pictures)
+    s = run_agent(args.agent, episodes, Path(args.out), cfg, args.checkpoint, args.agent_overrides, args.pictures,
+                  args.num_workers)
     print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
           f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
     return 0
@@ -114,7 +132,7 @@ def bench(args: argparse.Namespace) -> int:
         for name in agents:
             out = Path(args.out) / name / split
             table.setdefault(name, {})[split] = run_agent(name, episodes, out, cfg, args.checkpoint,
-                                                          args.agent_overrides)
+                                                          args.agent_overrides, num_workers=args.num_workers)
     lines = ["| agent | " + " | ".join(f"{s} SR | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
     for name in agents:
@@ -135,6 +153,7 @@ def _common(p) -> None:
     p.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (from train/finetune.py)")
     p.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
     p.add_argument("--limit", type=int, default=None, help="at most N episodes per split (after sharding)")
+    p.add_argument("--num-workers", type=int, default=1, help="episodes run in parallel processes")
     p.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
     add_config_args(p, "navigate", "default")

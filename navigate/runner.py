@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from splatsearch.sim import EmbeddedSimulator, SimConfig
 from splatsearch.stats import mean_ci95
 from splatsearch.sim.base import Action
@@ -50,6 +52,9 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
            "stop_reason": "stop" if sim.stopped else "step_budget", "seconds": seconds,
            "trajectory": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in sim.state.trajectory]}
     out["module_seconds"] = dict(getattr(agent, "module_seconds", {})) or {"agent_total": seconds}
+    steps_s = getattr(agent, "step_seconds", None)
+    if steps_s:
+        out["main_loop_s_per_step"] = float(np.median(steps_s))
     for k in ("stop_reason", "recognitions"):
         if getattr(agent, k, None) is not None:
             out[f"agent_{k}"] = _jsonable(getattr(agent, k))
@@ -75,25 +80,15 @@ def _done_keys(path: Path) -> set[str]:
     return keys
 
 
-def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLike, cfg: RunConfig,
-                 progress: bool = True) -> list[dict]:
-    """Run ``episodes`` (already sharded/limited), appending one JSON line each to ``episodes.jsonl``."""
-    from tqdm import tqdm
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "episodes.jsonl"
-    done = _done_keys(path)
-    todo = [e for e in episodes if episode_key(e) not in done]
-    sims: dict[str, EmbeddedSimulator] = {}
-    with open(path, "a") as f:
-        for ep in tqdm(todo, desc="episodes", disable=not progress):
+def _run_scene(job) -> list[dict]:
+    """Run one scene's episodes in order with one simulator (a worker process's unit of work)."""
+    episodes, make_agent, cfg = job
+    sim, out = None, []
+    try:
+        for ep in episodes:
             try:
-                if ep.scene_id not in sims:
-                    for s in sims.values():
-                        s.close()
-                    sims = {ep.scene_id: EmbeddedSimulator(ep.scene_id, cfg.sim)}
-                sim = sims[ep.scene_id]
+                if sim is None:
+                    sim = EmbeddedSimulator(ep.scene_id, cfg.sim)
                 agent = make_agent(sim, ep)
                 try:
                     rec = run_episode(sim, agent, ep, cfg)
@@ -104,10 +99,50 @@ def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLik
                 rec = {"scene_id": ep.scene_id, "episode_id": ep.episode_id, "object_category": ep.object_category,
                        "success": 0.0, "spl": 0.0, "error": f"{type(e).__name__}: {e}",
                        "traceback": traceback.format_exc(limit=5)}
-            f.write(json.dumps(rec) + "\n")
-            f.flush()
-    for s in sims.values():
-        s.close()
+            out.append(rec)
+    finally:
+        if sim is not None:
+            sim.close()
+    return out
+
+
+def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLike, cfg: RunConfig,
+                 progress: bool = True, num_workers: int = 1) -> list[dict]:
+    """Run ``episodes`` (already sharded/limited), appending one JSON line each to ``episodes.jsonl``.
+
+    With ``num_workers`` > 1, scenes run in that many spawned processes (``make_agent`` must then be
+    picklable); lines are written by this process as episodes finish, so a killed run resumes.
+    """
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "episodes.jsonl"
+    done = _done_keys(path)
+    todo = [e for e in episodes if episode_key(e) not in done]
+    by_scene: dict[str, list] = {}
+    for e in todo:
+        by_scene.setdefault(e.scene_id, []).append(e)
+    jobs = [([e], make_agent, cfg) for eps in by_scene.values() for e in eps] if num_workers > 1 else \
+        [(eps, make_agent, cfg) for eps in by_scene.values()]
+    bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
+    with open(path, "a") as f:
+        def write(records):
+            for rec in records:
+                f.write(json.dumps(rec) + "\n")
+                f.flush()
+                bar.update()
+
+        if num_workers > 1:  # spawn: each worker needs its own EGL context
+            with mp.get_context("spawn").Pool(num_workers) as pool:
+                for records in pool.imap_unordered(_run_scene, jobs):
+                    write(records)
+        else:
+            for job in jobs:
+                write(_run_scene(job))
+    bar.close()
     return read_results(path)
 
 
@@ -128,7 +163,9 @@ def summarize(rows: list[dict]) -> dict:
     return {"episodes": len(rows), "errors": len(rows) - len(ok), "success_rate": sr, "success_rate_ci95": sr_ci,
             "spl": spl, "spl_ci95": spl_ci, "successes": int(sum(r["success"] for r in rows)),
             "mean_distance_to_goal": (sum(r["distance_to_goal"] for r in ok) / len(ok)) if ok else None,
-            "mean_steps": (sum(r["steps"] for r in ok) / len(ok)) if ok else None}
+            "mean_steps": (sum(r["steps"] for r in ok) / len(ok)) if ok else None,
+            "main_loop_s_per_step": (float(np.median([r["main_loop_s_per_step"] for r in ok]))
+                                     if ok and all("main_loop_s_per_step" in r for r in ok) else None)}
 
 
 def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> dict:

@@ -126,6 +126,7 @@ class SplatSearchAgent:
         self.verified: set[int] = set()
         self.steps, self.last_action, self.last_position = 0, None, None
         self.module_seconds: dict[str, float] = defaultdict(float)
+        self.step_seconds: list[float] = []
         self.stop_reason: str | None = None
 
     def close(self) -> None:
@@ -134,6 +135,7 @@ class SplatSearchAgent:
 
     # ---- one timestep --------------------------------------------------------------------------
     def act(self, obs: Observation) -> Action:
+        t0, vcicn0 = time.perf_counter(), self.module_seconds["vcicn"]
         self.steps += 1
         pose = obs.pose_c2w
         xz, yaw = pose[:3, 3][[0, 2]], self._yaw(pose)
@@ -150,6 +152,8 @@ class SplatSearchAgent:
         with self._timer("ep"):
             action = self._ep(xz, yaw)
         self.last_action, self.last_position = action, xz
+        # the main loop's own time (MGM + SOIM + NVSM + FEM + EP), VCICN excluded
+        self.step_seconds.append(time.perf_counter() - t0 - (self.module_seconds["vcicn"] - vcicn0))
         return action
 
     @contextlib.contextmanager
