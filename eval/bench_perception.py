@@ -151,3 +151,6 @@ def register(sub) -> None:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--json", default=None, help="also write the numbers and the ROC to this JSON file")
     c.set_defaults(func=calibrate)
+    from .recognition import add_parser
+
+    add_parser(s)
