@@ -65,6 +65,7 @@ class AgentConfig:
     frontier_min_cells: int = 8
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
+    object_clearance_m: float = 0.6  # ours: occupied cells this close to a centroid belong to the object
     map_every: int = 1  # update the 3DGS map every N steps
     backends: BackendsConfig = field(default_factory=BackendsConfig)
     gaussians: MapConfig = field(default_factory=MapConfig)
@@ -207,7 +208,8 @@ class SplatSearchAgent:
                 continue
             try:
                 with self._timer("nvsm"):
-                    views = synthesize_views(entry, self.gmap, self.backends.matcher, self.cfg.nvsm)
+                    views = synthesize_views(entry, self.gmap, self.backends.matcher, self.cfg.nvsm,
+                                             lambda pose: self._camera_free(pose, entry.centroid))
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:
                     self._score(entry, obs.rgb[None], f"fallback:nvsm:{e}")
@@ -223,6 +225,21 @@ class SplatSearchAgent:
             else:
                 self._finish(entry.index, *self._complete(entry, views))
         self._collect(block=not self.cfg.vcicn.asynchronous)
+
+    def _camera_free(self, pose: np.ndarray, centroid: np.ndarray) -> bool:
+        """An NVSM camera is usable if it stands in explored free space and no occupied cell lies
+        between it and the object (cells within ``object_clearance_m`` of the centroid are the object)."""
+        occ, g = self.occupancy, self.occupancy.grid
+        eye, c = pose[:3, 3][[0, 2]], np.asarray(centroid)[[0, 2]]
+        rc = g.to_cells(eye)
+        if not g.inside(rc) or not occ.free[rc[0], rc[1]]:
+            return False
+        n = max(2, int(np.linalg.norm(c - eye) / (0.5 * g.resolution)))
+        pts = eye[None] + np.linspace(0.0, 1.0, n)[:, None] * (c - eye)[None]
+        pts = pts[np.linalg.norm(pts - c, axis=1) > self.cfg.object_clearance_m]
+        cells = g.to_cells(pts)
+        cells = cells[g.inside(cells)]
+        return not occ.occupied[cells[:, 0], cells[:, 1]].any()
 
     def _complete(self, entry: ObjectEntry, views: NovelViews) -> tuple[np.ndarray, str, float]:
         """VCICN on one object's views (worker thread); returns the views FEM should score."""

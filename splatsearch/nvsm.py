@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -80,8 +81,13 @@ def reference_crop(ref: ReferenceView, size: int, margin: float) -> tuple[np.nda
     return image, K
 
 
-def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMConfig | None = None) -> NovelViews:
-    """Render N_R views of ``entry`` from ``gmap`` (an ``OnlineGaussianMap``) as IV.C describes."""
+def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMConfig | None = None,
+                     camera_free: Callable[[np.ndarray], bool] | None = None) -> NovelViews:
+    """Render N_R views of ``entry`` from ``gmap`` (an ``OnlineGaussianMap``) as IV.C describes.
+
+    ``camera_free(pose_c2w)``, if given, also counts a camera as occluded when it is False (the agent
+    passes a test against its occupancy map: inside or behind a wall; ours, beside the paper's check).
+    """
     cfg = config or NVSMConfig()
     if cfg.n_views < 2:
         raise ValueError(f"nvsm.n_views must be >= 2 (view 0 + renders), got {cfg.n_views}")
@@ -100,7 +106,7 @@ def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMCon
     kept_poses, renders = [entry.reference.pose_c2w], len(poses)
     for k in range(len(azimuths)):  # 2. the occlusion check, replacing a view by the next angle
         az, pose, rgb, alpha = azimuths[k], poses[k], first.rgb[k], first.opacity[k]
-        ok = _visible_from(images[-1], rgb, matcher, cfg)
+        ok = _free(camera_free, pose) and _visible_from(images[-1], rgb, matcher, cfg)
         for j in range(1, cfg.max_replacements + 1):
             if ok:
                 break
@@ -109,7 +115,7 @@ def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMCon
             r = gmap.render(pose, K, size, size)
             renders += 1
             rgb, alpha = r.rgb, r.opacity
-            ok = _visible_from(images[-1], rgb, matcher, cfg)
+            ok = _free(camera_free, pose) and _visible_from(images[-1], rgb, matcher, cfg)
         images.append(rgb)
         opac.append(alpha.astype(np.float32))
         kept_az.append(az)
@@ -121,6 +127,10 @@ def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMCon
     return NovelViews(np.stack(images), masks, np.stack(kept_poses), np.stack([K0] + [K] * (cfg.n_views - 1)),
                       opacity, (np.asarray(kept_az) + 180.0) % 360.0 - 180.0, np.asarray(occluded), c,
                       cfg.radius_m, elevation, renders)
+
+
+def _free(camera_free, pose: np.ndarray) -> bool:
+    return camera_free is None or bool(camera_free(pose))
 
 
 def _visible_from(previous: np.ndarray, current: np.ndarray, matcher: Matcher, cfg: NVSMConfig) -> bool:
