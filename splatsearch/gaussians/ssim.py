@@ -34,23 +34,6 @@ def _blur(x: Tensor, taps: Tensor) -> Tensor:
 
 
 def ssim_map(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
-    """SSIM per pixel whose window lies inside the image, averaged over channels: [..., H - size + 1,
-    W - size + 1] for images [..., H, W, C] with values in [0, 1] (differentiable)."""
-    if img1.shape != img2.shape or img1.ndim < 3:
-        raise ValueError(f"ssim needs two images [..., H, W, C] of equal shape, got {tuple(img1.shape)} and {tuple(img2.shape)}")
-    H, W, C = img1.shape[-3:]
-    if H < size or W < size:
-        raise ValueError(f"ssim needs images of at least {size}x{size} pixels, got {W}x{H}")
-    to_planes = lambda x: x.movedim(-1, -3).reshape(-1, H, W)  # noqa: E731  [..., H, W, C] -> [B*C, H, W]
-    x, y = to_planes(img1), to_planes(img2)
-    stats = _blur(torch.cat([x, y, x * x, y * y, x * y]), gaussian_window(size, sigma).to(x))  # one pass for all five
-    mu_x, mu_y, xx, yy, xy = stats.chunk(5)
-    var_x, var_y, cov = xx - mu_x ** 2, yy - mu_y ** 2, xy - mu_x * mu_y
-    s = ((2 * mu_x * mu_y + C1) * (2 * cov + C2)) / ((mu_x ** 2 + mu_y ** 2 + C1) * (var_x + var_y + C2))
-    return s.reshape(*img1.shape[:-3], C, *s.shape[-2:]).mean(dim=-3)
-
-
-def ssim_map(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
     """Per-pixel SSIM of images [..., H, W, C] in [0, 1], averaged over channels:
     [..., H - size + 1, W - size + 1] (the pixels whose window lies inside the image). Differentiable."""
     if img1.shape != img2.shape or img1.ndim < 3:

@@ -49,3 +49,13 @@ def box_of_mask(mask: np.ndarray) -> tuple[int, int, int, int]:
     """Tight (x0, y0, x1, y1) box of a non-empty bool mask, exclusive end."""
     ys, xs = np.nonzero(mask)
     return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+
+
+def as_image_batch(images) -> np.ndarray:
+    """(H, W, 3) or (N, H, W, 3) RGB uint8 -> (N, H, W, 3), or a ValueError naming what came instead."""
+    images = np.asarray(images)
+    if images.ndim == 3:
+        images = images[None]
+    if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+        raise ValueError(f"expected RGB uint8 images (N, H, W, 3), got {images.dtype} {images.shape}")
+    return images

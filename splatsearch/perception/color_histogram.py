@@ -10,6 +10,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .base import as_image_batch
+
 _HSV_BINS = (16, 4, 4)
 _ORIENT_BINS = 8
 _GRID = 2
@@ -19,11 +21,7 @@ class ColorHistogramEncoder:
     dim = int(np.prod(_HSV_BINS)) + _ORIENT_BINS * _GRID * _GRID
 
     def encode(self, images: np.ndarray) -> np.ndarray:
-        images = np.asarray(images)
-        if images.ndim == 3:
-            images = images[None]
-        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
-            raise ValueError(f"expected RGB uint8 images (N, H, W, 3), got {images.dtype} {images.shape}")
+        images = as_image_batch(images)
         return np.stack([self._one(im) for im in images]).astype(np.float32)
 
     def _one(self, rgb: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .base import as_image_batch
+
 #: OpenAI CLIP's pixel mean / std, used by both CLIP and BLIP-2 image processors.
 CLIP_MEAN = np.array([0.48145466, 0.4578275, 0.40821073], np.float32)
 CLIP_STD = np.array([0.26862954, 0.26130258, 0.27577711], np.float32)
@@ -43,11 +45,7 @@ class _PooledEncoder:
         import cv2
         import torch
 
-        images = np.asarray(images)
-        if images.ndim == 3:
-            images = images[None]
-        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
-            raise ValueError(f"expected RGB uint8 images (N, H, W, 3), got {images.dtype} {images.shape}")
+        images = as_image_batch(images)
         s = self.image_size
         x = np.stack([cv2.resize(im, (s, s), interpolation=cv2.INTER_CUBIC) for im in images]).astype(np.float32)
         x = (x / 255.0 - CLIP_MEAN) / CLIP_STD  # (N, S, S, 3)
