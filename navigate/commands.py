@@ -85,7 +85,7 @@ def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> 
 
 
 def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpoint=None, agent_overrides=(),
-              pictures: bool = False, num_workers: int = 1) -> dict:
+              pictures: bool = False, num_workers: int = 1, animation: bool = False) -> dict:
     """Run one agent preset over ``episodes`` into ``out``; returns the summary."""
     from splatsearch.config import save_config
 
@@ -96,10 +96,10 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpo
     if factory.agent_cfg is not None:
         save_config(factory.agent_cfg, out, "agent_config.yaml")
     rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance), num_workers=num_workers)
-    if pictures:
+    if pictures or animation:
         from .visualize import save_episode_pictures
 
-        save_episode_pictures(rows, episodes, out / "pictures")
+        save_episode_pictures(rows, episodes, out / "pictures", animation)
     return write_summary(rows, out, f"{name}")
 
 
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
     episodes = select(load_episodes(args.episodes, args.split), args.shard, args.limit)
     s = run_agent(args.agent, episodes, Path(args.out), cfg, args.checkpoint, args.agent_overrides, args.pictures,
-                  args.num_workers)
+                  args.num_workers, args.animation)
     print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
           f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
     return 0
@@ -168,6 +168,7 @@ def register(sub) -> None:
                         "n_r4, n_r12, r_v0.5, r_v2, frontier_greedy)")
     r.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
     r.add_argument("--pictures", action="store_true", help="a top-down picture per episode")
+    r.add_argument("--animation", action="store_true", help="also an animated GIF of each trajectory")
     _common(r)
     r.set_defaults(func=run)
     b = s.add_parser("bench", help="Table II/III: SR and SPL per agent and split with 95% intervals")

@@ -49,8 +49,18 @@ def save_rgb(path, rgb: np.ndarray) -> None:
         raise OSError(f"could not write image {path}")
 
 
-def save_episode_pictures(rows: list[dict], episodes: list, folder) -> None:
-    """One top-down picture per finished episode, with its trajectory."""
+def save_animation(path, sim, episode, trajectory, frames: int = 40) -> None:
+    """An animated GIF of the trajectory growing over the top-down map (``frames`` frames)."""
+    from PIL import Image
+
+    n = len(trajectory)
+    cuts = sorted({max(2, round(n * (k + 1) / frames)) for k in range(frames)})
+    images = [Image.fromarray(topdown(sim, episode, trajectory[:c])) for c in cuts]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=120, loop=0)
+
+
+def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: bool = False) -> None:
+    """One top-down picture per finished episode, with its trajectory (and a GIF with ``animation``)."""
     from pathlib import Path
 
     from splatsearch.sim import EmbeddedSimulator
@@ -64,7 +74,10 @@ def save_episode_pictures(rows: list[dict], episodes: list, folder) -> None:
         if ep is None or "trajectory" not in r:
             continue
         sim = sims.setdefault(ep.scene_id, EmbeddedSimulator(ep.scene_id))
-        save_rgb(folder / f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}.png",
-                 topdown(sim, ep, [[x, 0.0, z] for x, z in r["trajectory"]]))
+        traj = [[x, 0.0, z] for x, z in r["trajectory"]]
+        stem = folder / f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
+        save_rgb(stem.with_suffix(".png"), topdown(sim, ep, traj))
+        if animation:
+            save_animation(stem.with_suffix(".gif"), sim, ep, traj)
     for s in sims.values():
         s.close()

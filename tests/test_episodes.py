@@ -134,3 +134,13 @@ def test_config_overrides_and_unknown_keys():
         load_config(SimConfig, "sim", "default", ["max_steps=lots"])
     with pytest.raises(ConfigError, match="unknown sim preset"):
         load_config(SimConfig, "sim", "nosuch")
+
+
+def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):
+    from PIL import Image
+
+    assert main(["navigate", "run", "--agent", "oracle", "--episodes", str(dataset), "--split", "val", "--limit", "1",
+                 "--out", str(tmp_path), "--animation"]) == 0
+    gif = sorted((tmp_path / "pictures").glob("*.gif"))
+    assert len(gif) == 1 and Image.open(gif[0]).n_frames > 1
+    assert (tmp_path / "summary.md").exists() and (tmp_path / "episodes.jsonl").exists()
