@@ -1,6 +1,6 @@
 # Recognition half of SplatSearch (paper IV.B SOIM, IV.C NVSM, IV.E FEM) and its perception backends.
 # "paper" = a value the paper states; "ours" = chosen here (the paper gives no number).
-# Backends with local weights (set *_path to a transformers checkpoint folder): detector owlv2,
+# Backends with local weights (set *_path to a local folder): detector yolo_onnx (YOLOv7 .onnx, OpenCV DNN) | owlv2,
 # segmenter sam, encoder blip2 | clip, matcher efficient_loftr (~14 s per pair on this CPU).
 backends:
   detector: oracle           # stands in for YOLOv7: simulator instance/class ground truth of what is visible

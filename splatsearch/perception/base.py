@@ -59,3 +59,22 @@ def as_image_batch(images) -> np.ndarray:
     if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
         raise ValueError(f"expected RGB uint8 images (N, H, W, 3), got {images.dtype} {images.shape}")
     return images
+
+
+def nms_detections(names: list[str], scores: np.ndarray, xywh: np.ndarray, width: int, height: int,
+                   threshold: float, iou: float) -> list[Detection]:
+    """Per-class non-maximum suppression of candidate boxes (``xywh`` (N, 4) pixels, ``scores`` (N,),
+    ``names`` (N,) their classes) into Detections clipped to the image."""
+    import cv2
+
+    out = []
+    names = np.asarray(names)
+    for name in np.unique(names[scores >= threshold]):
+        sel = np.nonzero((names == name) & (scores >= threshold))[0]
+        boxes = [[float(v) for v in xywh[i]] for i in sel]
+        for k in np.asarray(cv2.dnn.NMSBoxes(boxes, scores[sel].astype(float).tolist(), threshold, iou)).ravel():
+            bx, by, bw, bh = boxes[k]
+            x0, y0 = int(np.clip(bx, 0, width - 1)), int(np.clip(by, 0, height - 1))
+            x1, y1 = int(np.clip(np.ceil(bx + bw), x0 + 1, width)), int(np.clip(np.ceil(by + bh), y0 + 1, height))
+            out.append(Detection(str(name), float(scores[sel[k]]), (x0, y0, x1, y1)))
+    return out

@@ -57,7 +57,12 @@ def _owlv2(path, cfg: BackendsConfig):
     return Owlv2Detector(path)
 
 
-DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector, "owlv2": _owlv2}
+def _yolo_onnx(path, cfg: BackendsConfig):
+    from .yolo_onnx import YoloOnnxDetector
+    return YoloOnnxDetector(path)
+
+
+DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector, "owlv2": _owlv2, "yolo_onnx": _yolo_onnx}
 SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter, "sam": _sam}
 ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _blip2, "clip": _clip}
 MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}

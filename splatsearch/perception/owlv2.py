@@ -15,7 +15,7 @@ import numpy as np
 
 from ..sim.base import Observation
 from ..sim.objects import CLASSES
-from .base import Detection
+from .base import Detection, nms_detections
 from .hf_encoders import CLIP_MEAN, CLIP_STD, checkpoint_dir, model_type
 
 
@@ -48,13 +48,5 @@ class Owlv2Detector:
         scores = out.logits[0].sigmoid().numpy()  # (P, Q)
         best, query = scores.max(axis=1), scores.argmax(axis=1)
         cxcywh = out.pred_boxes[0].numpy() * side  # (P, 4) pixels of the padded square
-        result = []
-        for q in np.unique(query[best >= self.threshold]):
-            sel = np.nonzero((query == q) & (best >= self.threshold))[0]
-            xywh = [[float(cx - bw / 2), float(cy - bh / 2), float(bw), float(bh)] for cx, cy, bw, bh in cxcywh[sel]]
-            for k in np.asarray(cv2.dnn.NMSBoxes(xywh, best[sel].tolist(), self.threshold, self.nms_iou)).ravel():
-                bx, by, bw, bh = xywh[k]
-                x0, y0 = int(np.clip(bx, 0, w - 1)), int(np.clip(by, 0, h - 1))
-                x1, y1 = int(np.clip(np.ceil(bx + bw), x0 + 1, w)), int(np.clip(np.ceil(by + bh), y0 + 1, h))
-                result.append(Detection(classes[q], float(best[sel[k]]), (x0, y0, x1, y1)))
-        return result
+        xywh = np.concatenate([cxcywh[:, :2] - cxcywh[:, 2:] / 2, cxcywh[:, 2:]], axis=1)
+        return nms_detections([classes[q] for q in query], best, xywh, w, h, self.threshold, self.nms_iou)
