@@ -55,6 +55,8 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     steps_s = getattr(agent, "step_seconds", None)
     if steps_s:
         out["main_loop_s_per_step"] = float(np.median(steps_s))
+    if hasattr(agent, "map_snapshot"):
+        out["agent_map"] = agent.map_snapshot()
     for k in ("stop_reason", "recognitions"):
         if getattr(agent, k, None) is not None:
             out[f"agent_{k}"] = _jsonable(getattr(agent, k))

@@ -226,6 +226,25 @@ class SplatSearchAgent:
                 self._finish(entry.index, *self._complete(entry, views))
         self._collect(block=not self.cfg.vcicn.asynchronous)
 
+    def map_snapshot(self, stride: int = 4) -> dict:
+        """The agent's map at the end of an episode, compact, for pictures: frontiers, the objects of
+        D_O with their s_max, and the value map (every ``stride``-th cell of its mapped box)."""
+        if self.occupancy is None:
+            return {}
+        g = self.occupancy.grid
+        frontiers = detect_frontiers(self.occupancy.free, self.occupancy.explored, self.cfg.frontier_min_cells)
+        out = {"frontiers": g.to_world(np.array([f.cell for f in frontiers]).reshape(-1, 2)).round(2).tolist(),
+               "objects": [[round(float(e.centroid[0]), 2), round(float(e.centroid[2]), 2), e.category,
+                            int(self.scores.get(e.index, 0))] for e in self.db.entries]}
+        rows, cols = np.nonzero(self.value_map.confidence > 0)
+        if len(rows):
+            r0, c0 = rows.min(), cols.min()
+            v = self.value_map.value[r0:rows.max() + 1:stride, c0:cols.max() + 1:stride]
+            m = self.value_map.confidence[r0:rows.max() + 1:stride, c0:cols.max() + 1:stride] > 0
+            out["value_map"] = {"origin": g.to_world(np.array([r0, c0])).tolist(), "step_m": stride * g.resolution,
+                                "values": np.where(m, v, np.nan).round(3).tolist()}
+        return out
+
     def _camera_free(self, pose: np.ndarray, centroid: np.ndarray) -> bool:
         """An NVSM camera is usable if it stands in explored free space and no occupied cell lies
         between it and the object (cells within ``object_clearance_m`` of the centroid are the object)."""
