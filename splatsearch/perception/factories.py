@@ -32,34 +32,21 @@ def _sift(path, cfg: BackendsConfig):
     return SiftMatcher(cfg.sift_ratio, cfg.sift_ransac_px)
 
 
-def _blip2(path, cfg: BackendsConfig):
-    from .hf_encoders import Blip2VisionEncoder
-    return Blip2VisionEncoder(path)
+def _from_folder(module: str, cls: str) -> Callable:
+    """A builder for a backend whose only argument is its local checkpoint folder (imported lazily)."""
+    def build(path, cfg: BackendsConfig):
+        import importlib
+
+        return getattr(importlib.import_module(f"{__package__}.{module}"), cls)(path)
+    return build
 
 
-def _clip(path, cfg: BackendsConfig):
-    from .hf_encoders import ClipVisionEncoder
-    return ClipVisionEncoder(path)
-
-
-def _efficient_loftr(path, cfg: BackendsConfig):
-    from .loftr import EfficientLoftrMatcher
-    return EfficientLoftrMatcher(path)
-
-
-def _sam(path, cfg: BackendsConfig):
-    from .sam import SamSegmenter
-    return SamSegmenter(path)
-
-
-def _owlv2(path, cfg: BackendsConfig):
-    from .owlv2 import Owlv2Detector
-    return Owlv2Detector(path)
-
-
-def _yolo_onnx(path, cfg: BackendsConfig):
-    from .yolo_onnx import YoloOnnxDetector
-    return YoloOnnxDetector(path)
+_blip2 = _from_folder("hf_encoders", "Blip2VisionEncoder")
+_clip = _from_folder("hf_encoders", "ClipVisionEncoder")
+_efficient_loftr = _from_folder("loftr", "EfficientLoftrMatcher")
+_sam = _from_folder("sam", "SamSegmenter")
+_owlv2 = _from_folder("owlv2", "Owlv2Detector")
+_yolo_onnx = _from_folder("yolo_onnx", "YoloOnnxDetector")
 
 
 DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector, "owlv2": _owlv2, "yolo_onnx": _yolo_onnx}
