@@ -107,3 +107,22 @@ def test_projection_matches_gsplat_torch_reference():
     torch.testing.assert_close(ours.means2d[visible], means2d[visible])
     torch.testing.assert_close(ours.depths, depths)
     torch.testing.assert_close(ours.conics[visible], conics[visible], rtol=1e-4, atol=1e-5)
+
+
+def test_cheap_culling_keeps_every_pair_the_projection_keeps():
+    """may_be_visible is a superset of project()'s visible pairs (so culling with it changes no
+    image), and it does cull: Gaussians spread far around and behind the cameras."""
+    from splatsearch.gaussians.projection import may_be_visible, opacity_extent
+
+    g = random_gaussians(3000, seed=7)
+    rng = np.random.default_rng(7)
+    means = torch.as_tensor(rng.uniform(-6, 6, (3000, 3)), dtype=torch.float32)
+    scales = g.scales * torch.as_tensor(rng.uniform(0.2, 20.0, (3000, 1)), dtype=torch.float32)
+    viewmats, Ks = cameras(W, H, POSES)
+    extent = opacity_extent(g.opacities)
+    exact = (project(means[None], g.quats[None], scales[None], viewmats[:, None], Ks[:, None], W, H,
+                     extent=extent).radii > 0).all(-1)
+    cheap = may_be_visible(means, scales, viewmats, Ks, W, H, extent)
+    assert exact.sum() > 100
+    assert not (exact & ~cheap).any()
+    assert cheap.float().mean() < 0.6

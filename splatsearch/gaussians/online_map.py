@@ -31,6 +31,7 @@ from .. import geometry
 from ..config import from_dict, to_dict
 from .io import load_safetensors, save_safetensors
 from .params import Gaussians
+from .projection import may_be_visible, opacity_extent
 from .rasterizer import Rasterizer, default_rasterizer
 from .ssim import ssim
 
@@ -256,18 +257,30 @@ class OnlineGaussianMap:
 
     def _optimise(self, frame: _Frame) -> float:
         """Adam on L_p + L_g over the current frame and a random window of keyframes; a fresh optimiser
-        per frame (as SplaTAM's mapping). Returns the last loss."""
+        per frame (as SplaTAM's mapping). Returns the last loss.
+
+        Only the Gaussians that may be visible in these cameras are optimised: the others get zero
+        gradients, and a fresh Adam moves a parameter with zero gradients by exactly zero."""
         cfg = self.config
-        g = self.gaussians.requires_grad_(True)
+        n_kf = min(cfg.keyframe_window, len(self.keyframes))
+        windows = [[frame] + [self.keyframes[i] for i in
+                              (self._rng.choice(len(self.keyframes), size=n_kf, replace=False) if n_kf else [])]
+                   for _ in range(cfg.iterations)]
+        cams = {id(f): f for fs in windows for f in fs}.values()
+        h, w = frame.depth.shape
+        with torch.no_grad():
+            g_all = self.gaussians
+            seen = may_be_visible(g_all.means, g_all.scales, torch.stack([f.viewmat for f in cams]),
+                                  torch.stack([f.K for f in cams]), w, h, opacity_extent(g_all.opacities)).any(0)
+        index = torch.nonzero(seen, as_tuple=True)[0]
+        if len(index) == 0:
+            return 0.0
+        g = g_all.select(index).requires_grad_(True)
         lrs = {"means": cfg.lr_means, "quats": cfg.lr_quats, "log_scales": cfg.lr_log_scales,
                "logit_opacities": cfg.lr_logit_opacities, "colors": cfg.lr_colors}
         opt = torch.optim.Adam([{"params": [t], "lr": lrs[name]} for name, t in g.tensors().items()], eps=1e-15)
         loss = torch.zeros(())
-        for _ in range(cfg.iterations):
-            n_kf = min(cfg.keyframe_window, len(self.keyframes))
-            picks = self._rng.choice(len(self.keyframes), size=n_kf, replace=False) if n_kf else []
-            frames = [frame] + [self.keyframes[i] for i in picks]
-            h, w = frame.depth.shape
+        for frames in windows:
             rgb_hat, depth_hat, _ = self.rasterizer(g, torch.stack([f.viewmat for f in frames]),
                                                     torch.stack([f.K for f in frames]), w, h)
             loss = map_loss(torch.stack([f.rgb for f in frames]), torch.stack([f.depth for f in frames]),
@@ -277,7 +290,8 @@ class OnlineGaussianMap:
             opt.step()
         with torch.no_grad():
             g.colors.clamp_(0.0, 1.0)
-        g.requires_grad_(False)
+            for name, t in g.tensors().items():
+                getattr(g_all, name)[index] = t.detach()
         return float(loss.detach())
 
     # ---- persistence -----------------------------------------------------------------------------

@@ -56,6 +56,29 @@ def opacity_extent(opacities: Tensor) -> Tensor:
                        torch.sqrt(2.0 * torch.log(o / ALPHA_MIN)).clamp_max(EXTENT))
 
 
+def may_be_visible(means: Tensor, scales: Tensor, viewmats: Tensor, Ks: Tensor, width: int, height: int,
+                   extent: Tensor | float = EXTENT, eps2d: float = EPS2D, near_plane: float = NEAR_PLANE) -> Tensor:
+    """bool [C, N]: a superset of the (camera, Gaussian) pairs :func:`project` keeps, from the means
+    and the largest scale only (means [N, 3], scales [N, 3], viewmats [C, 4, 4], Ks [C, 3, 3]).
+
+    Cheap culling before the full projection: row i of Sigma' = A A^T with A = J R R_q S has norm at
+    most |J_i| max(S), and rotations keep norms, so sqrt(Sigma'_ii) <= sqrt(|J_i|^2 max(S)^2 + eps2d)
+    bounds the screen box of :func:`project` from above (J clamped the same way, 1% slack for rounding).
+    """
+    means_c = torch.einsum("cij,nj->cni", viewmats[:, :3, :3], means) + viewmats[:, None, :3, 3]
+    x, y, z = means_c.unbind(-1)  # [C, N]
+    fx, fy, cx, cy = (Ks[:, None, 0, 0], Ks[:, None, 1, 1], Ks[:, None, 0, 2], Ks[:, None, 1, 2])
+    zs = z.clamp_min(near_plane)
+    tx = torch.clamp(x / zs, min=-(cx / fx + 0.15 * width / fx), max=(width - cx) / fx + 0.15 * width / fx)
+    ty = torch.clamp(y / zs, min=-(cy / fy + 0.15 * height / fy), max=(height - cy) / fy + 0.15 * height / fy)
+    s2 = scales.max(-1).values.square()[None]  # [1, N]
+    ext = torch.as_tensor(extent)
+    rx = torch.sqrt((fx / zs).square() * (1 + tx.square()) * s2 + eps2d) * ext * 1.01 + 1
+    ry = torch.sqrt((fy / zs).square() * (1 + ty.square()) * s2 + eps2d) * ext * 1.01 + 1
+    u, v = fx * x / zs + cx, fy * y / zs + cy
+    return (z > near_plane) & (u + rx > 0) & (u - rx < width) & (v + ry > 0) & (v - ry < height)
+
+
 def project(means: Tensor, quats: Tensor, scales: Tensor, viewmats: Tensor, Ks: Tensor,
             width: int, height: int, extent: Tensor | float = EXTENT,
             eps2d: float = EPS2D, near_plane: float = NEAR_PLANE) -> Projected:

@@ -25,7 +25,7 @@ from torch import Tensor
 
 from . import _kernels
 from .params import Gaussians
-from .projection import EPS2D, NEAR_PLANE, Projected, opacity_extent, project
+from .projection import EPS2D, NEAR_PLANE, Projected, may_be_visible, opacity_extent, project
 from .tiles import TILE, bin_gaussians
 
 RenderOutput = tuple[Tensor, Tensor, Tensor]  # rgb [C, H, W, 3], depth [C, H, W], alpha [C, H, W]
@@ -98,15 +98,18 @@ class CPURasterizer:
         opac = gaussians.opacities
         extent = opacity_extent(opac.detach())
         with torch.no_grad():  # cull first, so that autograd only sees the visible (camera, Gaussian) pairs
-            full = project(gaussians.means[None], gaussians.quats[None], gaussians.scales[None],
-                           viewmats[:, None], Ks[:, None], W, H, extent=extent)  # [C, N, ...]
-            cams, ids = torch.nonzero((full.radii > 0).all(-1), as_tuple=True)  # [P] each
+            cams, ids = torch.nonzero(may_be_visible(gaussians.means, gaussians.scales, viewmats, Ks, W, H, extent),
+                                      as_tuple=True)  # a cheap superset, then the exact test of project()
+            full = project(gaussians.means[ids], gaussians.quats[ids], gaussians.scales[ids], viewmats[cams],
+                           Ks[cams], W, H, extent=extent[ids])  # [P', ...]
+            keep = (full.radii > 0).all(-1)
+            cams, ids = cams[keep], ids[keep]  # [P] each
         if torch.is_grad_enabled() and any(t.requires_grad for t in gaussians.tensors().values()):
             proj = project(gaussians.means[ids], gaussians.quats[ids], gaussians.scales[ids], viewmats[cams],
                            Ks[cams], W, H, extent=extent[ids])  # [P, ...]
         else:
-            proj = Projected(*(t[cams, ids] for t in full))
-        radii = full.radii[cams, ids]  # [P, 2]
+            proj = Projected(*(t[keep] for t in full))
+        radii = full.radii[keep]  # [P, 2]
         bins = bin_gaussians(proj.means2d, radii, proj.depths, cams, C, W, H)
         rgb, acc_depth, alpha = _Composite.apply(proj.means2d, proj.conics, gaussians.colors[ids], opac[ids],
                                                  proj.depths, radii, bins, C, W, H)
