@@ -118,33 +118,58 @@ def run(args: argparse.Namespace) -> int:
 
 def bench(args: argparse.Namespace) -> int:
     """The paper's Table II/III layout: SR and SPL per agent and split, with 95% intervals."""
-    import json
-
     from splatsearch.config import load_config
     from splatsearch.sim.episodes import load_episodes
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
-    splits = args.splits.split(",")
-    agents = args.agents.split(",")
-    table = {}
+    agents, splits = args.agents.split(","), args.splits.split(",")
     for split in splits:
         episodes = select(load_episodes(args.episodes, split), args.shard, args.limit)
         for name in agents:
-            out = Path(args.out) / name / split
-            table.setdefault(name, {})[split] = run_agent(name, episodes, out, cfg, args.checkpoint,
-                                                          args.agent_overrides, num_workers=args.num_workers)
-    lines = ["| agent | " + " | ".join(f"{s} SR | {s} SPL" for s in splits) + " |",
-             "|---|" + "---|---|" * len(splits)]
-    for name in agents:
-        cells = [f"{table[name][s]['success_rate']:.3f} ± {table[name][s]['success_rate_ci95']:.3f} | "
-                 f"{table[name][s]['spl']:.3f} ± {table[name][s]['spl_ci95']:.3f}" for s in splits]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    md = "\n".join(lines) + "\n\n± is the half-width of a 95% confidence interval; n = " + \
-        ", ".join(f"{s}: {table[agents[0]][s]['episodes']}" for s in splits) + " episodes.\n"
-    Path(args.out, "table.md").write_text(md)
-    Path(args.out, "table.json").write_text(json.dumps(table, indent=2))
-    print(md)
+            run_agent(name, episodes, Path(args.out) / name / split, cfg, args.checkpoint, args.agent_overrides,
+                      num_workers=args.num_workers)
+    print(write_bench_tables(Path(args.out), agents, splits))
     return 0
+
+
+def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
+    """table.md / table.json over every finished cell under ``out`` (``<agent>/<split>/summary.json``),
+    so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -."""
+    import json
+
+    cells = {}
+    for f in sorted(out.glob("*/*/summary.json")):
+        cells.setdefault(f.parent.parent.name, {})[f.parent.name] = json.loads(f.read_text())
+    agents = [a for a in agents if a in cells] + sorted(set(cells) - set(agents))
+    splits = sorted(set(splits) | {s for c in cells.values() for s in c})
+
+    def cell(a, s, fmt):
+        return fmt(cells[a][s]) if s in cells[a] else "-"
+
+    sr_spl = lambda c: (f"{c['success_rate']:.3f} ± {c['success_rate_ci95']:.3f} ({c['episodes']}) | "  # noqa: E731
+                        f"{c['spl']:.3f} ± {c['spl_ci95']:.3f}")
+    lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
+             "|---|" + "---|---|" * len(splits)]
+    lines += [f"| {a} | " + " | ".join(cell(a, s, sr_spl) if s in cells[a] else "- | -" for s in splits) + " |"
+              for a in agents]
+    lines += ["", "± is the half-width of a 95% confidence interval; (n) episodes.", "",
+              "| agent | split | matched goal | matched other | NVSM calls / ep | NVSM+VCICN s / call | "
+              "main loop s / step |", "|---|---|---|---|---|---|---|"]
+
+    def num(v, fmt="{:.3f}"):
+        return "-" if v is None else fmt.format(v)
+
+    for a in agents:
+        for s in splits:
+            if s in cells[a] and "matched_goal" in cells[a][s]:
+                c = cells[a][s]
+                lines.append(f"| {a} | {s} | {num(c['matched_goal'])} | {num(c['matched_other'])} | "
+                             f"{num(c['nvsm_calls_per_episode'], '{:.1f}')} | {num(c['nvsm_vcicn_s_per_call'], '{:.2f}')} | "
+                             f"{num(c['main_loop_s_per_step'])} |")
+    md = "\n".join(lines) + "\n"
+    (out / "table.md").write_text(md)
+    (out / "table.json").write_text(json.dumps(cells, indent=2))
+    return md
 
 
 def _common(p) -> None:

@@ -60,7 +60,20 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     for k in ("stop_reason", "recognitions"):
         if getattr(agent, k, None) is not None:
             out[f"agent_{k}"] = _jsonable(getattr(agent, k))
+    if hasattr(agent, "matched"):
+        out["matched"] = matched_instance(sim, episode, agent.matched)
     return out
+
+
+def matched_instance(sim, episode, entry) -> str:
+    """Which instance FEM's match was, judged with the simulator's ground truth (for the report only):
+    "goal", "other" (the nearest instance of the goal's class is another one) or "none"."""
+    if entry is None:
+        return "none"
+    same = [o for o in sim.objects() if o.category == episode.object_category]
+    c = np.asarray(entry.centroid)
+    nearest = min(same, key=lambda o: float(np.linalg.norm(np.asarray(o.center) - c)), default=None)
+    return "goal" if nearest is not None and str(nearest.object_id) == str(episode.goal_object_id) else "other"
 
 
 def _jsonable(v):
@@ -167,7 +180,22 @@ def summarize(rows: list[dict]) -> dict:
             "mean_distance_to_goal": (sum(r["distance_to_goal"] for r in ok) / len(ok)) if ok else None,
             "mean_steps": (sum(r["steps"] for r in ok) / len(ok)) if ok else None,
             "main_loop_s_per_step": (float(np.median([r["main_loop_s_per_step"] for r in ok]))
-                                     if ok and all("main_loop_s_per_step" in r for r in ok) else None)}
+                                     if ok and all("main_loop_s_per_step" in r for r in ok) else None),
+            **recognition_summary(ok)}
+
+
+def recognition_summary(rows: list[dict]) -> dict:
+    """How FEM decided: the share of episodes whose match was the goal / another instance, NVSM calls
+    per episode and the seconds of NVSM + VCICN per call (the issue's ``nvsm_vcicn_s_per_call``)."""
+    rows = [r for r in rows if "matched" in r]
+    if not rows:
+        return {}
+    calls = [sum(1 for x in r.get("agent_recognitions", []) if x["source"] != "frame") for r in rows]
+    secs = sum(r["module_seconds"].get("nvsm", 0.0) + r["module_seconds"].get("vcicn", 0.0) for r in rows)
+    return {"matched_goal": sum(r["matched"] == "goal" for r in rows) / len(rows),
+            "matched_other": sum(r["matched"] == "other" for r in rows) / len(rows),
+            "nvsm_calls_per_episode": float(np.mean(calls)),
+            "nvsm_vcicn_s_per_call": secs / sum(calls) if sum(calls) else None}
 
 
 def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> dict:

@@ -144,3 +144,29 @@ def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):
     gif = sorted((tmp_path / "pictures").glob("*.gif"))
     assert len(gif) == 1 and Image.open(gif[0]).n_frames > 1
     assert (tmp_path / "summary.md").exists() and (tmp_path / "episodes.jsonl").exists()
+
+
+def test_bench_in_parts_shares_one_table(dataset, tmp_path):
+    for split in ("val", "val_hard"):
+        assert main(["navigate", "bench", "--agents", "oracle", "--splits", split, "--limit", "2",
+                     "--episodes", str(dataset), "--out", str(tmp_path)]) == 0
+    table = (tmp_path / "table.md").read_text()
+    row = next(line for line in table.splitlines() if line.startswith("| oracle |"))
+    assert row.count("1.000 ± 0.000 (2)") == 2, table  # both splits' cells, from the two runs
+    assert set(json.loads((tmp_path / "table.json").read_text())["oracle"]) == {"val", "val_hard"}
+
+
+def test_matched_instance_is_judged_by_the_nearest_instance_of_the_class(dataset):
+    from types import SimpleNamespace
+
+    from navigate.runner import matched_instance
+
+    ep = next(e for e in load_episodes(dataset, "val")
+              if sum(o.category == e.object_category for o in EmbeddedSimulator(e.scene_id).objects()) > 1)
+    sim = EmbeddedSimulator(ep.scene_id)
+    same = [o for o in sim.objects() if o.category == ep.object_category]
+    goal = next(o for o in same if str(o.object_id) == ep.goal_object_id)
+    other = next(o for o in same if o is not goal)
+    assert matched_instance(sim, ep, SimpleNamespace(centroid=np.asarray(goal.center) + 0.05)) == "goal"
+    assert matched_instance(sim, ep, SimpleNamespace(centroid=np.asarray(other.center))) == "other"
+    assert matched_instance(sim, ep, None) == "none"
