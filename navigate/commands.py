@@ -74,7 +74,12 @@ class AgentFactory:
                 pipeline = VCICNPipeline.from_pretrained(self.checkpoint)
                 pipeline.set_progress_bar_config(disable=True)
             self._loaded = (make_backends(self.agent_cfg.backends), pipeline)
-        return SplatSearchAgent(self.agent_cfg, *self._loaded)
+        views = None
+        if self.agent_cfg.nvsm_views == "simulator":
+            from splatsearch.perception.oracle import OracleViews
+
+            views = OracleViews(sim)
+        return SplatSearchAgent(self.agent_cfg, *self._loaded, view_source=views)
 
 
 def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> list:

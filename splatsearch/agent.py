@@ -67,6 +67,7 @@ class AgentConfig:
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
     object_clearance_m: float = 0.6  # ours: occupied cells this close to a centroid belong to the object
     map_every: int = 1  # update the 3DGS map every N steps
+    nvsm_views: str = "map"  # "map": NVSM renders the 3DGS map (paper); "simulator": the oracle_nvsm diagnostic
     backends: BackendsConfig = field(default_factory=BackendsConfig)
     gaussians: MapConfig = field(default_factory=MapConfig)
     occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
@@ -98,10 +99,15 @@ class Recognition:
 class SplatSearchAgent:
     name = "splatsearch"
 
-    def __init__(self, cfg: AgentConfig, backends: Backends | None = None, pipeline=None):
+    def __init__(self, cfg: AgentConfig, backends: Backends | None = None, pipeline=None, view_source=None):
+        """``view_source``: what NVSM renders instead of the 3DGS map (``perception.oracle.OracleViews``
+        for the ``nvsm_views="simulator"`` diagnostic); None renders the map."""
         if cfg.recognition not in ("nvsm", "frame"):
             raise ValueError(f"recognition must be 'nvsm' or 'frame', got {cfg.recognition!r}")
-        self.cfg = cfg
+        if (cfg.nvsm_views == "simulator") != (view_source is not None):
+            raise ValueError(f"nvsm_views={cfg.nvsm_views!r} needs view_source "
+                             f"{'= OracleViews(sim)' if cfg.nvsm_views == 'simulator' else 'None'}")
+        self.cfg, self.view_source = cfg, view_source
         self.backends = backends or make_backends(cfg.backends)
         self.pipeline = pipeline if cfg.use_vcicn else None
         self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
@@ -200,7 +206,8 @@ class SplatSearchAgent:
         for entry, due in entries:
             if self.matched is not None:
                 break
-            if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or self.gmap is None:
+            source = self.view_source or self.gmap
+            if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or source is None:
                 if self.goal_image is not None:
                     self._score(entry, obs.rgb[None], "frame")
                 continue
@@ -208,7 +215,7 @@ class SplatSearchAgent:
                 continue
             try:
                 with self._timer("nvsm"):
-                    views = synthesize_views(entry, self.gmap, self.backends.matcher, self.cfg.nvsm,
+                    views = synthesize_views(entry, source, self.backends.matcher, self.cfg.nvsm,
                                              lambda pose: self._camera_free(pose, entry.centroid))
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:

@@ -48,6 +48,7 @@ def test_agent_finds_the_goal_in_a_small_home(home):
     ("no_vcicn", lambda c: not c.use_vcicn and c.use_nvsm),
     ("n_r4", lambda c: c.nvsm.n_views == 4),
     ("r_v2", lambda c: c.nvsm.radius_m == 2.0),
+    ("oracle_nvsm", lambda c: c.nvsm_views == "simulator" and not c.use_vcicn and c.use_nvsm),
     ("frontier_greedy", lambda c: c.recognition == "frame" and not c.use_gaussian_map
      and c.effective_weights().beta == 0 and c.effective_weights().delta == 0),
 ])
@@ -128,3 +129,27 @@ def test_nvsm_fires_for_the_harvester(home):
     for _ in range(12):
         obs = sim.step(agent.act(obs))
     assert events and all(shape == (8, 32, 32, 3) for _, shape in events)
+
+
+def test_oracle_views_render_nvsm_cameras_with_the_simulator(home):
+    """The oracle_nvsm diagnostic: NVSM runs without a 3DGS map, its views are the simulator's renders
+    of NVSM's cameras and nothing is missing; the agent refuses the switch without the view source."""
+    from splatsearch.perception.oracle import OracleViews
+
+    sim, eps = home
+    cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False, use_scs=False)
+    cfg.soim.f_O = 1
+    cfg.nvsm.image_size = 32
+    with pytest.raises(ValueError, match="needs view_source"):
+        SplatSearchAgent(cfg)
+    agent = SplatSearchAgent(cfg, view_source=OracleViews(sim))
+    events = []
+    agent.on_nvsm.append(lambda entry, views, obs: events.append(views))
+    obs = sim.reset(eps[0])
+    agent.reset(None, None)
+    for _ in range(12):
+        obs = sim.step(agent.act(obs))
+    assert events and agent.gmap is None
+    v = events[0]
+    assert not v.masks.any() and v.images.shape == (8, 32, 32, 3)
+    np.testing.assert_array_equal(v.images[3], sim.render(v.poses_c2w[3], v.Ks[3], (32, 32)).rgb)

@@ -2,6 +2,7 @@
 
 These two classes are the only place in the agent's perception that reads ``Observation.gt``; they
 see exactly what is visible in the frame (the rendered instance and class images).
+:class:`OracleViews` is a diagnostic, not a stand-in: NVSM's cameras rendered by the simulator.
 """
 
 from __future__ import annotations
@@ -61,3 +62,25 @@ class OracleSegmenter:
             inst = int(np.bincount(inside).argmax())
             out.append(Detection(d.category, d.score, d.box, gt.instance == inst))
         return out
+
+
+class OracleViews:
+    """A diagnostic view source for NVSM: the simulator renders NVSM's cameras, so the novel views are
+    perfect and nothing is missing (opacity 1). It bounds what the 3DGS map's renders could give FEM
+    (the ``oracle_nvsm`` agent preset); it reads the scene itself, so it is never a result."""
+
+    def __init__(self, sim):
+        self.sim = sim
+
+    def render_views(self, poses_c2w: np.ndarray, K: np.ndarray, width: int, height: int):
+        from ..gaussians.online_map import MapRender
+
+        rs = [self.sim.render(p, K, (width, height)) for p in np.asarray(poses_c2w).reshape(-1, 4, 4)]
+        return MapRender(np.stack([r.rgb for r in rs]), np.stack([r.depth for r in rs]),
+                         np.ones((len(rs), height, width), np.float32))
+
+    def render(self, pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int):
+        from ..gaussians.online_map import MapRender
+
+        r = self.render_views(np.asarray(pose_c2w)[None], K, width, height)
+        return MapRender(r.rgb[0], r.depth[0], r.opacity[0])
