@@ -52,7 +52,7 @@ def generate(args: argparse.Namespace) -> int:
 def show(args: argparse.Namespace) -> int:
     from navigate.visualize import save_rgb, topdown
     from splatsearch.sim import EmbeddedSimulator
-    from splatsearch.sim.episodes import load_episodes
+    from splatsearch.sim.episodes import load_episodes, render_goal_image
 
     eps = load_episodes(args.episodes, args.split)
     if not 0 <= args.index < len(eps):
@@ -61,8 +61,7 @@ def show(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     sim = EmbeddedSimulator(ep.scene_id)
-    ig = ep.image_goal
-    goal = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+    goal = render_goal_image(sim, ep)
     stem = f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
     save_rgb(out / f"{stem}_goal.png", goal)
     save_rgb(out / f"{stem}_map.png", topdown(sim, ep))

@@ -41,6 +41,8 @@ def explore_home(scene_id: str, steps: int, seed: int, agent_overrides=()):
 
 def recognition_counts(sim, entries: dict, episodes: list, matcher) -> list[dict]:
     """Per goal image whose instance was mapped: does it win under (a) raw views and (b) NVSM renders?"""
+    from splatsearch.sim.episodes import render_goal_image
+
     rows = []
     for ep in episodes:
         obj = sim.scene.object(int(ep.goal_object_id))
@@ -50,8 +52,7 @@ def recognition_counts(sim, entries: dict, episodes: list, matcher) -> list[dict
         true = min(same, key=lambda i: float(np.linalg.norm(same[i][1] - np.asarray(obj.center))))
         if np.linalg.norm(same[true][1] - np.asarray(obj.center)) > 0.75:
             continue  # the goal instance itself was never mapped
-        ig = ep.image_goal
-        goal = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+        goal = render_goal_image(sim, ep)
         raw = {i: matcher.correspondences(goal, e[2]) for i, e in same.items()}
         nvsm = {i: max(matcher.correspondences(goal, v) for v in e[3]) for i, e in same.items()}
         rows.append({"episode": f"{ep.scene_id}#{ep.episode_id}", "category": obj.category, "rivals": len(same) - 1,

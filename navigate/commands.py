@@ -206,3 +206,7 @@ def register(sub) -> None:
     b.add_argument("--splits", default="val,val_hard")
     _common(b)
     b.set_defaults(func=bench)
+
+    from .views import register as register_views
+
+    register_views(s)

@@ -18,6 +18,7 @@ import numpy as np
 from splatsearch.sim import EmbeddedSimulator, SimConfig
 from splatsearch.stats import mean_ci95
 from splatsearch.sim.base import Action
+from splatsearch.sim.episodes import render_goal_image
 
 from . import metrics
 
@@ -35,8 +36,7 @@ def episode_key(ep) -> str:
 def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     """Run one episode to STOP or the step budget; return its habitat-style measures."""
     obs = sim.reset(episode)
-    ig = episode.image_goal
-    goal_image = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+    goal_image = render_goal_image(sim, episode)
     d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
     t0 = time.perf_counter()
     agent.reset(goal_image, episode.object_category)

@@ -228,9 +228,9 @@ class SplatSearchAgent:
             if self.pipeline is None:
                 self._score(entry, views.images, "nvsm")
             elif self._pool is not None and self.cfg.vcicn.asynchronous:
-                self.pending.append((entry.index, self._pool.submit(self._complete, entry, views)))
+                self.pending.append((entry.index, self._pool.submit(self.complete_views, entry, views)))
             else:
-                self._finish(entry.index, *self._complete(entry, views))
+                self._finish(entry.index, *self.complete_views(entry, views))
         self._collect(block=not self.cfg.vcicn.asynchronous)
 
     def map_snapshot(self, stride: int = 4) -> dict:
@@ -267,7 +267,7 @@ class SplatSearchAgent:
         cells = cells[g.inside(cells)]
         return not occ.occupied[cells[:, 0], cells[:, 1]].any()
 
-    def _complete(self, entry: ObjectEntry, views: NovelViews) -> tuple[np.ndarray, str, float]:
+    def complete_views(self, entry: ObjectEntry, views: NovelViews) -> tuple[np.ndarray, str, float]:
         """VCICN on one object's views (worker thread); returns the views FEM should score."""
         import torch
 

@@ -153,3 +153,22 @@ def test_oracle_views_render_nvsm_cameras_with_the_simulator(home):
     v = events[0]
     assert not v.masks.any() and v.images.shape == (8, 32, 32, 3)
     np.testing.assert_array_equal(v.images[3], sim.render(v.poses_c2w[3], v.Ks[3], (32, 32)).rgb)
+
+
+def test_navigate_views_pictures_the_goal_through_nvsm(home):
+    """navigate views with the oracle_nvsm diagnostic: the goal chair's NVSM call is pictured, and as
+    its "map" views come from the simulator too, both rows score the same against the goal image."""
+    from navigate.views import goal_views, views_grid
+    from splatsearch.perception.oracle import OracleViews
+
+    sim, eps = home
+    ep = next(e for e in eps if e.object_category == "chair")
+    cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False)
+    cfg.soim.f_O = 1
+    cfg.nvsm.image_size = 48
+    calls = goal_views(lambda s, e: SplatSearchAgent(cfg, view_source=OracleViews(s)), sim, ep, max_calls=1)
+    assert len(calls) == 1 and set(calls[0]["rows"]) == {"map", "simulator"}
+    c = calls[0]
+    assert c["counts"]["map"] == c["counts"]["simulator"] and len(c["counts"]["map"]) == 8
+    grid = views_grid(c["goal"], c["rows"], c["counts"])
+    assert grid.shape == (2 * 48, 9 * 48, 3)

@@ -75,6 +75,12 @@ class Episode:
         return self.goal.image_goals[self.goal_image_id]
 
 
+def render_goal_image(sim, episode: "Episode"):
+    """The episode's goal image I^g: ``sim`` renders its image-goal camera (uint8 [H, W, 3])."""
+    ig = episode.image_goal
+    return sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+
+
 def scene_basename(scene_id: str) -> str:
     return os.path.basename(scene_id)
 

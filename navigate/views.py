@@ -1,0 +1,116 @@
+"""``splatsearch navigate views``: what FEM sees of an episode's goal object through NVSM (IV.C-E).
+
+Runs an agent preset on one episode and, at each NVSM call on the goal instance (judged with the
+simulator's ground truth, for this picture only), saves a grid: the goal image I^g beside the
+map's views (missing pixels in magenta), VCICN's completions (with a checkpoint) and the simulator's
+renders of the same cameras, each view labelled with its FEM correspondences E(I^g, I_i).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    out = np.ascontiguousarray(img).copy()
+    cv2.putText(out, text, (3, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3)
+    cv2.putText(out, text, (3, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1)
+    return out
+
+
+def views_grid(goal: np.ndarray, rows: dict[str, np.ndarray], counts: dict[str, list[int]]) -> np.ndarray:
+    """One row per entry of ``rows`` (name -> views [N, S, S, 3]): the goal image, then the views,
+    each labelled with its correspondence count; the row's name is written on the goal image."""
+    size = next(iter(rows.values())).shape[1]
+    g = cv2.resize(goal, (size, size), interpolation=cv2.INTER_AREA)
+    lines = [np.concatenate([_label(g, name)] + [_label(v, str(c)) for v, c in zip(views, counts[name])], axis=1)
+             for name, views in rows.items()]
+    return np.concatenate(lines, axis=0)
+
+
+def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
+    """Run the agent ``factory(sim, episode)`` builds until ``max_calls`` NVSM calls on the goal
+    instance (or the episode's end); per call its step and the rows and counts of :func:`views_grid`."""
+    from datagen.grids import masked_view
+    from splatsearch.fem import object_score
+    from splatsearch.perception.oracle import OracleViews
+    from splatsearch.sim.episodes import render_goal_image
+
+    from .runner import matched_instance
+
+    agent = factory(sim, episode)
+    goal, calls = render_goal_image(sim, episode), []
+
+    def on_nvsm(entry, views, obs):
+        if len(calls) >= max_calls or matched_instance(sim, episode, entry) != "goal":
+            return
+        size = views.images.shape[1]
+        truth = OracleViews(sim).render_views(views.poses_c2w[1:], views.Ks[1], size, size).rgb
+        rows = {"map": np.stack([masked_view(v, m) for v, m in zip(views.images, views.masks)])}
+        if agent.pipeline is not None:
+            rows["vcicn"] = agent.complete_views(entry, views)[0]
+        rows["simulator"] = np.concatenate([views.images[:1], truth])
+        counts = {k: object_score(goal, v, agent.backends.matcher, agent.cfg.fem).counts for k, v in rows.items()}
+        calls.append({"step": agent.steps, "rows": rows, "counts": counts, "goal": goal})
+
+    agent.on_nvsm.append(on_nvsm)
+    obs = sim.reset(episode)
+    agent.reset(goal, episode.object_category)
+    while not sim.episode_over and len(calls) < max_calls:
+        obs = sim.step(agent.act(obs))
+    agent.close()
+    return calls
+
+
+def views(args: argparse.Namespace) -> int:
+    from splatsearch.config import load_config
+    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim.episodes import load_episodes
+
+    from .commands import AgentFactory, NavigateConfig
+    from .visualize import save_rgb
+
+    cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    episodes = load_episodes(args.episodes, args.split)
+    if not 0 <= args.index < len(episodes):
+        raise ValueError(f"--index {args.index} is outside the {len(episodes)} episodes of {args.episodes}")
+    ep = episodes[args.index]
+    factory = AgentFactory(args.agent, cfg, args.checkpoint, args.agent_overrides)
+    if factory.agent_cfg is None or factory.agent_cfg.recognition != "nvsm":
+        raise ValueError(f"agent {args.agent!r} makes no novel views; use splatsearch or one of its ablations")
+    sim = EmbeddedSimulator(ep.scene_id, cfg.sim)
+    try:
+        calls = goal_views(factory, sim, ep, args.max_calls)
+    finally:
+        sim.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
+    print(f"{ep.object_category} (object {ep.goal_object_id}) in {ep.scene_id}: "
+          f"{len(calls)} NVSM call(s) on the goal instance")
+    for k, c in enumerate(calls):
+        path = out / f"{stem}_nvsm{k}.png"
+        save_rgb(path, views_grid(c["goal"], c["rows"], c["counts"]))
+        best = ", ".join(f"{name} s_max {max(n)}" for name, n in c["counts"].items())
+        print(f"  step {c['step']}: {best} -> {path}")
+    return 0
+
+
+def register(s) -> None:
+    from splatsearch.cli import add_config_args
+
+    v = s.add_parser("views", help="what FEM sees of an episode's goal through NVSM: map, VCICN and simulator views")
+    v.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    v.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
+    v.add_argument("--index", type=int, default=0, help="episode index within the split")
+    v.add_argument("--agent", default="splatsearch", help="splatsearch or one of its ablation presets")
+    v.add_argument("--checkpoint", default=None, help="VCICN diffusers folder: adds VCICN's completions")
+    v.add_argument("--max-calls", type=int, default=3, help="NVSM calls on the goal instance to picture")
+    v.add_argument("--out", required=True)
+    v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE")
+    add_config_args(v, "navigate", "default")
+    v.set_defaults(func=views)
