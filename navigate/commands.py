@@ -158,8 +158,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
     lines += [f"| {a} | " + " | ".join(cell(a, s, sr_spl) if s in cells[a] else "- | -" for s in splits) + " |"
               for a in agents]
     lines += ["", "± is the half-width of a 95% confidence interval; (n) episodes.", "",
-              "| agent | split | matched goal | matched other | NVSM calls / ep | NVSM+VCICN s / call | "
-              "main loop s / step |", "|---|---|---|---|---|---|---|"]
+              "| agent | split | goal in D_O | goal s_max > 0 | matched goal | matched other | NVSM calls / ep | "
+              "NVSM+VCICN s / call | main loop s / step |", "|---|---|---|---|---|---|---|---|---|"]
 
     def num(v, fmt="{:.3f}"):
         return "-" if v is None else fmt.format(v)
@@ -168,7 +168,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
         for s in splits:
             if s in cells[a] and "matched_goal" in cells[a][s]:
                 c = cells[a][s]
-                lines.append(f"| {a} | {s} | {num(c['matched_goal'])} | {num(c['matched_other'])} | "
+                lines.append(f"| {a} | {s} | {num(c.get('goal_in_db'))} | {num(c.get('goal_scored'))} | "
+                             f"{num(c['matched_goal'])} | {num(c['matched_other'])} | "
                              f"{num(c['nvsm_calls_per_episode'], '{:.1f}')} | {num(c['nvsm_vcicn_s_per_call'], '{:.2f}')} | "
                              f"{num(c['main_loop_s_per_step'])} |")
     md = "\n".join(lines) + "\n"

@@ -62,18 +62,32 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
             out[f"agent_{k}"] = _jsonable(getattr(agent, k))
     if hasattr(agent, "matched"):
         out["matched"] = matched_instance(sim, episode, agent.matched)
+        out.update(goal_scores(sim, episode, out["agent_map"].get("objects", [])))
     return out
 
 
+def is_goal_instance(sim, episode, xz) -> bool:
+    """Is the goal the instance of its class nearest to the world point ``xz`` (x, z)? Ground truth,
+    for the report only (the agent never sees it)."""
+    same = [o for o in sim.objects() if o.category == episode.object_category]
+    nearest = min(same, key=lambda o: float(np.hypot(o.center[0] - xz[0], o.center[2] - xz[1])), default=None)
+    return nearest is not None and str(nearest.object_id) == str(episode.goal_object_id)
+
+
 def matched_instance(sim, episode, entry) -> str:
-    """Which instance FEM's match was, judged with the simulator's ground truth (for the report only):
-    "goal", "other" (the nearest instance of the goal's class is another one) or "none"."""
+    """Which instance FEM's match was: "goal", "other" (the nearest instance of the goal's class is
+    another one) or "none"."""
     if entry is None:
         return "none"
-    same = [o for o in sim.objects() if o.category == episode.object_category]
-    c = np.asarray(entry.centroid)
-    nearest = min(same, key=lambda o: float(np.linalg.norm(np.asarray(o.center) - c)), default=None)
-    return "goal" if nearest is not None and str(nearest.object_id) == str(episode.goal_object_id) else "other"
+    return "goal" if is_goal_instance(sim, episode, np.asarray(entry.centroid)[[0, 2]]) else "other"
+
+
+def goal_scores(sim, episode, objects: list) -> dict:
+    """From the agent's D_O at the end (``map_snapshot()["objects"]``: x, z, class, s_max): the best
+    s_max of an entry that is the goal instance (None if the goal never entered D_O) and of the rivals."""
+    goal = [o[3] for o in objects if o[2] == episode.object_category and is_goal_instance(sim, episode, o[:2])]
+    rivals = [o[3] for o in objects if o[2] == episode.object_category and not is_goal_instance(sim, episode, o[:2])]
+    return {"goal_s_max": max(goal) if goal else None, "rival_s_max": max(rivals, default=0)}
 
 
 def _jsonable(v):
@@ -185,15 +199,19 @@ def summarize(rows: list[dict]) -> dict:
 
 
 def recognition_summary(rows: list[dict]) -> dict:
-    """How FEM decided: the share of episodes whose match was the goal / another instance, NVSM calls
+    """How FEM decided: the share of episodes whose match was the goal / another instance, whose goal
+    entered D_O and got a non-zero s_max, NVSM calls
     per episode and the seconds of NVSM + VCICN per call (the issue's ``nvsm_vcicn_s_per_call``)."""
     rows = [r for r in rows if "matched" in r]
     if not rows:
         return {}
     calls = [sum(1 for x in r.get("agent_recognitions", []) if x["source"] != "frame") for r in rows]
     secs = sum(r["module_seconds"].get("nvsm", 0.0) + r["module_seconds"].get("vcicn", 0.0) for r in rows)
+    scored = [r for r in rows if "goal_s_max" in r]
     return {"matched_goal": sum(r["matched"] == "goal" for r in rows) / len(rows),
             "matched_other": sum(r["matched"] == "other" for r in rows) / len(rows),
+            "goal_in_db": sum(r["goal_s_max"] is not None for r in scored) / len(scored) if scored else None,
+            "goal_scored": sum(bool(r["goal_s_max"]) for r in scored) / len(scored) if scored else None,
             "nvsm_calls_per_episode": float(np.mean(calls)),
             "nvsm_vcicn_s_per_call": secs / sum(calls) if sum(calls) else None}
 

@@ -159,7 +159,7 @@ def test_bench_in_parts_shares_one_table(dataset, tmp_path):
 def test_matched_instance_is_judged_by_the_nearest_instance_of_the_class(dataset):
     from types import SimpleNamespace
 
-    from navigate.runner import matched_instance
+    from navigate.runner import goal_scores, matched_instance
 
     ep = next(e for e in load_episodes(dataset, "val")
               if sum(o.category == e.object_category for o in EmbeddedSimulator(e.scene_id).objects()) > 1)
@@ -170,3 +170,8 @@ def test_matched_instance_is_judged_by_the_nearest_instance_of_the_class(dataset
     assert matched_instance(sim, ep, SimpleNamespace(centroid=np.asarray(goal.center) + 0.05)) == "goal"
     assert matched_instance(sim, ep, SimpleNamespace(centroid=np.asarray(other.center))) == "other"
     assert matched_instance(sim, ep, None) == "none"
+    cat = ep.object_category
+    objects = [[goal.center[0], goal.center[2], cat, 9], [other.center[0], other.center[2], cat, 3],
+               [goal.center[0], goal.center[2], "no such class", 30]]
+    assert goal_scores(sim, ep, objects) == {"goal_s_max": 9, "rival_s_max": 3}
+    assert goal_scores(sim, ep, objects[1:]) == {"goal_s_max": None, "rival_s_max": 3}
