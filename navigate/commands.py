@@ -148,15 +148,15 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
     agents = [a for a in agents if a in cells] + sorted(set(cells) - set(agents))
     splits = sorted(set(splits) | {s for c in cells.values() for s in c})
 
-    def cell(a, s, fmt):
-        return fmt(cells[a][s]) if s in cells[a] else "-"
+    def sr_spl(c: dict | None) -> str:
+        if c is None:
+            return "- | -"
+        return (f"{c['success_rate']:.3f} ± {c['success_rate_ci95']:.3f} ({c['episodes']}) | "
+                f"{c['spl']:.3f} ± {c['spl_ci95']:.3f}")
 
-    sr_spl = lambda c: (f"{c['success_rate']:.3f} ± {c['success_rate_ci95']:.3f} ({c['episodes']}) | "  # noqa: E731
-                        f"{c['spl']:.3f} ± {c['spl_ci95']:.3f}")
     lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
-    lines += [f"| {a} | " + " | ".join(cell(a, s, sr_spl) if s in cells[a] else "- | -" for s in splits) + " |"
-              for a in agents]
+    lines += [f"| {a} | " + " | ".join(sr_spl(cells[a].get(s)) for s in splits) + " |" for a in agents]
     lines += ["", "± is the half-width of a 95% confidence interval; (n) episodes.", "",
               "| agent | split | goal in D_O | goal s_max > 0 | matched goal | matched other | NVSM calls / ep | "
               "NVSM+VCICN s / call | main loop s / step |", "|---|---|---|---|---|---|---|---|---|"]

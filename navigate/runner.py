@@ -85,8 +85,10 @@ def matched_instance(sim, episode, entry) -> str:
 def goal_scores(sim, episode, objects: list) -> dict:
     """From the agent's D_O at the end (``map_snapshot()["objects"]``: x, z, class, s_max): the best
     s_max of an entry that is the goal instance (None if the goal never entered D_O) and of the rivals."""
-    goal = [o[3] for o in objects if o[2] == episode.object_category and is_goal_instance(sim, episode, o[:2])]
-    rivals = [o[3] for o in objects if o[2] == episode.object_category and not is_goal_instance(sim, episode, o[:2])]
+    goal, rivals = [], []
+    for x, z, category, s_max in objects:
+        if category == episode.object_category:
+            (goal if is_goal_instance(sim, episode, (x, z)) else rivals).append(s_max)
     return {"goal_s_max": max(goal) if goal else None, "rival_s_max": max(rivals, default=0)}
 
 

@@ -60,9 +60,11 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
     agent.on_nvsm.append(on_nvsm)
     obs = sim.reset(episode)
     agent.reset(goal, episode.object_category)
-    while not sim.episode_over and len(calls) < max_calls:
-        obs = sim.step(agent.act(obs))
-    agent.close()
+    try:
+        while not sim.episode_over and len(calls) < max_calls:
+            obs = sim.step(agent.act(obs))
+    finally:
+        agent.close()
     return calls
 
 
