@@ -27,10 +27,11 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from . import geometry
-from .fem import object_score
+from .fem import goal_features, object_score
 from .gaussians.online_map import MapConfig, OnlineGaussianMap
 from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
 from .nvsm import NovelViews, synthesize_views
@@ -38,6 +39,7 @@ from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
 from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
 from .planner.fmm import yaw_towards
+from .reprojection import HybridViews, KeyframeStore, ReprojectionConfig
 from .sim.base import Action, Observation
 from .sim.objects import GOAL_CLASSES
 from .soim import ObjectDatabase, ObjectEntry
@@ -67,7 +69,11 @@ class AgentConfig:
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
     object_clearance_m: float = 0.6  # ours: occupied cells this close to a centroid belong to the object
     map_every: int = 1  # update the 3DGS map every N steps
-    nvsm_views: str = "map"  # "map": NVSM renders the 3DGS map (paper); "simulator": the oracle_nvsm diagnostic
+    # what NVSM renders: "map" the 3DGS map (paper); ours: "reprojection" the object's RGB-D keyframes
+    # warped into the cameras, "hybrid" reprojection with the map filling its holes; "simulator": the
+    # oracle_nvsm diagnostic
+    nvsm_views: str = "map"
+    reprojection: ReprojectionConfig = field(default_factory=ReprojectionConfig)
     backends: BackendsConfig = field(default_factory=BackendsConfig)
     gaussians: MapConfig = field(default_factory=MapConfig)
     occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
@@ -96,6 +102,9 @@ class Recognition:
     step: int
 
 
+NVSM_VIEWS = ("map", "reprojection", "hybrid", "simulator")
+
+
 class SplatSearchAgent:
     name = "splatsearch"
 
@@ -104,6 +113,10 @@ class SplatSearchAgent:
         for the ``nvsm_views="simulator"`` diagnostic); None renders the map."""
         if cfg.recognition not in ("nvsm", "frame"):
             raise ValueError(f"recognition must be 'nvsm' or 'frame', got {cfg.recognition!r}")
+        if cfg.nvsm_views not in NVSM_VIEWS:
+            raise ValueError(f"nvsm_views must be one of {NVSM_VIEWS}, got {cfg.nvsm_views!r}")
+        if cfg.nvsm_views == "hybrid" and not cfg.use_gaussian_map:
+            raise ValueError("nvsm_views='hybrid' fills holes from the 3DGS map: set use_gaussian_map=true")
         if (cfg.nvsm_views == "simulator") != (view_source is not None):
             raise ValueError(f"nvsm_views={cfg.nvsm_views!r} needs view_source "
                              f"{'= OracleViews(sim)' if cfg.nvsm_views == 'simulator' else 'None'}")
@@ -114,15 +127,21 @@ class SplatSearchAgent:
         self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline is not None else None
 
     # ---- episode life cycle ------------------------------------------------------------------
-    def reset(self, goal_image: np.ndarray | None, category: str | None) -> None:
+    def reset(self, goal_image: np.ndarray | None, category: str | None, goal_observation: Observation | None = None):
         """A new episode: the goal image I^g and its class (IIN's task input). ``goal_image`` None
-        means explore only (the harvester's mode), looking for every goal class."""
+        means explore only (the harvester's mode), looking for every goal class. ``goal_observation``:
+        the goal camera's observation, for SOIM's detector to find the goal object in I^g when
+        ``fem.on_object`` (the oracle detector reads its ground truth, as it does for frames)."""
         self.goal_image, self.category = goal_image, category
         self.classes = [category] if category else list(GOAL_CLASSES)
         cfg = self.cfg
         self.occupancy = self.value_map = self.planner = None  # built around the first observation
         self.gmap = OnlineGaussianMap(cfg.gaussians) if cfg.use_gaussian_map else None
         self.db = ObjectDatabase(cfg.soim)
+        self.keyframes = KeyframeStore(cfg.reprojection) if cfg.nvsm_views in ("reprojection", "hybrid") else None
+        self.goal_mask = self._goal_mask(goal_observation) if goal_image is not None and cfg.fem.on_object else None
+        self.goal_features = (goal_features(goal_image, self.backends.matcher, self.goal_mask)
+                              if goal_image is not None else None)
         self.goal_embedding = (self.backends.encoder.encode(goal_image[None])[0]
                                if goal_image is not None and cfg.use_scs else None)
         self.scores: dict[int, int] = {}
@@ -191,46 +210,75 @@ class SplatSearchAgent:
 
     # ---- SOIM ---------------------------------------------------------------------------------
     def _soim(self, obs: Observation) -> list[tuple[ObjectEntry, bool]]:
-        """Entries seen in this frame, with whether NVSM is due for them."""
+        """Entries seen in this frame, with whether NVSM is due for them and their mask in the frame."""
         with self._timer("soim"):
             dets = self.backends.detector.detect(obs, self.classes)
             if not dets:
                 return []
             dets = self.backends.segmenter.segment(obs, dets)
-            sightings = self.db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, self.gmap)
-        return [(s.entry, s.nvsm_due) for s in sightings if s.entry is not None]
+            sightings = [s for s in self.db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, self.gmap)
+                         if s.entry is not None]
+            if self.keyframes is not None:
+                self.keyframes.add(obs.rgb, obs.depth, obs.K, obs.pose_c2w,
+                                   [(s.entry.index, s.entry.centroid) for s in sightings])
+        return [(s.entry, s.nvsm_due, dets[s.detection].mask) for s in sightings]
+
+    def _goal_mask(self, goal_obs: Observation | None) -> np.ndarray | None:
+        """The goal object's mask in I^g: SOIM's detector and segmenter on the goal camera, the largest
+        detection of the goal's class, dilated; None when nothing is found (FEM then uses all of I^g)."""
+        if goal_obs is None or self.category is None:
+            return None
+        dets = self.backends.detector.detect(goal_obs, [self.category])
+        dets = self.backends.segmenter.segment(goal_obs, dets) if dets else []
+        if not dets:
+            return None
+        mask = max(dets, key=lambda d: int(d.mask.sum())).mask.astype(np.uint8)
+        k = 2 * self.cfg.fem.goal_mask_dilate_px + 1
+        return cv2.dilate(mask, np.ones((k, k), np.uint8)).astype(bool)
+
+    def _nvsm_source(self, entry: ObjectEntry):
+        """What NVSM renders for ``entry`` (``nvsm_views``); None when there is nothing to render."""
+        if self.view_source is not None:
+            return self.view_source
+        if self.cfg.nvsm_views == "map":
+            return self.gmap
+        views = self.keyframes.views(entry.index, entry.centroid)
+        if self.cfg.nvsm_views == "hybrid":
+            return HybridViews(views, self.gmap, self.cfg.nvsm.opacity_threshold)
+        return views
 
     # ---- NVSM + VCICN + FEM ------------------------------------------------------------------------
-    def _recognise(self, obs: Observation, entries: list[tuple[ObjectEntry, bool]]) -> None:
+    def _recognise(self, obs: Observation, entries: list[tuple[ObjectEntry, bool, np.ndarray]]) -> None:
         self._collect(block=False)
-        for entry, due in entries:
+        for entry, due, mask in entries:
             if self.matched is not None:
                 break
-            source = self.view_source or self.gmap
-            if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or source is None:
+            frame = obs.rgb[None], mask[None]
+            if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
+                    (self.cfg.nvsm_views == "map" and self.gmap is None):
                 if self.goal_image is not None:
-                    self._score(entry, obs.rgb[None], "frame")
+                    self._score(entry, *frame, "frame")
                 continue
             if not due:
                 continue
             try:
                 with self._timer("nvsm"):
-                    views = synthesize_views(entry, source, self.backends.matcher, self.cfg.nvsm,
+                    views = synthesize_views(entry, self._nvsm_source(entry), self.backends.matcher, self.cfg.nvsm,
                                              lambda pose: self._camera_free(pose, entry.centroid))
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:
-                    self._score(entry, obs.rgb[None], f"fallback:nvsm:{e}")
+                    self._score(entry, *frame, f"fallback:nvsm:{e}")
                 continue
             for hook in self.on_nvsm:
                 hook(entry, views, obs)
             if self.goal_image is None:
                 continue
             if self.pipeline is None:
-                self._score(entry, views.images, "nvsm")
+                self._score(entry, views.images, views.object_masks, "nvsm")
             elif self._pool is not None and self.cfg.vcicn.asynchronous:
-                self.pending.append((entry.index, self._pool.submit(self.complete_views, entry, views)))
+                self.pending.append((entry.index, views, self._pool.submit(self.complete_views, entry, views)))
             else:
-                self._finish(entry.index, *self.complete_views(entry, views))
+                self._finish(entry.index, views, *self.complete_views(entry, views))
         self._collect(block=not self.cfg.vcicn.asynchronous)
 
     def map_snapshot(self, stride: int = 4) -> dict:
@@ -281,22 +329,25 @@ class SplatSearchAgent:
         except Exception as e:  # noqa: BLE001 - the paper's fallback: the robot's own view
             return views.images[:1], f"fallback:vcicn:{type(e).__name__}: {e}", time.perf_counter() - t
 
-    def _finish(self, index: int, images: np.ndarray, source: str, seconds: float) -> None:
+    def _finish(self, index: int, views: NovelViews, images: np.ndarray, source: str, seconds: float) -> None:
         self.module_seconds["vcicn"] += seconds
-        self._score(self.db.entries[index], images, source)
+        self._score(self.db.entries[index], images, views.object_masks[:len(images)], source)
 
     def _collect(self, block: bool) -> None:
         still = []
-        for index, fut in self.pending:
+        for index, views, fut in self.pending:
             if block or fut.done():
-                self._finish(index, *fut.result())
+                self._finish(index, views, *fut.result())
             else:
-                still.append((index, fut))
+                still.append((index, views, fut))
         self.pending = still
 
-    def _score(self, entry: ObjectEntry, images: np.ndarray, source: str) -> None:
+    def _score(self, entry: ObjectEntry, images: np.ndarray, masks: np.ndarray, source: str) -> None:
+        """FEM on ``images`` (N, H, W, 3); ``masks`` (N, H, W) where they show the object, used when
+        ``fem.on_object``."""
         with self._timer("fem"):
-            s = object_score(self.goal_image, images, self.backends.matcher, self.cfg.fem)
+            s = object_score(self.goal_image, images, self.backends.matcher, self.cfg.fem,
+                             masks if self.cfg.fem.on_object else None, self.goal_features)
         self.scores[entry.index] = max(self.scores.get(entry.index, 0), s.s_max)
         self.recognitions.append(Recognition(entry.index, s.s_max, s.match, source, self.steps))
         if s.match and self.matched is None:

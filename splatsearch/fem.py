@@ -2,6 +2,10 @@
 
 i* = argmax_i E(I^g, I_i) over an object's (completed) views, s_max = E(I^g, I_i*), and the object
 matches the goal when s_max >= tau_m. E is any :class:`~splatsearch.perception.Matcher`.
+
+Ours, beside the paper (``fem.on_object``): with a feature matcher, E may count only keypoints on the
+object, inside its mask in each view and inside the goal object's mask in I^g, so that background
+shared by the goal image and a rival's views is no evidence.
 """
 
 from __future__ import annotations
@@ -24,23 +28,44 @@ class ObjectScore:
     match: bool
 
 
-def object_score(goal: np.ndarray, views: np.ndarray, matcher: Matcher, config: FEMConfig | None = None) -> ObjectScore:
-    """Score the views (N, H, W, 3) uint8 of one object against the goal image (H', W', 3) uint8."""
+def object_score(goal: np.ndarray, views: np.ndarray, matcher: Matcher, config: FEMConfig | None = None,
+                 view_masks: np.ndarray | None = None, goal_features=None) -> ObjectScore:
+    """Score the views (N, H, W, 3) uint8 of one object against the goal image (H', W', 3) uint8.
+
+    ``view_masks`` (N, H, W) bool: where each view shows the object (keypoints elsewhere are ignored);
+    ``goal_features``: the goal's precomputed features (:func:`goal_features`), reused across objects."""
     cfg = config or FEMConfig()
     views = np.asarray(views)
     if views.ndim != 4 or len(views) == 0:
         raise ValueError(f"views must be (N >= 1, H, W, 3), got shape {views.shape}")
-    counts = _counts(goal, views, matcher)
+    if view_masks is not None and np.shape(view_masks) != views.shape[:3]:
+        raise ValueError(f"view_masks {np.shape(view_masks)} must be (N, H, W) = {views.shape[:3]}")
+    counts = _counts(goal, views, matcher, view_masks, goal_features)
     i_star = int(np.argmax(counts))
     return ObjectScore(counts[i_star], i_star, counts, counts[i_star] >= cfg.tau_m)
 
 
-def _counts(goal: np.ndarray, views: np.ndarray, matcher: Matcher) -> list[int]:
+def goal_features(goal: np.ndarray, matcher: Matcher, mask: np.ndarray | None = None):
+    """The goal image's features for a feature matcher (ASIFT where it is configured), inside ``mask``
+    (H', W') bool when given; None for a matcher without features (Efficient LoFTR)."""
+    if not hasattr(matcher, "features"):
+        return None
+    if hasattr(matcher, "goal_features"):
+        return matcher.goal_features(goal, mask)
+    return matcher.features(goal, "goal", mask)
+
+
+def _counts(goal: np.ndarray, views: np.ndarray, matcher: Matcher, view_masks, fg) -> list[int]:
     """E(I^g, I_i) for every view; a matcher with ``features`` reuses the goal's features."""
-    if hasattr(matcher, "features"):
-        fg = matcher.features(goal, "goal")
-        return [matcher.correspondences_of(fg, matcher.features(v, f"view {i}")) for i, v in enumerate(views)]
-    return [matcher.correspondences(goal, v) for v in views]
+    if not hasattr(matcher, "features"):
+        if view_masks is not None:
+            raise ValueError(f"{type(matcher).__name__} has no keypoint features: fem.on_object needs a "
+                             "feature matcher (sift)")
+        return [matcher.correspondences(goal, v) for v in views]
+    fg = goal_features(goal, matcher) if fg is None else fg
+    masks = [None] * len(views) if view_masks is None else view_masks
+    return [matcher.correspondences_of(fg, matcher.features(v, f"view {i}", m))
+            for i, (v, m) in enumerate(zip(views, masks))]
 
 
 @dataclass

@@ -2,11 +2,12 @@
 
 Cameras sit on the upper hemisphere of radius r_v around the centroid mu^(i), at fixed azimuth steps
 of 360 / N_R degrees from the robot's own viewing direction and a fixed elevation (raised if needed
-to stay above the floor), each looking at the centroid (:func:`splatsearch.geometry.look_at`). The
-occlusion check: a view with fewer than ``min_correspondences`` FEM correspondences to the previous
-kept view is discarded and replaced by the next angle. View 0 is the robot's observation of the
-object (a square crop of the frame, resized), mask all zeros (IV.D); views 1.. are map renders whose
-masks mark opacity < threshold (1 = missing, to inpaint).
+to stay above the floor), each looking at the centroid (:func:`splatsearch.geometry.look_at`). r_v is
+fixed, or (ours) scaled to the object's size (``nvsm.radius_mode``). The occlusion check: a view with
+fewer than ``min_correspondences`` FEM correspondences to the previous kept view is discarded and
+replaced by the next angle. View 0 is the robot's observation of the object (a square crop of the
+frame, resized), mask all zeros (IV.D); views 1.. are renders of the view source (the map, or ours:
+reprojected keyframes) whose masks mark opacity < threshold (1 = missing, to inpaint).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 
 from . import geometry
 from .perception.base import Matcher, box_of_mask
+from .gaussians.online_map import MapRender
 from .perception.config import NVSMConfig
 from .soim import ObjectEntry, ReferenceView
 
@@ -39,6 +41,7 @@ class NovelViews:
     radius_m: float
     elevation_deg: float  # after the floor constraint
     renders: int  # map renders made, the occlusion check's replacements included
+    object_masks: np.ndarray  # (N_R, H, W) bool, where each view shows the object (FEM's fem.on_object)
 
 
 def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float, elevation_deg: float) -> np.ndarray:
@@ -53,18 +56,32 @@ def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: f
     return np.stack(poses)
 
 
-def view_elevation(centroid: np.ndarray, cfg: NVSMConfig) -> float:
-    """``cfg.elevation_deg``, raised so that every camera is ``min_camera_height_m`` above the floor."""
+def view_radius(entry: ObjectEntry, cfg: NVSMConfig) -> float:
+    """r_v: ``cfg.radius_m``, or (``radius_mode="object"``, ours) ``radius_per_extent`` x the object's size
+    (the largest 5-95 percentile span of its points along x, y, z) within [min_radius_m, max_radius_m]."""
+    if cfg.radius_mode == "fixed":
+        return float(cfg.radius_m)
+    if cfg.radius_mode != "object":
+        raise ValueError(f"nvsm.radius_mode must be 'fixed' or 'object', got {cfg.radius_mode!r}")
+    lo, hi = np.percentile(np.asarray(entry.points, np.float64).reshape(-1, 3), [5, 95], axis=0)
+    return float(np.clip(cfg.radius_per_extent * float((hi - lo).max()), cfg.min_radius_m, cfg.max_radius_m))
+
+
+def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None = None) -> float:
+    """``cfg.elevation_deg``, raised so that every camera at ``radius_m`` (default ``cfg.radius_m``) is
+    ``min_camera_height_m`` above the floor."""
+    r = cfg.radius_m if radius_m is None else radius_m
     lowest = cfg.floor_y + cfg.min_camera_height_m - float(centroid[1])
-    if lowest > cfg.radius_m:
-        raise ValueError(f"centroid at height {centroid[1]:.2f} m: no camera at r_v={cfg.radius_m} m stays "
+    if lowest > r:
+        raise ValueError(f"centroid at height {centroid[1]:.2f} m: no camera at r_v={r:.2f} m stays "
                          f"{cfg.min_camera_height_m} m above the floor (y={cfg.floor_y}); raise nvsm.radius_m")
-    return max(cfg.elevation_deg, math.degrees(math.asin(max(lowest / cfg.radius_m, -1.0))))
+    return max(cfg.elevation_deg, math.degrees(math.asin(max(lowest / r, -1.0))))
 
 
-def reference_crop(ref: ReferenceView, size: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def reference_crop(ref: ReferenceView, size: int, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """View 0: a square crop of the robot frame around the object's mask (``margin`` x its box, inside
-    the frame), resized to ``size``; returns the image (size, size, 3) and the crop's K (3, 3)."""
+    the frame), resized to ``size``; returns the image (size, size, 3), the crop's K (3, 3) and the
+    object's mask in it (size, size) bool."""
     if not ref.mask.any():
         raise ValueError("the reference view has an empty mask")
     h, w = ref.mask.shape
@@ -74,59 +91,93 @@ def reference_crop(ref: ReferenceView, size: int, margin: float) -> tuple[np.nda
     left = int(np.clip(cx - side // 2, 0, w - side))
     top = int(np.clip(cy - side // 2, 0, h - side))
     image = cv2.resize(ref.rgb[top:top + side, left:left + side], (size, size), interpolation=cv2.INTER_AREA)
+    mask = cv2.resize(ref.mask[top:top + side, left:left + side].astype(np.uint8), (size, size),
+                      interpolation=cv2.INTER_NEAREST).astype(bool)
     s = size / side
     K = ref.K.copy()
     K[0, 0], K[1, 1] = K[0, 0] * s, K[1, 1] * s
     K[0, 2], K[1, 2] = (K[0, 2] - left) * s, (K[1, 2] - top) * s
-    return image, K
+    return image, K, mask
 
 
-def synthesize_views(entry: ObjectEntry, gmap, matcher: Matcher, config: NVSMConfig | None = None,
+def object_masks(points: np.ndarray, poses_c2w: np.ndarray, K: np.ndarray, size: int, depth: np.ndarray,
+                 dilate_px: int) -> np.ndarray:
+    """(M, size, size) bool: where each render (depth (M, size, size), 0 = nothing) shows the object, from
+    its points (P, 3) projected into the cameras and kept where they are not behind the rendered
+    surface, dilated by ``dilate_px``."""
+    out = np.zeros((len(poses_c2w), size, size), bool)
+    kernel = np.ones((2 * dilate_px + 1, 2 * dilate_px + 1), np.uint8)
+    for k, pose in enumerate(poses_c2w):
+        uv, z = geometry.project(np.asarray(points, np.float64), pose, K)
+        u, v = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+        ok = (z > 0) & (u >= 0) & (u < size) & (v >= 0) & (v < size)
+        u, v, z = u[ok], v[ok], z[ok]
+        d = depth[k][v, u]
+        front = (d <= 0) | (z <= 1.05 * d + 0.05)
+        out[k][v[front], u[front]] = True
+        if dilate_px > 0:
+            out[k] = cv2.dilate(out[k].astype(np.uint8), kernel).astype(bool)
+    return out
+
+
+def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMConfig | None = None,
                      camera_free: Callable[[np.ndarray], bool] | None = None) -> NovelViews:
-    """Render N_R views of ``entry`` from ``gmap`` (an ``OnlineGaussianMap``) as IV.C describes.
+    """Render N_R views of ``entry`` from ``source`` as IV.C describes. ``source`` has the map's
+    ``render_views`` / ``render``: the 3DGS map (the paper), :mod:`splatsearch.reprojection`'s keyframe
+    sources (ours), or the simulator (the ``oracle_nvsm`` diagnostic).
 
     ``camera_free(pose_c2w)``, if given, also counts a camera as occluded when it is False (the agent
     passes a test against its occupancy map: inside or behind a wall; ours, beside the paper's check).
+    Such a camera first moves closer along its ray (``backoff_steps`` x ``backoff_factor``, ours), then
+    the next angle is tried, as for the paper's check.
     """
     cfg = config or NVSMConfig()
     if cfg.n_views < 2:
         raise ValueError(f"nvsm.n_views must be >= 2 (view 0 + renders), got {cfg.n_views}")
     c, size = np.asarray(entry.centroid, np.float64), cfg.image_size
-    elevation = view_elevation(c, cfg)
+    radius = view_radius(entry, cfg)
+    elevation = view_elevation(c, cfg, radius)
     K = geometry.intrinsics_from_hfov(size, size, cfg.hfov_deg)
-    image0, K0 = reference_crop(entry.reference, size, cfg.crop_margin)
+    image0, K0, mask0 = reference_crop(entry.reference, size, cfg.crop_margin)
     robot = entry.reference.pose_c2w[:3, 3] - c
     az0 = math.degrees(math.atan2(robot[0], robot[2]))
+    radii = [max(cfg.min_radius_m, radius * cfg.backoff_factor ** j) for j in range(cfg.backoff_steps + 1)]
+    radii = [r for i, r in enumerate(radii) if i == 0 or r < radii[i - 1]]
 
     step = 360.0 / cfg.n_views
     azimuths = az0 + step * np.arange(1, cfg.n_views)
-    poses = hemisphere_poses(c, azimuths, cfg.radius_m, elevation)
-    first = gmap.render_views(poses, K, size, size)  # 1. the fixed angular steps, in one call
-    images, opac, kept_az, occluded = [image0], [np.ones((size, size), np.float32)], [az0], [False]
-    kept_poses, renders = [entry.reference.pose_c2w], len(poses)
-    for k in range(len(azimuths)):  # 2. the occlusion check, replacing a view by the next angle
-        az, pose, rgb, alpha = azimuths[k], poses[k], first.rgb[k], first.opacity[k]
-        ok = _free(camera_free, pose) and _visible_from(images[-1], rgb, matcher, cfg)
-        for j in range(1, cfg.max_replacements + 1):
+    poses = hemisphere_poses(c, azimuths, radius, elevation)
+    first = source.render_views(poses, K, size, size)  # 1. the fixed angular steps, in one call
+    images, opac, depths = [image0], [np.ones((size, size), np.float32)], [np.zeros((size, size), np.float32)]
+    kept_az, occluded, kept_poses, renders = [az0], [False], [entry.reference.pose_c2w], len(poses)
+    for k in range(len(azimuths)):  # 2. the occlusion checks, replacing a view by a closer camera or the next angle
+        az, pose, r = azimuths[k], poses[k], MapRender(first.rgb[k], first.depth[k], first.opacity[k])
+        ok = _free(camera_free, pose) and _visible_from(images[-1], r.rgb, matcher, cfg)
+        tries = [(azimuths[k] + j * cfg.replacement_step_deg, rad)
+                 for j in range(cfg.max_replacements + 1) for rad in radii][1:]
+        for t_az, t_rad in tries:
             if ok:
                 break
-            az = azimuths[k] + j * cfg.replacement_step_deg
-            pose = hemisphere_poses(c, [az], cfg.radius_m, elevation)[0]
-            r = gmap.render(pose, K, size, size)
+            t_pose = hemisphere_poses(c, [t_az], t_rad, view_elevation(c, cfg, t_rad))[0]
+            if not _free(camera_free, t_pose):
+                continue
+            az, pose, r = t_az, t_pose, source.render(t_pose, K, size, size)
             renders += 1
-            rgb, alpha = r.rgb, r.opacity
-            ok = _free(camera_free, pose) and _visible_from(images[-1], rgb, matcher, cfg)
-        images.append(rgb)
-        opac.append(alpha.astype(np.float32))
+            ok = _visible_from(images[-1], r.rgb, matcher, cfg)
+        images.append(r.rgb)
+        opac.append(r.opacity.astype(np.float32))
+        depths.append(r.depth.astype(np.float32))
         kept_az.append(az)
         kept_poses.append(pose)
         occluded.append(not ok)
     opacity = np.stack(opac)
     masks = opacity < cfg.opacity_threshold
     masks[0] = False
-    return NovelViews(np.stack(images), masks, np.stack(kept_poses), np.stack([K0] + [K] * (cfg.n_views - 1)),
+    kept_poses = np.stack(kept_poses)
+    on_object = object_masks(entry.points, kept_poses[1:], K, size, np.stack(depths[1:]), cfg.object_mask_dilate_px)
+    return NovelViews(np.stack(images), masks, kept_poses, np.stack([K0] + [K] * (cfg.n_views - 1)),
                       opacity, (np.asarray(kept_az) + 180.0) % 360.0 - 180.0, np.asarray(occluded), c,
-                      cfg.radius_m, elevation, renders)
+                      radius, elevation, renders, np.concatenate([mask0[None], on_object]))
 
 
 def _free(camera_free, pose: np.ndarray) -> bool:

@@ -10,7 +10,7 @@ import pytest
 from perception_scenes import chair_frames
 from splatsearch import geometry
 from splatsearch.fem import object_score
-from splatsearch.nvsm import hemisphere_poses, synthesize_views, view_elevation
+from splatsearch.nvsm import hemisphere_poses, synthesize_views, view_elevation, view_radius
 from splatsearch.perception import make_detector, make_matcher, make_segmenter
 from splatsearch.perception.config import NVSMConfig
 from splatsearch.soim import ObjectDatabase
@@ -95,7 +95,7 @@ def test_view_0_is_the_robot_frame_at_its_pose_and_cropped_K(entry):
 
 def test_occluded_views_are_replaced_by_the_next_angle(entry):
     _, _, gmap = chair_frames()
-    cfg = NVSMConfig(image_size=48, max_replacements=2, replacement_step_deg=15.0)
+    cfg = NVSMConfig(image_size=48, max_replacements=2, replacement_step_deg=15.0, backoff_steps=0)
     never = FixedMatcher(0)
     nv = synthesize_views(entry, gmap, never, cfg)
     assert never.calls == 7 * 3 and nv.occluded[1:].all() and not nv.occluded[0]
@@ -104,6 +104,32 @@ def test_occluded_views_are_replaced_by_the_next_angle(entry):
     np.testing.assert_allclose((nv.azimuths_deg - always.azimuths_deg)[1:] % 360.0, 30.0)
     off = synthesize_views(entry, gmap, never, dataclasses.replace(cfg, occlusion_check=False))
     assert not off.occluded.any()
+    # with a back-off step, each angle is first tried 0.7 x closer: (3 angles x 2 radii) tries per view
+    backed = synthesize_views(entry, gmap, FixedMatcher(0), dataclasses.replace(cfg, backoff_steps=1))
+    assert backed.renders == 7 * 3 * 2
+
+
+def test_a_camera_in_a_wall_moves_closer_before_it_turns(entry):
+    """camera_free rejects every camera farther than 1.2 m: each view is kept at the same angle, 0.7 r_v away."""
+    _, _, gmap = chair_frames()
+    cfg = NVSMConfig(image_size=48, radius_m=1.5, backoff_factor=0.7, backoff_steps=1)
+    nv = synthesize_views(entry, gmap, FixedMatcher(5), cfg,
+                          lambda pose: np.linalg.norm(pose[:3, 3] - entry.centroid) < 1.2)
+    eyes = nv.poses_c2w[1:, :3, 3]
+    np.testing.assert_allclose(np.linalg.norm(eyes - entry.centroid, axis=1), 1.05, atol=1e-9)
+    np.testing.assert_allclose(np.diff(nv.azimuths_deg[1:]) % 360.0, 45.0, atol=1e-9)
+    assert not nv.occluded.any()
+
+
+def test_object_radius_scales_with_the_object(entry):
+    cfg = NVSMConfig(radius_mode="object", radius_per_extent=1.2, min_radius_m=0.8, max_radius_m=2.5)
+    x = np.linspace(0.0, 2.0, 101)  # 5-95 percentile span: 1.8 m along x, 0.18 m along y and z
+    e = dataclasses.replace(entry, points=np.stack([x, 0.1 * x, 0.1 * x], axis=1))
+    assert view_radius(e, cfg) == pytest.approx(1.2 * 1.8)
+    small = dataclasses.replace(entry, points=np.zeros((4, 3)))
+    assert view_radius(small, cfg) == 0.8
+    with pytest.raises(ValueError, match="radius_mode"):
+        view_radius(entry, dataclasses.replace(cfg, radius_mode="huge"))
 
 
 def test_the_recognition_chain_runs_without_ground_truth(entry):

@@ -25,6 +25,8 @@ class BackendsConfig:
     min_pixels: int = 200  # ours: detections with fewer visible pixels are dropped
     sift_ratio: float = 0.75  # Lowe's ratio test
     sift_ransac_px: float = 3.0  # RANSAC reprojection threshold of the fundamental-matrix fit, pixels
+    sift_root: bool = False  # RootSIFT descriptors
+    sift_affine_goal: bool = False  # ASIFT (OpenCV AffineFeature) on the goal image, once per episode
 
 
 @dataclass
@@ -47,6 +49,12 @@ class NVSMConfig:
 
     n_views: int = 8  # N_R (paper), view 0 included
     radius_m: float = 1.5  # r_v (not given in the paper)
+    radius_mode: str = "fixed"  # "fixed": r_v = radius_m; "object": r_v = radius_per_extent x the object's size
+    radius_per_extent: float = 1.2  # "object" mode: the object then spans about 0.7 of a 60 deg view
+    min_radius_m: float = 0.8  # "object" mode bounds; also the closest a backed-off camera comes
+    max_radius_m: float = 2.5
+    backoff_factor: float = 0.7  # a camera in a wall or without line of sight first moves this much closer ...
+    backoff_steps: int = 1  # ... this many times, before the next angle is tried
     elevation_deg: float = 20.0  # above the centroid's horizontal plane: the upper hemisphere
     floor_y: float = 0.0  # world height of the floor (Habitat Y up)
     min_camera_height_m: float = 0.2  # cameras stay this far above the floor
@@ -58,6 +66,7 @@ class NVSMConfig:
     replacement_step_deg: float = 15.0  # a discarded view is replaced by the next angle, this far on
     max_replacements: int = 2  # tries per view before the last try is kept and flagged occluded
     crop_margin: float = 1.5  # view 0: square crop of the robot frame, this x the mask's bounding box
+    object_mask_dilate_px: int = 3  # the object's projected points, dilated, are its mask in each view
 
 
 @dataclass
@@ -65,6 +74,8 @@ class FEMConfig:
     """Object score s_max and match threshold tau_m (IV.E)."""
 
     tau_m: int = 7  # ours, from `splatsearch perception calibrate` (SIFT, val 0:4); the paper gives no number
+    on_object: bool = False  # ours: count only keypoints on the object, in the goal image and in the views
+    goal_mask_dilate_px: int = 4  # the goal object's detected mask, dilated, bounds the goal keypoints
 
 
 @dataclass

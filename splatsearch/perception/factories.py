@@ -29,7 +29,7 @@ def _color_histogram(path, cfg: BackendsConfig):
 
 def _sift(path, cfg: BackendsConfig):
     from .sift import SiftMatcher
-    return SiftMatcher(cfg.sift_ratio, cfg.sift_ransac_px)
+    return SiftMatcher(cfg.sift_ratio, cfg.sift_ransac_px, root=cfg.sift_root, affine_goal=cfg.sift_affine_goal)
 
 
 def _from_folder(module: str, cls: str) -> Callable:

@@ -2,6 +2,14 @@
 
 OpenCV SIFT keypoints, Lowe's ratio test, then the inliers of a RANSAC fundamental-matrix fit (a
 general 3D scene, not a plane). On this CPU ~37 ms per 320x240 pair (notes/perception-backends.md).
+
+Options the recognition lab compares (``splatsearch perception recognition``):
+- ``root``: RootSIFT descriptors (Arandjelovic & Zisserman 2012: L1-normalise, square root), so the
+  ratio test compares Hellinger distances;
+- ``affine_goal``: ASIFT (OpenCV's ``AffineFeature`` around SIFT, Morel & Yu 2009) on the goal image
+  only, once per episode, which simulates the tilts of a viewpoint change on one side;
+- masks: keypoints only where a mask is set (the object in the goal image and in the views), so
+  correspondences on shared background do not count.
 """
 
 from __future__ import annotations
@@ -20,19 +28,48 @@ def _gray(image: np.ndarray, name: str) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
+def _mask_u8(mask, shape: tuple[int, int], name: str):
+    if mask is None:
+        return None
+    mask = np.asarray(mask, bool)
+    if mask.shape != shape:
+        raise ValueError(f"{name}: mask {mask.shape} does not match the image {shape}")
+    return mask.astype(np.uint8) * 255
+
+
+def root_sift(descriptors: np.ndarray) -> np.ndarray:
+    """RootSIFT: sqrt of the L1-normalised SIFT descriptor (its L2 distance is the Hellinger kernel's)."""
+    d = descriptors.astype(np.float32)
+    return np.sqrt(d / np.maximum(d.sum(axis=1, keepdims=True), 1e-7))
+
+
 class SiftMatcher:
     """E(a, b) = number of RANSAC inliers among ratio-test SIFT matches (0 when there are too few)."""
 
-    def __init__(self, ratio: float = 0.75, ransac_px: float = 3.0, max_features: int = 0):
+    def __init__(self, ratio: float = 0.75, ransac_px: float = 3.0, max_features: int = 0, root: bool = False,
+                 affine_goal: bool = False):
         if not 0.0 < ratio < 1.0:
             raise ValueError(f"ratio must be in (0, 1), got {ratio}")
-        self.ratio, self.ransac_px = ratio, ransac_px
+        self.ratio, self.ransac_px, self.root, self.affine_goal = ratio, ransac_px, root, affine_goal
         self._sift = cv2.SIFT_create(nfeatures=max_features)
+        self._asift = cv2.AffineFeature_create(self._sift) if affine_goal else None
         self._bf = cv2.BFMatcher(cv2.NORM_L2)
 
-    def features(self, image: np.ndarray, name: str = "image"):
-        """SIFT keypoints and descriptors (None when the image has no keypoints)."""
-        return self._sift.detectAndCompute(_gray(image, name), None)
+    def features(self, image: np.ndarray, name: str = "image", mask: np.ndarray | None = None):
+        """SIFT keypoints and descriptors (None when the image has no keypoints), only inside ``mask``
+        (H, W) bool when given."""
+        return self._detect(self._sift, image, name, mask)
+
+    def goal_features(self, image: np.ndarray, mask: np.ndarray | None = None):
+        """The goal image's features, computed once per episode: ASIFT when ``affine_goal``."""
+        return self._detect(self._asift or self._sift, image, "goal", mask)
+
+    def _detect(self, detector, image, name: str, mask):
+        gray = _gray(image, name)
+        kp, des = detector.detectAndCompute(gray, _mask_u8(mask, gray.shape, name))
+        if des is not None and self.root:
+            des = root_sift(des)
+        return kp, des
 
     def correspondences(self, a: np.ndarray, b: np.ndarray) -> int:
         return self.correspondences_of(self.features(a, "a"), self.features(b, "b"))

@@ -1,0 +1,172 @@
+"""Keyframe reprojection: NVSM view sources beside the 3DGS map (ours; the paper renders the map).
+
+The RGB-D frames in which SOIM saw an object are kept as keyframes of that object. For an NVSM
+camera, the ``frames_per_view`` keyframes that saw the object from the nearest directions are
+forward-warped into it: every valid pixel is back-projected (the mapping P,
+:func:`splatsearch.geometry.backproject`) and projected into the camera, and a z-buffer keeps the
+nearest point per pixel. A 3x3 depth test then replaces see-through pixels (a far point showing
+through the cracks of a magnified near surface) and fills cracks with their nearest neighbour. Pixels that no keyframe reaches stay holes (opacity 0): what VCICN exists to complete.
+
+:class:`HybridViews` combines two sources: reprojection where frames reach, the 3DGS map only to
+fill its holes, and the mask where neither has data. Both expose the map's ``render_views`` /
+``render``, so :func:`splatsearch.nvsm.synthesize_views` takes any of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import geometry
+from .gaussians.online_map import MapRender
+
+
+@dataclass
+class ReprojectionConfig:
+    """Which frames are kept and how they are warped. None of these values is the paper's."""
+
+    keyframe_every: int = 2  # keep every N-th frame in which SOIM saw an object
+    frames_per_object: int = 24  # at most this many keyframes per object (the farthest are dropped)
+    frames_per_view: int = 12  # keyframes warped into one NVSM camera, nearest viewing direction first
+    min_depth_m: float = 0.05  # points nearer the NVSM camera than this are dropped
+    see_through_ratio: float = 1.05  # a pixel this much deeper than a 3x3 neighbour is a see-through
+
+
+@dataclass
+class Keyframe:
+    """One RGB-D frame as world points: ``points`` (P, 3) float32 and ``colors`` (P, 3) uint8 of its
+    valid pixels, and the camera position (3,)."""
+
+    points: np.ndarray
+    colors: np.ndarray
+    position: np.ndarray
+
+
+class KeyframeStore:
+    """The keyframes of every object of D_O: ``add`` one frame with the entries seen in it."""
+
+    def __init__(self, config: ReprojectionConfig | None = None):
+        self.config = config or ReprojectionConfig()
+        self.frames: dict[int, Keyframe] = {}
+        self.by_entry: dict[int, list[int]] = {}
+        self._seen = 0
+
+    def add(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray,
+            entries: list[tuple[int, np.ndarray]]) -> bool:
+        """Keep this frame for ``entries`` ([(entry index, centroid)]) if it is the N-th frame with a
+        sighting; returns whether it was kept."""
+        if not entries:
+            return False
+        self._seen += 1
+        if (self._seen - 1) % self.config.keyframe_every:
+            return False
+        valid = np.isfinite(depth) & (depth > 0)
+        pts = geometry.backproject(depth, K, np.asarray(pose_c2w, np.float64))[valid].astype(np.float32)
+        fid = self._seen
+        self.frames[fid] = Keyframe(pts, np.ascontiguousarray(rgb[valid]), np.asarray(pose_c2w)[:3, 3].copy())
+        for index, centroid in entries:
+            ids = self.by_entry.setdefault(index, [])
+            ids.append(fid)
+            if len(ids) > self.config.frames_per_object:  # drop the frame farthest from the object
+                far = max(ids, key=lambda i: float(np.linalg.norm(self.frames[i].position - centroid)))
+                ids.remove(far)
+        live = {i for ids in self.by_entry.values() for i in ids}
+        for i in [i for i in self.frames if i not in live]:
+            del self.frames[i]
+        return True
+
+    def views(self, entry_index: int, centroid: np.ndarray) -> "ReprojectionViews":
+        """The view source of one object (a ValueError if it has no keyframe)."""
+        ids = self.by_entry.get(entry_index, [])
+        if not ids:
+            raise ValueError(f"object {entry_index} has no keyframe to reproject")
+        return ReprojectionViews([self.frames[i] for i in ids], centroid, self.config)
+
+
+class ReprojectionViews:
+    """Forward-warps an object's keyframes into NVSM cameras (the map's ``render_views`` interface)."""
+
+    def __init__(self, frames: list[Keyframe], centroid: np.ndarray, config: ReprojectionConfig | None = None):
+        self.frames, self.centroid = frames, np.asarray(centroid, np.float64)
+        self.config = config or ReprojectionConfig()
+        d = np.stack([f.position for f in frames]) - self.centroid
+        self._dirs = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+
+    def _nearest_frames(self, eye: np.ndarray) -> list[Keyframe]:
+        d = eye - self.centroid
+        cos = self._dirs @ (d / max(np.linalg.norm(d), 1e-9))
+        order = np.argsort(-cos, kind="stable")[:self.config.frames_per_view]
+        return [self.frames[i] for i in order]
+
+    def render_views(self, poses_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
+        rs = [self.render(p, K, width, height) for p in np.asarray(poses_c2w, np.float64).reshape(-1, 4, 4)]
+        return MapRender(*(np.stack(a) for a in zip(*rs)))
+
+    def render(self, pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
+        frames = self._nearest_frames(np.asarray(pose_c2w)[:3, 3])
+        points = np.concatenate([f.points for f in frames])
+        colors = np.concatenate([f.colors for f in frames])
+        return forward_warp(points, colors, pose_c2w, K, width, height, self.config)
+
+
+def forward_warp(points: np.ndarray, colors: np.ndarray, pose_c2w: np.ndarray, K: np.ndarray, width: int,
+                 height: int, config: ReprojectionConfig | None = None) -> MapRender:
+    """Z-buffered projection of coloured world points into one camera, then the 3x3 depth test;
+    opacity 1 where a point landed, 0 in the holes."""
+    cfg = config or ReprojectionConfig()
+    uv, z = geometry.project(np.asarray(points, np.float64), np.asarray(pose_c2w, np.float64), K)
+    u, v = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+    ok = (z > cfg.min_depth_m) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    pix, z, colors = v[ok] * width + u[ok], z[ok], colors[ok]
+    order = np.lexsort((z, pix))  # by pixel, nearest first
+    first = np.unique(pix[order], return_index=True)[1]
+    win = order[first]
+    depth = np.full(height * width, np.inf)
+    rgb = np.zeros((height * width, 3), np.uint8)
+    depth[pix[win]], rgb[pix[win]] = z[win], colors[win]
+    depth, rgb = _depth_test(depth.reshape(height, width), rgb.reshape(height, width, 3), cfg.see_through_ratio)
+    hit = np.isfinite(depth)
+    return MapRender(rgb, np.where(hit, depth, 0.0).astype(np.float32), hit.astype(np.float32))
+
+
+def _depth_test(depth: np.ndarray, rgb: np.ndarray, ratio: float, min_front: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Replace each pixel that has at least ``min_front`` of its 8 neighbours in front of it (nearer by
+    ``ratio``, or any neighbour at all for an empty pixel) by the nearest of them: cracks and see-throughs
+    inside a surface close, while silhouettes and holes wider than a crack keep their edge. ``depth`` is
+    inf where empty."""
+    h, w = depth.shape
+    dp = np.pad(depth, 1, constant_values=np.inf)
+    cp = np.pad(rgb, ((1, 1), (1, 1), (0, 0)))
+    best_d, best_c = np.full_like(depth, np.inf), rgb.copy()
+    front = np.zeros(depth.shape, np.int64)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy == dx == 0:
+                continue
+            nd = dp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+            front += np.isfinite(nd) & (nd * ratio < depth)
+            better = nd < best_d
+            best_d = np.where(better, nd, best_d)
+            best_c = np.where(better[..., None], cp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w], best_c)
+    replace = front >= min_front
+    return np.where(replace, best_d, depth), np.where(replace[..., None], best_c, rgb)
+
+
+class HybridViews:
+    """``primary`` (reprojection) where it has data, ``fill`` (the 3DGS map) in its holes where the map's
+    opacity reaches ``threshold``; the rest is missing."""
+
+    def __init__(self, primary, fill, threshold: float = 0.5):
+        self.primary, self.fill, self.threshold = primary, fill, threshold
+
+    def render_views(self, poses_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
+        a = self.primary.render_views(poses_c2w, K, width, height)
+        b = self.fill.render_views(poses_c2w, K, width, height)
+        use_a = a.opacity >= self.threshold
+        return MapRender(np.where(use_a[..., None], a.rgb, b.rgb), np.where(use_a, a.depth, b.depth),
+                         np.where(use_a, a.opacity, b.opacity).astype(np.float32))
+
+    def render(self, pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
+        r = self.render_views(np.asarray(pose_c2w)[None], K, width, height)
+        return MapRender(r.rgb[0], r.depth[0], r.opacity[0])
