@@ -1,98 +1,398 @@
-"""``splatsearch perception recognition``: the paper's claim for NVSM, measured on val_hard goal images.
+"""``splatsearch perception recognition``: the recognition lab (issue 12), where every NVSM view source and
+FEM matcher is judged at one fixed exploration per home.
 
-The SplatSearch agent without VCICN explores each home (explore-only, every goal class), keeping for
-every object entry of D_O (a) the robot's own best observation of it (SOIM's reference frame) and
-(b) its latest NVSM renders, masked regions left empty. Then for every val_hard goal image of the
-home: does the true instance's entry score higher, by FEM's s_max, than every other entry of its
-class? Counted for (a) and for (b). Entries are tied to simulator instances by nearest centroid
-(metrics may read ground truth; the agent does not).
+1. **explore** (cached per home): the SplatSearch agent explores explore-only (no goal, every goal class)
+   from a seeded start for ``--steps`` steps. The cache keeps D_O, the 3DGS map, the occupancy map, the
+   objects' RGB-D keyframes, up to ``FRAMES_PER_OBJECT`` of the robot's frames of each object with its
+   mask, and the home's val_hard goal images with the goal object's mask (ground truth of the goal
+   camera, as the oracle detector would give).
+2. **views** (cached per home and camera setting): for each object, NVSM's cameras are chosen once
+   (geometry only: free space and line of sight in the occupancy map, no matcher), then rendered by every
+   source: ``map`` (the paper's 3DGS map), ``reprojection`` and ``hybrid`` (ours,
+   :mod:`splatsearch.reprojection`), and ``simulator`` (perfect views at the same cameras, a bound).
+   ``frames`` are the robot's own frames of the object.
+3. **score** (seconds to minutes): for every goal image whose instance was mapped, each matcher's s_max
+   of every same-class object. Reported per source and matcher: the share of goals ranked first among
+   their same-class rivals (goals with at least one rival), the true-positive rate (goal s_max >= tau_m)
+   and the false-positive rate (some rival >= tau_m); and per render source, PSNR and SSIM against the
+   simulator on the observed pixels at the NVSM cameras.
+
+Objects are tied to simulator instances by nearest centroid (metrics may read ground truth; the agent
+does not).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import pickle
+from collections import defaultdict
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
+SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
+RENDERED = ("map", "reprojection", "hybrid")
 
-def explore_home(scene_id: str, steps: int, seed: int, agent_overrides=()):
-    """Explore one home; returns the simulator and {entry index: (category, centroid, raw, renders)}."""
-    from splatsearch.agent import AgentConfig, SplatSearchAgent
+#: matcher variants: (RootSIFT, ASIFT on the goal, keypoints on the object only), and tau_m for each
+MATCHERS = {"sift": (False, False, False), "rootsift": (True, False, False), "asift": (False, True, False),
+            "sift_obj": (False, False, True), "asift_obj": (False, True, True)}
+FRAMES_PER_OBJECT = 12
+CACHE_VERSION = 2
+
+
+@dataclass
+class LabObject:
+    """One entry of D_O after exploration, with the robot's frames of it."""
+
+    index: int
+    category: str
+    centroid: np.ndarray
+    points: np.ndarray
+    reference: object  # soim.ReferenceView
+    frames: list  # [(rgb (H, W, 3), mask (H, W))]
+
+
+@dataclass
+class LabGoal:
+    episode: str
+    category: str
+    center: np.ndarray  # the goal instance's box centre, world
+    image: np.ndarray
+    mask: np.ndarray | None  # the goal object in the image (dilated), None if not visible
+
+
+def _atomic_pickle(obj, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def _agent_config(overrides=()):
+    from splatsearch.agent import AgentConfig
     from splatsearch.config import load_config
-    from splatsearch.sim import EmbeddedSimulator, SimConfig
 
-    cfg = load_config(AgentConfig, "agent", ["splatsearch", "no_vcicn"],
-                      ["use_scs=false", "use_vcs=false", *agent_overrides])
-    sim = EmbeddedSimulator(scene_id, SimConfig(max_steps=steps))
+    return load_config(AgentConfig, "agent", ["splatsearch"],
+                       ["use_vcicn=false", "use_scs=false", "use_vcs=false", "use_nvsm=false", "nvsm_views=hybrid",
+                        *overrides])
+
+
+def explore_home(job) -> Path:
+    """Step 1 for one home (a worker process); returns the cache file."""
+    scene_id, cache, sim_cfg, steps, per_scene, seed = job
+    import cv2
+
+    from splatsearch.agent import SplatSearchAgent
+    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim.episode_generation import generate_scene_episodes
+
+    path = Path(cache) / "explore" / f"{scene_id.replace('/', '_')}.pkl"
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cfg = _agent_config()
+    sim = EmbeddedSimulator(scene_id, replace(sim_cfg, max_steps=steps))
     agent = SplatSearchAgent(cfg)
-    views = {}
-    agent.on_nvsm.append(lambda entry, v, obs: views.__setitem__(entry.index, v.images[1:]))
+    frames = defaultdict(list)
+    agent.on_sighting.append(lambda e, m, o: frames[e.index].append((o.rgb, m)))
     rng = np.random.default_rng([seed, 7])
     obs = sim.reset_to(sim.random_navigable_point(rng), float(rng.uniform(-math.pi, math.pi)))
     agent.reset(None, None)
     while not sim.episode_over:
         obs = sim.step(agent.act(obs))
-    entries = {e.index: (e.category, e.centroid, e.reference.rgb, views[e.index])
-               for e in agent.db.entries if e.index in views}
-    agent.close()
-    return sim, entries
-
-
-def recognition_counts(sim, entries: dict, episodes: list, matcher) -> list[dict]:
-    """Per goal image whose instance was mapped: does it win under (a) raw views and (b) NVSM renders?"""
-    from splatsearch.sim.episodes import render_goal_image
-
-    rows = []
-    for ep in episodes:
+    objects = []
+    for e in agent.db.entries:
+        f = frames[e.index]
+        keep = np.unique(np.linspace(0, len(f) - 1, min(len(f), FRAMES_PER_OBJECT)).round().astype(int))
+        objects.append(LabObject(e.index, e.category, e.centroid, e.points, e.reference, [f[i] for i in keep]))
+    goals = []
+    kernel = np.ones((2 * cfg.fem.goal_mask_dilate_px + 1,) * 2, np.uint8)
+    for ep in generate_scene_episodes(scene_id, "val_hard", per_scene, seed):
         obj = sim.scene.object(int(ep.goal_object_id))
-        same = {i: e for i, e in entries.items() if e[0] == obj.category}
-        if len(same) < 2:
-            continue  # nothing to discriminate against
-        true = min(same, key=lambda i: float(np.linalg.norm(same[i][1] - np.asarray(obj.center))))
-        if np.linalg.norm(same[true][1] - np.asarray(obj.center)) > 0.75:
-            continue  # the goal instance itself was never mapped
-        goal = render_goal_image(sim, ep)
-        raw = {i: matcher.correspondences(goal, e[2]) for i, e in same.items()}
-        nvsm = {i: max(matcher.correspondences(goal, v) for v in e[3]) for i, e in same.items()}
-        rows.append({"episode": f"{ep.scene_id}#{ep.episode_id}", "category": obj.category, "rivals": len(same) - 1,
-                     "raw_wins": all(raw[true] > s for i, s in raw.items() if i != true),
-                     "nvsm_wins": all(nvsm[true] > s for i, s in nvsm.items() if i != true),
-                     "raw_true": raw[true], "nvsm_true": nvsm[true]})
+        ig = ep.image_goal
+        r = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0]))
+        m = r.instance == obj.object_id
+        goals.append(LabGoal(f"{ep.scene_id}#{ep.episode_id}", obj.category, np.asarray(obj.center), r.rgb,
+                             cv2.dilate(m.astype(np.uint8), kernel).astype(bool) if m.any() else None))
+    agent.gmap.save(path.with_suffix(".map.pt"))
+    _atomic_pickle({"version": CACHE_VERSION, "scene_id": scene_id, "objects": objects, "goals": goals,
+                    "keyframes": agent.keyframes, "occupancy": agent.occupancy, "steps": steps}, path)
+    agent.close()
+    sim.close()
+    return path
+
+
+def render_home(job) -> Path:
+    """Step 2 for one home: every object's NVSM cameras rendered by every source; returns the cache file."""
+    explore_path, nvsm_overrides, tag = job
+    from splatsearch.gaussians.online_map import OnlineGaussianMap
+    from splatsearch.nvsm import camera_in_free_space, object_masks, synthesize_views
+    from splatsearch.perception.oracle import OracleViews
+    from splatsearch.reprojection import HybridViews
+    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.soim import ObjectEntry
+
+    explore_path = Path(explore_path)
+    path = explore_path.parent.parent / "views" / tag / explore_path.name
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = pickle.loads(explore_path.read_bytes())
+    if state.get("version") != CACHE_VERSION:
+        raise ValueError(f"{explore_path} was cached by another version of the lab: delete {explore_path.parent.parent}")
+    cfg = _agent_config([f"nvsm.{o}" for o in nvsm_overrides])
+    nv_cfg = replace(cfg.nvsm, occlusion_check=False)
+    gmap = OnlineGaussianMap.load(explore_path.with_suffix(".map.pt"))
+    sim = EmbeddedSimulator(state["scene_id"])
+    oracle = OracleViews(sim)
+    views = {}
+    for o in state["objects"]:
+        entry = ObjectEntry(o.index, o.category, o.points, np.zeros(0, np.int64), o.centroid, True, [], o.reference)
+        try:
+            nv = synthesize_views(entry, gmap, None, nv_cfg, lambda p: camera_in_free_space(
+                state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m))
+        except ValueError:
+            continue  # no camera stays above the floor: the agent falls back to its frame too
+        reproj = state["keyframes"].views(o.index, o.centroid)
+        size, K, poses = nv_cfg.image_size, nv.Ks[1], nv.poses_c2w[1:]
+        out = {"poses": nv.poses_c2w, "radius": nv.radius_m, "occluded": nv.occluded}
+        renders = {"map": None, "reprojection": reproj, "hybrid": HybridViews(reproj, gmap, nv_cfg.opacity_threshold),
+                   "simulator": oracle}
+        for name, src in renders.items():
+            r = src.render_views(poses, K, size, size) if src is not None else None
+            rgb = nv.images[1:] if r is None else r.rgb
+            opacity = nv.opacity[1:] if r is None else r.opacity
+            depth = r.depth if r is not None else gmap.render_views(poses, K, size, size).depth
+            obj = object_masks(o.points, poses, K, size, depth, nv_cfg.object_mask_dilate_px)
+            out[name] = (np.concatenate([nv.images[:1], rgb]), np.concatenate([nv.object_masks[:1], obj]),
+                         np.concatenate([np.zeros((1, size, size), bool), opacity < nv_cfg.opacity_threshold]))
+        views[o.index] = out
+    sim.close()
+    _atomic_pickle(views, path)
+    return path
+
+
+def _matcher(variant: str):
+    from splatsearch.perception.sift import SiftMatcher
+
+    root, affine, _ = MATCHERS[variant]
+    return SiftMatcher(root=root, affine_goal=affine)
+
+
+def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0.75):
+    """The D_O entry of the goal instance: the same-class entry nearest its centre, if within 0.75 m."""
+    same = [o for o in objects if o.category == goal.category]
+    if not same:
+        return None, []
+    true = min(same, key=lambda o: float(np.linalg.norm(o.centroid - goal.center)))
+    if np.linalg.norm(true.centroid - goal.center) > max_distance:
+        return None, same
+    return true, same
+
+
+def score_home(explore_path: Path, views_path: Path, matchers: list[str]) -> list[dict]:
+    """Step 3 for one home: one row per (goal, source, matcher) with the true and best-rival s_max."""
+    from splatsearch.fem import goal_features, object_score
+
+    state = pickle.loads(Path(explore_path).read_bytes())
+    views = pickle.loads(Path(views_path).read_bytes())
+    rows = []
+    for variant in matchers:
+        matcher, on_object = _matcher(variant), MATCHERS[variant][2]
+        for goal in state["goals"]:
+            true, same = _true_entry(goal, state["objects"])
+            if true is None:
+                continue
+            mask = goal.mask if on_object else None
+            fg = goal_features(goal.image, matcher, mask)
+            for source in SOURCES:
+                scores = {}
+                for o in same:
+                    if source == "frames":
+                        imgs = np.stack([f[0] for f in o.frames])
+                        masks = np.stack([f[1] for f in o.frames])
+                    elif o.index in views:
+                        imgs, masks, _ = views[o.index][source]
+                    else:
+                        continue
+                    scores[o.index] = object_score(goal.image, imgs, matcher, None, masks if on_object else None,
+                                                   fg).s_max
+                if true.index not in scores:
+                    continue
+                rivals = [s for i, s in scores.items() if i != true.index]
+                rows.append({"episode": goal.episode, "category": goal.category, "source": source, "matcher": variant,
+                             "true": scores[true.index], "rival": max(rivals) if rivals else None,
+                             "rivals": len(rivals)})
     return rows
 
 
+def fidelity_home(explore_path: Path, views_path: Path) -> dict:
+    """Per render source: the observed pixels' PSNR / SSIM against the simulator, over every NVSM view."""
+    from .metrics import psnr, ssim
+
+    views = pickle.loads(Path(views_path).read_bytes())
+    out = defaultdict(list)
+    for v in views.values():
+        sim_rgb = v["simulator"][0]
+        for source in RENDERED:
+            rgb, _, missing = v[source]
+            for k in range(1, len(rgb)):
+                seen = ~missing[k]
+                if seen.sum() >= 64:
+                    out[source].append((psnr(rgb[k], sim_rgb[k], seen), ssim(rgb[k], sim_rgb[k], seen),
+                                        float(missing[k].mean())))
+    return out
+
+
+def summarize(rows: list[dict], taus: dict[str, int]) -> list[dict]:
+    """Per (source, matcher): goals, rank-1 share among goals with rivals, TPR and FPR at tau_m."""
+    table = []
+    for variant in dict.fromkeys(r["matcher"] for r in rows):
+        tau = taus[variant]
+        for source in SOURCES:
+            sel = [r for r in rows if r["matcher"] == variant and r["source"] == source]
+            if not sel:
+                continue
+            rival = [r for r in sel if r["rivals"]]
+            table.append({"source": source, "matcher": variant, "tau_m": tau, "goals": len(sel),
+                          "with_rivals": len(rival),
+                          "rank1": float(np.mean([r["true"] > 0 and r["true"] > r["rival"] for r in rival]))
+                          if rival else math.nan,
+                          "tpr": float(np.mean([r["true"] >= tau for r in sel])),
+                          "fpr": float(np.mean([r["rival"] >= tau for r in rival])) if rival else math.nan})
+    return table
+
+
+def calibrated_taus(rows: list[dict], source: str = "simulator") -> dict[str, int]:
+    """tau_m per matcher: best F1 (``fem.calibrate_tau_m``) of true vs best-rival s_max on ``source``'s views."""
+    from splatsearch.fem import calibrate_tau_m
+
+    out = {}
+    for variant in dict.fromkeys(r["matcher"] for r in rows):
+        sel = [r for r in rows if r["matcher"] == variant and r["source"] == source and r["rivals"]]
+        out[variant] = calibrate_tau_m([r["true"] for r in sel], [r["rival"] for r in sel]).tau_m if sel else 7
+    return out
+
+
+def markdown(table: list[dict], fidelity: dict, title: str) -> str:
+    lines = [f"## {title}", "", "| source | matcher | tau_m | goals (with rivals) | ranked first | TPR | FPR |",
+             "|---|---|---|---|---|---|---|"]
+    for t in table:
+        lines.append(f"| {t['source']} | {t['matcher']} | {t['tau_m']} | {t['goals']} ({t['with_rivals']}) | "
+                     f"{t['rank1']:.3f} | {t['tpr']:.3f} | {t['fpr']:.3f} |")
+    lines += ["", "| render source | views | PSNR on observed pixels (dB) | SSIM on observed pixels | missing share |",
+              "|---|---|---|---|---|"]
+    for source, vals in fidelity.items():
+        a = np.asarray(vals)
+        lines.append(f"| {source} | {len(a)} | {np.nanmean(a[:, 0]):.2f} | {np.nanmean(a[:, 1]):.3f} | "
+                     f"{a[:, 2].mean():.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, variant: str, path: Path,
+                    limit: int = 6) -> Path | None:
+    """Goals whose true instance is not ranked first under (source, matcher): goal image | the true object's
+    views (object pixels outlined in green) | the best rival's views."""
+    import cv2
+
+    fails = [r for r in rows if r["source"] == source and r["matcher"] == variant and r["rivals"]
+             and not (r["true"] > 0 and r["true"] > r["rival"])][:limit]
+    if not fails:
+        return None
+    by_scene = {Path(p).stem: (p, v) for p, v in zip(explore_paths, views_paths)}
+    lines = []
+    for r in fails:
+        scene = r["episode"].split("#")[0].replace("/", "_")
+        ep, vp = by_scene[scene]
+        state, views = pickle.loads(Path(ep).read_bytes()), pickle.loads(Path(vp).read_bytes())
+        goal = next(g for g in state["goals"] if g.episode == r["episode"])
+        true, same = _true_entry(goal, state["objects"])
+        rival = max((o for o in same if o.index != true.index and (o.index in views or source == "frames")),
+                    key=lambda o: o.index, default=None)
+        size = 96
+        tiles = [cv2.resize(goal.image, (size, size))]
+        for o in (true, rival):
+            if o is None:
+                continue
+            if source == "frames":
+                imgs = [f[0] for f in o.frames[:4]]
+            else:
+                imgs = list(views[o.index][source][0][:4]) if o.index in views else []
+            tiles += [cv2.resize(np.ascontiguousarray(im), (size, size)) for im in imgs]
+        row = np.concatenate(tiles, axis=1)
+        cv2.putText(row, f"{r['category']} true {r['true']} rival {r['rival']}", (2, 12), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.35, (255, 255, 0), 1)
+        lines.append(row)
+    width = max(line.shape[1] for line in lines)
+    img = np.concatenate([np.pad(line, ((0, 0), (0, width - line.shape[1]), (0, 0))) for line in lines])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    return path
+
+
 def recognition(args: argparse.Namespace) -> int:
-    from splatsearch.perception.sift import SiftMatcher
-    from splatsearch.sim.episode_generation import generate_scene_episodes
+    import json
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
-    from .report import print_table, write_json
+    from splatsearch.config import load_config
 
-    matcher, rows = SiftMatcher(), []
-    for i in args.scenes:
-        scene_id = f"embedded/val/{i}"
-        sim, entries = explore_home(scene_id, args.steps, args.seed)
-        rows += recognition_counts(sim, entries, generate_scene_episodes(scene_id, "val_hard", args.per_scene,
-                                                                          args.seed), matcher)
-        sim.close()
-    n = len(rows)
-    res = {"goal_images": n, "raw_wins": sum(r["raw_wins"] for r in rows),
-           "nvsm_wins": sum(r["nvsm_wins"] for r in rows),
-           "raw_win_rate": sum(r["raw_wins"] for r in rows) / n if n else math.nan,
-           "nvsm_win_rate": sum(r["nvsm_wins"] for r in rows) / n if n else math.nan,
-           "nvsm_beats_raw": bool(n and sum(r["nvsm_wins"] for r in rows) > sum(r["raw_wins"] for r in rows))}
-    print_table(res, {}, "val_hard recognition: true instance above every other instance of its class")
-    write_json(args.json, {**res, "rows": rows})
+    from navigate.commands import NavigateConfig
+
+    nav = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    cache = Path(args.cache)
+    homes = [f"embedded/val/{i}" for i in args.scenes]
+    tag = "_".join(args.nvsm) or "default"
+    jobs = [(h, str(cache), nav.sim, args.steps, args.per_scene, args.seed) for h in homes]
+    with ProcessPoolExecutor(args.num_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        explored = []
+        for i, p in enumerate(pool.map(explore_home, jobs)):
+            explored.append(p)
+            print(f"explored {i + 1}/{len(jobs)}: {p.name}", flush=True)
+        rendered = list(pool.map(render_home, [(p, tuple(args.nvsm), tag) for p in explored]))
+    print(f"views rendered ({tag})", flush=True)
+    matchers = args.matchers.split(",")
+    unknown = set(matchers) - set(MATCHERS)
+    if unknown:
+        raise SystemExit(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
+    rows, fidelity = [], defaultdict(list)
+    for e, v in zip(explored, rendered):
+        rows += score_home(e, v, matchers)
+        for k, vals in fidelity_home(e, v).items():
+            fidelity[k] += vals
+    taus = calibrated_taus(rows)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    title = (f"Recognition lab: {len({r['episode'] for r in rows})} val_hard goals in {len(homes)} homes, "
+             f"{args.steps} exploration steps, NVSM {tag}")
+    text = markdown(summarize(rows, taus), fidelity, title)
+    text += "\n" + markdown(summarize(rows, {m: 7 for m in matchers}), {}, "the same at tau_m = 7 (today's SIFT)")
+    pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.jpg")
+            for s in SOURCES for m in matchers]
+    (out / "table.md").write_text(text)
+    (out / "rows.json").write_text(json.dumps({"taus": taus, "rows": rows}, indent=1))
+    print(text)
+    print(f"wrote {out / 'table.md'}, rows.json and {sum(p is not None for p in pics)} failure pictures")
     return 0
 
 
 def add_parser(s) -> None:
-    from splatsearch.cli import parse_range
+    from splatsearch.cli import add_config_args, parse_range
 
-    r = s.add_parser("recognition", help="val_hard recognition table: raw robot views vs NVSM renders (no VCICN)")
-    r.add_argument("--scenes", type=parse_range, default=range(0, 3), help="val homes A:B (default 0:3)")
-    r.add_argument("--steps", type=int, default=300, help="exploration steps per home")
-    r.add_argument("--per-scene", type=int, default=6, help="val_hard goal images per home")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--json", default=None)
+    r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
+                                         "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
+    add_config_args(r, "navigate", "cpu_bench")
+    r.add_argument("--scenes", type=parse_range, default=range(0, 20), help="val homes A:B (default 0:20)")
+    r.add_argument("--steps", type=int, default=300, help="exploration steps per home (default 300)")
+    r.add_argument("--per-scene", type=int, default=5, help="val_hard goal images per home (default 5)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the starts and of the episodes")
+    r.add_argument("--nvsm", action="append", default=[], metavar="KEY=VALUE",
+                   help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
+    r.add_argument("--matchers", default=",".join(MATCHERS), help=f"comma list of {', '.join(MATCHERS)}")
+    r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
+    r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
+    r.add_argument("--num-workers", type=int, default=2, help="processes for exploring and rendering")
     r.set_defaults(func=recognition)

@@ -30,7 +30,7 @@ class OracleAgent:
         self.expected: tuple | None = None
         self.ends = episode.goal.view_point_positions()[:, [0, 2]]
 
-    def reset(self, goal_image=None, category=None) -> None:
+    def reset(self, goal_image=None, category=None, goal_observation=None) -> None:
         self.field = self.sim.nav.distance_field(self.ends)
         self.plan, self.expected = [], None
 

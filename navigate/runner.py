@@ -18,7 +18,7 @@ import numpy as np
 from splatsearch.sim import EmbeddedSimulator, SimConfig
 from splatsearch.stats import mean_ci95
 from splatsearch.sim.base import Action
-from splatsearch.sim.episodes import render_goal_image
+from splatsearch.sim.episodes import render_goal_observation
 
 from . import metrics
 
@@ -36,10 +36,10 @@ def episode_key(ep) -> str:
 def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     """Run one episode to STOP or the step budget; return its habitat-style measures."""
     obs = sim.reset(episode)
-    goal_image = render_goal_image(sim, episode)
+    goal = render_goal_observation(sim, episode)  # its ground truth reaches only the oracle detector
     d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
     t0 = time.perf_counter()
-    agent.reset(goal_image, episode.object_category)
+    agent.reset(goal.rgb, episode.object_category, goal)
     while not sim.episode_over:
         obs = sim.step(agent.act(obs))
     seconds = time.perf_counter() - t0

@@ -34,7 +34,7 @@ from . import geometry
 from .fem import goal_features, object_score
 from .gaussians.online_map import MapConfig, OnlineGaussianMap
 from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
-from .nvsm import NovelViews, synthesize_views
+from .nvsm import NovelViews, camera_in_free_space, synthesize_views
 from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
 from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
@@ -67,7 +67,6 @@ class AgentConfig:
     frontier_min_cells: int = 8
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
-    object_clearance_m: float = 0.6  # ours: occupied cells this close to a centroid belong to the object
     map_every: int = 1  # update the 3DGS map every N steps
     # what NVSM renders: "map" the 3DGS map (paper); ours: "reprojection" the object's RGB-D keyframes
     # warped into the cameras, "hybrid" reprojection with the map filling its holes; "simulator": the
@@ -124,6 +123,7 @@ class SplatSearchAgent:
         self.backends = backends or make_backends(cfg.backends)
         self.pipeline = pipeline if cfg.use_vcicn else None
         self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
+        self.on_sighting: list[Callable[[ObjectEntry, np.ndarray, Observation], None]] = []  # entry, mask, frame
         self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline is not None else None
 
     # ---- episode life cycle ------------------------------------------------------------------
@@ -221,6 +221,9 @@ class SplatSearchAgent:
             if self.keyframes is not None:
                 self.keyframes.add(obs.rgb, obs.depth, obs.K, obs.pose_c2w,
                                    [(s.entry.index, s.entry.centroid) for s in sightings])
+        for hook in self.on_sighting:
+            for sg in sightings:
+                hook(sg.entry, dets[sg.detection].mask, obs)
         return [(s.entry, s.nvsm_due, dets[s.detection].mask) for s in sightings]
 
     def _goal_mask(self, goal_obs: Observation | None) -> np.ndarray | None:
@@ -264,7 +267,7 @@ class SplatSearchAgent:
             try:
                 with self._timer("nvsm"):
                     views = synthesize_views(entry, self._nvsm_source(entry), self.backends.matcher, self.cfg.nvsm,
-                                             lambda pose: self._camera_free(pose, entry.centroid))
+                                             lambda pose: self._camera_free(pose, entry))
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:
                     self._score(entry, *frame, f"fallback:nvsm:{e}")
@@ -300,20 +303,9 @@ class SplatSearchAgent:
                                 "values": np.where(m, v, np.nan).round(3).tolist()}
         return out
 
-    def _camera_free(self, pose: np.ndarray, centroid: np.ndarray) -> bool:
-        """An NVSM camera is usable if it stands in explored free space and no occupied cell lies
-        between it and the object (cells within ``object_clearance_m`` of the centroid are the object)."""
-        occ, g = self.occupancy, self.occupancy.grid
-        eye, c = pose[:3, 3][[0, 2]], np.asarray(centroid)[[0, 2]]
-        rc = g.to_cells(eye)
-        if not g.inside(rc) or not occ.free[rc[0], rc[1]]:
-            return False
-        n = max(2, int(np.linalg.norm(c - eye) / (0.5 * g.resolution)))
-        pts = eye[None] + np.linspace(0.0, 1.0, n)[:, None] * (c - eye)[None]
-        pts = pts[np.linalg.norm(pts - c, axis=1) > self.cfg.object_clearance_m]
-        cells = g.to_cells(pts)
-        cells = cells[g.inside(cells)]
-        return not occ.occupied[cells[:, 0], cells[:, 1]].any()
+    def _camera_free(self, pose: np.ndarray, entry: ObjectEntry) -> bool:
+        return camera_in_free_space(self.occupancy, pose, entry.points, self.cfg.nvsm.wall_clearance_m,
+                                    self.cfg.nvsm.object_margin_m)
 
     def complete_views(self, entry: ObjectEntry, views: NovelViews) -> tuple[np.ndarray, str, float]:
         """VCICN on one object's views (worker thread); returns the views FEM should score."""

@@ -18,6 +18,7 @@ from typing import Callable
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import geometry
 from .perception.base import Matcher, box_of_mask
@@ -178,6 +179,30 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
     return NovelViews(np.stack(images), masks, kept_poses, np.stack([K0] + [K] * (cfg.n_views - 1)),
                       opacity, (np.asarray(kept_az) + 180.0) % 360.0 - 180.0, np.asarray(occluded), c,
                       radius, elevation, renders, np.concatenate([mask0[None], on_object]))
+
+
+def camera_in_free_space(occupancy, pose: np.ndarray, object_points: np.ndarray, wall_clearance_m: float = 0.0,
+                         object_margin_m: float = 0.15) -> bool:
+    """An NVSM camera is usable if it stands in explored free space, no occupied cell lies within
+    ``wall_clearance_m`` of it (a square window), and no occupied cell lies on the line from it to the
+    object's centroid other than the object's own (cells within ``object_margin_m`` of its points, so a
+    wall right behind the object still blocks). ``occupancy``: a :class:`~splatsearch.mapping.OccupancyMap`;
+    ``object_points`` (P, 3) world."""
+    occ, g = occupancy, occupancy.grid
+    obj = np.asarray(object_points, np.float64).reshape(-1, 3)[:, [0, 2]]
+    eye, c = pose[:3, 3][[0, 2]], obj.mean(axis=0)
+    rc = g.to_cells(eye)
+    if not g.inside(rc) or not occ.free[rc[0], rc[1]]:
+        return False
+    r = int(math.ceil(wall_clearance_m / g.resolution))
+    if r > 0 and occ.occupied[max(rc[0] - r, 0):rc[0] + r + 1, max(rc[1] - r, 0):rc[1] + r + 1].any():
+        return False
+    n = max(2, int(np.linalg.norm(c - eye) / (0.5 * g.resolution)))
+    pts = eye[None] + np.linspace(0.0, 1.0, n)[:, None] * (c - eye)[None]
+    pts = pts[cKDTree(obj).query(pts)[0] > object_margin_m]
+    cells = g.to_cells(pts)
+    cells = cells[g.inside(cells)]
+    return not occ.occupied[cells[:, 0], cells[:, 1]].any()
 
 
 def _free(camera_free, pose: np.ndarray) -> bool:

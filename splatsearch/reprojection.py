@@ -4,8 +4,9 @@ The RGB-D frames in which SOIM saw an object are kept as keyframes of that objec
 camera, the ``frames_per_view`` keyframes that saw the object from the nearest directions are
 forward-warped into it: every valid pixel is back-projected (the mapping P,
 :func:`splatsearch.geometry.backproject`) and projected into the camera, and a z-buffer keeps the
-nearest point per pixel. A 3x3 depth test then replaces see-through pixels (a far point showing
-through the cracks of a magnified near surface) and fills cracks with their nearest neighbour. Pixels that no keyframe reaches stay holes (opacity 0): what VCICN exists to complete.
+nearest point per pixel; each point is splatted as a square of its source pixel's size in the view. A
+3x3 depth test then replaces see-through pixels (a far point showing through the cracks of a near
+surface) by their nearest neighbour. Pixels that no keyframe reaches stay holes (opacity 0): what VCICN exists to complete.
 
 :class:`HybridViews` combines two sources: reprojection where frames reach, the 3DGS map only to
 fill its holes, and the mask where neither has data. Both expose the map's ``render_views`` /
@@ -31,15 +32,18 @@ class ReprojectionConfig:
     frames_per_view: int = 12  # keyframes warped into one NVSM camera, nearest viewing direction first
     min_depth_m: float = 0.05  # points nearer the NVSM camera than this are dropped
     see_through_ratio: float = 1.05  # a pixel this much deeper than a 3x3 neighbour is a see-through
+    max_splat_px: int = 4  # a point covers its source pixel's size in the view, up to this many pixels
 
 
 @dataclass
 class Keyframe:
     """One RGB-D frame as world points: ``points`` (P, 3) float32 and ``colors`` (P, 3) uint8 of its
-    valid pixels, and the camera position (3,)."""
+    valid pixels, ``footprint`` (P,) float32 the metric side of each pixel at its depth (depth / focal),
+    and the camera position (3,)."""
 
     points: np.ndarray
     colors: np.ndarray
+    footprint: np.ndarray
     position: np.ndarray
 
 
@@ -55,16 +59,18 @@ class KeyframeStore:
     def add(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray,
             entries: list[tuple[int, np.ndarray]]) -> bool:
         """Keep this frame for ``entries`` ([(entry index, centroid)]) if it is the N-th frame with a
-        sighting; returns whether it was kept."""
+        sighting or the first of one of them; returns whether it was kept."""
         if not entries:
             return False
         self._seen += 1
-        if (self._seen - 1) % self.config.keyframe_every:
+        first = any(index not in self.by_entry for index, _ in entries)
+        if (self._seen - 1) % self.config.keyframe_every and not first:
             return False
         valid = np.isfinite(depth) & (depth > 0)
         pts = geometry.backproject(depth, K, np.asarray(pose_c2w, np.float64))[valid].astype(np.float32)
         fid = self._seen
-        self.frames[fid] = Keyframe(pts, np.ascontiguousarray(rgb[valid]), np.asarray(pose_c2w)[:3, 3].copy())
+        self.frames[fid] = Keyframe(pts, np.ascontiguousarray(rgb[valid]), (depth[valid] / K[0, 0]).astype(np.float32),
+                                    np.asarray(pose_c2w)[:3, 3].copy())
         for index, centroid in entries:
             ids = self.by_entry.setdefault(index, [])
             ids.append(fid)
@@ -107,17 +113,33 @@ class ReprojectionViews:
         frames = self._nearest_frames(np.asarray(pose_c2w)[:3, 3])
         points = np.concatenate([f.points for f in frames])
         colors = np.concatenate([f.colors for f in frames])
-        return forward_warp(points, colors, pose_c2w, K, width, height, self.config)
+        footprint = np.concatenate([f.footprint for f in frames])
+        return forward_warp(points, colors, footprint, pose_c2w, K, width, height, self.config)
 
 
-def forward_warp(points: np.ndarray, colors: np.ndarray, pose_c2w: np.ndarray, K: np.ndarray, width: int,
-                 height: int, config: ReprojectionConfig | None = None) -> MapRender:
-    """Z-buffered projection of coloured world points into one camera, then the 3x3 depth test;
-    opacity 1 where a point landed, 0 in the holes."""
+def forward_warp(points: np.ndarray, colors: np.ndarray, footprint: np.ndarray, pose_c2w: np.ndarray, K: np.ndarray,
+                 width: int, height: int, config: ReprojectionConfig | None = None) -> MapRender:
+    """Z-buffered splatting of coloured world points into one camera, each a square of its source pixel's
+    size there (``footprint`` (P,) metres x focal / depth, 1 to ``max_splat_px`` pixels), then the 3x3 depth
+    test; opacity 1 where a point landed, 0 in the holes."""
     cfg = config or ReprojectionConfig()
     uv, z = geometry.project(np.asarray(points, np.float64), np.asarray(pose_c2w, np.float64), K)
-    u, v = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
-    ok = (z > cfg.min_depth_m) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    ok = (z > cfg.min_depth_m) & (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+    uv, z, colors = uv[ok], z[ok], colors[ok]
+    # pixels per point (1e-3: the same camera gives exactly 1, not 1 + rounding)
+    side = np.clip(np.ceil(footprint[ok] * K[0, 0] / z - 1e-3), 1, cfg.max_splat_px).astype(np.int64)
+    us, vs, zs, cs = [np.zeros(0)], [np.zeros(0)], [np.zeros(0)], [np.zeros((0, 3), np.uint8)]
+    for k in np.unique(side):  # a k x k square centred on the projection
+        sel = side == k
+        offsets = np.arange(k) - (k - 1) / 2.0
+        du, dv = np.meshgrid(offsets, offsets)
+        us.append(np.floor(uv[sel, 0, None] + du.ravel()[None]).ravel())
+        vs.append(np.floor(uv[sel, 1, None] + dv.ravel()[None]).ravel())
+        zs.append(np.repeat(z[sel], k * k))
+        cs.append(np.repeat(colors[sel], k * k, axis=0))
+    u, v = np.concatenate(us).astype(np.int64), np.concatenate(vs).astype(np.int64)
+    z, colors = np.concatenate(zs), np.concatenate(cs)
+    ok = (u >= 0) & (u < width) & (v >= 0) & (v < height)
     pix, z, colors = v[ok] * width + u[ok], z[ok], colors[ok]
     order = np.lexsort((z, pix))  # by pixel, nearest first
     first = np.unique(pix[order], return_index=True)[1]
@@ -131,10 +153,9 @@ def forward_warp(points: np.ndarray, colors: np.ndarray, pose_c2w: np.ndarray, K
 
 
 def _depth_test(depth: np.ndarray, rgb: np.ndarray, ratio: float, min_front: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """Replace each pixel that has at least ``min_front`` of its 8 neighbours in front of it (nearer by
-    ``ratio``, or any neighbour at all for an empty pixel) by the nearest of them: cracks and see-throughs
-    inside a surface close, while silhouettes and holes wider than a crack keep their edge. ``depth`` is
-    inf where empty."""
+    """Replace each see-through pixel, one with at least ``min_front`` of its 8 neighbours nearer by
+    ``ratio``, by the nearest of them: a far point showing through a near surface's cracks is hidden,
+    silhouettes keep their edge, and empty pixels (``depth`` inf) stay holes."""
     h, w = depth.shape
     dp = np.pad(depth, 1, constant_values=np.inf)
     cp = np.pad(rgb, ((1, 1), (1, 1), (0, 0)))
@@ -145,11 +166,11 @@ def _depth_test(depth: np.ndarray, rgb: np.ndarray, ratio: float, min_front: int
             if dy == dx == 0:
                 continue
             nd = dp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
-            front += np.isfinite(nd) & (nd * ratio < depth)
+            front += nd * ratio < depth
             better = nd < best_d
             best_d = np.where(better, nd, best_d)
             best_c = np.where(better[..., None], cp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w], best_c)
-    replace = front >= min_front
+    replace = np.isfinite(depth) & (front >= min_front)
     return np.where(replace, best_d, depth), np.where(replace[..., None], best_c, rgb)
 
 

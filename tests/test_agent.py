@@ -41,6 +41,24 @@ def test_agent_finds_the_goal_in_a_small_home(home):
     assert r["success"] == 1.0, r
 
 
+def test_agent_finds_the_goal_through_reprojected_nvsm_views_matching_on_the_object(home):
+    """NVSM from reprojected keyframes (no 3DGS map), ASIFT on the goal, keypoints on the object only: the
+    goal chair is matched through NVSM views, with the goal's mask found by the detector in I^g."""
+    sim, eps = home
+    ep = next(e for e in eps if e.object_category == "chair")
+    cfg = load_agent_config("splatsearch", ["use_vcicn=false", "use_gaussian_map=false", "nvsm_views=reprojection",
+                                            "fem.on_object=true", "backends.sift_affine_goal=true",
+                                            "nvsm.image_size=96", "fem.tau_m=12"])
+    agent = SplatSearchAgent(cfg)
+    r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
+    assert agent.goal_mask is not None and 0 < agent.goal_mask.mean() < 0.9
+    assert agent.matched is not None and agent.stop_reason == "matched"
+    assert any(rec.source == "nvsm" and rec.match for rec in agent.recognitions)
+    true = np.asarray(sim.scene.object(int(ep.goal_object_id)).center)
+    assert np.linalg.norm(agent.matched.centroid[[0, 2]] - true[[0, 2]]) < 0.4
+    assert r["success"] == 1.0, r
+
+
 @pytest.mark.parametrize("name,check", [
     ("no_vcs", lambda c: c.effective_weights().beta == 0.0 and c.effective_weights().delta == 1.0),
     ("no_scs", lambda c: c.effective_weights().delta == 0.0 and c.effective_weights().beta == 1.0),

@@ -55,3 +55,58 @@ def test_tau_m_calibration_separates_positive_from_negative_pairs():
     assert c.roc[0] == (0, 1.0, 1.0) and [t for t, _, _ in c.roc] == sorted(t for t, _, _ in c.roc)
     with pytest.raises(ValueError, match="positive and negative"):
         calibrate_tau_m([], [1])
+
+
+def test_root_sift_is_the_square_root_of_the_l1_normalised_descriptor():
+    from splatsearch.perception.sift import root_sift
+
+    d = np.array([[1.0, 3.0, 0.0, 0.0], [4.0, 0.0, 0.0, 0.0]], np.float32)
+    r = root_sift(d)
+    np.testing.assert_allclose(r, [[0.5, np.sqrt(0.75), 0, 0], [1.0, 0, 0, 0]], rtol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(r, axis=1), 1.0, rtol=1e-6)  # Hellinger: unit L2 norm
+
+
+def test_masks_keep_keypoints_on_the_object_only():
+    from splatsearch.perception.sift import SiftMatcher
+
+    _, frames, _ = chair_frames()
+    img = frames[0].rgb
+    left = np.zeros(img.shape[:2], bool)
+    left[:, :60] = True
+    m = SiftMatcher()
+    kp_all, _ = m.features(img)
+    kp_left, _ = m.features(img, mask=left)
+    assert 0 < len(kp_left) < len(kp_all) and all(k.pt[0] < 60 for k in kp_left)
+    with pytest.raises(ValueError, match="mask"):
+        m.features(img, mask=left[:10])
+
+
+def test_asift_on_the_goal_finds_more_keypoints_and_fem_uses_it():
+    from splatsearch.fem import goal_features
+    from splatsearch.perception.sift import SiftMatcher
+
+    _, frames, _ = chair_frames()
+    goal = frames[0].rgb
+    plain, asift = SiftMatcher(), SiftMatcher(affine_goal=True)
+    n_plain, n_asift = len(goal_features(goal, plain)[0]), len(goal_features(goal, asift)[0])
+    assert n_asift > 2 * n_plain
+    views = np.stack([frames[0].rgb, frames[1].rgb])
+    s = object_score(goal, views, asift, goal_features=goal_features(goal, asift))
+    assert s.counts[0] > 50  # the goal's own frame still matches through the simulated tilts
+
+
+def test_on_object_masks_drop_correspondences_off_the_object():
+    from splatsearch.perception.sift import SiftMatcher
+
+    _, frames, _ = chair_frames()
+    goal, views = frames[0].rgb, np.stack([frames[0].rgb])
+    m = SiftMatcher()
+    full = object_score(goal, views, m).s_max
+    none_on = object_score(goal, views, m, view_masks=np.zeros(views.shape[:3], bool)).s_max
+    chair = frames[0].gt.instance == 1
+    on_chair = object_score(goal, views, m, view_masks=chair[None]).s_max
+    assert full > on_chair > 0 and none_on == 0
+    with pytest.raises(ValueError, match="view_masks"):
+        object_score(goal, views, m, view_masks=chair[None, :10])
+    with pytest.raises(ValueError, match="feature matcher"):
+        object_score(goal, views, TableMatcher(), view_masks=chair[None])

@@ -55,6 +55,8 @@ class NVSMConfig:
     max_radius_m: float = 2.5
     backoff_factor: float = 0.7  # a camera in a wall or without line of sight first moves this much closer ...
     backoff_steps: int = 1  # ... this many times, before the next angle is tried
+    wall_clearance_m: float = 0.25  # ours: a camera this close to an occupied cell stands in a wall
+    object_margin_m: float = 0.15  # ours: occupied cells this close to the object's points are the object
     elevation_deg: float = 20.0  # above the centroid's horizontal plane: the upper hemisphere
     floor_y: float = 0.0  # world height of the floor (Habitat Y up)
     min_camera_height_m: float = 0.2  # cameras stay this far above the floor

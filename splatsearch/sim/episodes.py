@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import geometry
+from .base import GroundTruth, Observation
 
 
 @dataclass
@@ -77,8 +78,15 @@ class Episode:
 
 def render_goal_image(sim, episode: "Episode"):
     """The episode's goal image I^g: ``sim`` renders its image-goal camera (uint8 [H, W, 3])."""
+    return render_goal_observation(sim, episode).rgb
+
+
+def render_goal_observation(sim, episode: "Episode") -> Observation:
+    """The goal camera as an Observation, ground truth included (for the oracle detector only)."""
     ig = episode.image_goal
-    return sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+    pose, K = ig.pose_c2w(), ig.intrinsics()
+    r = sim.render(pose, K, (ig.image_dimensions[1], ig.image_dimensions[0]))
+    return Observation(r.rgb, r.depth, pose, K, 0, False, GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
 
 
 def scene_basename(scene_id: str) -> str:
