@@ -84,13 +84,21 @@ def bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def goal_pairs(scene_ids, split: str, seed: int, matcher) -> tuple[list[int], list[int]]:
+def goal_pairs(scene_ids, split: str, seed: int, matcher, on_object: bool = False) -> tuple[list[int], list[int]]:
     """E between two goal images of one instance (positives) and between a goal image and one of every
-    other instance of its class in the same home (negatives), from the episode generator's goal views."""
+    other instance of its class in the same home (negatives), from the episode generator's goal views.
+    E is FEM's (``fem.object_score``: ASIFT on the first image where the matcher has it); ``on_object``
+    counts only keypoints on each image's instance (its ground-truth mask)."""
     import numpy as np
 
+    from splatsearch.fem import goal_features, object_score
     from splatsearch.sim import GOAL_CLASSES, EmbeddedSimulator
     from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
+
+    def score(a, b) -> int:
+        (ia, ma), (ib, mb) = a, b
+        fg = goal_features(ia, matcher, ma if on_object else None)
+        return object_score(ia, ib[None], matcher, None, mb[None] if on_object else None, fg).s_max
 
     pos, neg = [], []
     for i, scene_id in enumerate(scene_ids):
@@ -100,13 +108,13 @@ def goal_pairs(scene_ids, split: str, seed: int, matcher) -> tuple[list[int], li
         for o in sim.objects():
             goals = gen.image_goals(o) if o.category in GOAL_CLASSES else []
             if len(goals) == 2:
-                images[o.object_id] = (o.category, [sim.render(g.pose_c2w(), g.intrinsics(),
-                                                               g.image_dimensions[::-1]).rgb for g in goals])
+                rs = [sim.render(g.pose_c2w(), g.intrinsics(), g.image_dimensions[::-1]) for g in goals]
+                images[o.object_id] = (o.category, [(r.rgb, r.instance == o.object_id) for r in rs])
         for oid, (cat, (a, b)) in images.items():
             rivals = [v[1][1] for k, v in images.items() if k != oid and v[0] == cat]
             if rivals:
-                pos.append(matcher.correspondences(a, b))
-                neg.extend(matcher.correspondences(a, r) for r in rivals)
+                pos.append(score(a, b))
+                neg.extend(score(a, r) for r in rivals)
         sim.close()
     return pos, neg
 
@@ -121,7 +129,8 @@ def calibrate(args: argparse.Namespace) -> int:
 
     cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)
     matcher = make_matcher(cfg.backends.matcher, cfg.backends.matcher_path, cfg.backends)
-    pos, neg = goal_pairs([f"embedded/{args.split}/{i}" for i in args.scenes], args.split, args.seed, matcher)
+    pos, neg = goal_pairs([f"embedded/{args.split}/{i}" for i in args.scenes], args.split, args.seed, matcher,
+                          cfg.fem.on_object)
     c = calibrate_tau_m(pos, neg)
     print(f"tau_m = {c.tau_m} ({cfg.backends.matcher}): precision {c.precision:.3f}, recall {c.recall:.3f}, "
           f"F1 {c.f1:.3f} on {len(pos)} positive / {len(neg)} negative pairs; set fem.tau_m={c.tau_m}")

@@ -36,9 +36,13 @@ import numpy as np
 SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
 RENDERED = ("map", "reprojection", "hybrid")
 
-#: matcher variants: (RootSIFT, ASIFT on the goal, keypoints on the object only), and tau_m for each
-MATCHERS = {"sift": (False, False, False), "rootsift": (True, False, False), "asift": (False, True, False),
-            "sift_obj": (False, False, True), "asift_obj": (False, True, True)}
+#: matcher variants: SiftMatcher options, and whether only keypoints on the object count (fem.on_object)
+MATCHERS = {"sift": ({}, False), "rootsift": ({"root": True}, False), "asift": ({"affine_goal": True}, False),
+            "sift_obj": ({}, True), "asift_obj": ({"affine_goal": True}, True),
+            "asift_ransac1": ({"affine_goal": True, "ransac_px": 1.0}, False),
+            "asift_ransac1.5": ({"affine_goal": True, "ransac_px": 1.5}, False),
+            "asift_ratio0.7": ({"affine_goal": True, "ratio": 0.7}, False),
+            "asift_ransac1_obj": ({"affine_goal": True, "ransac_px": 1.0}, True)}
 FRAMES_PER_OBJECT = 12
 CACHE_VERSION = 2
 
@@ -178,8 +182,7 @@ def render_home(job) -> Path:
 def _matcher(variant: str):
     from splatsearch.perception.sift import SiftMatcher
 
-    root, affine, _ = MATCHERS[variant]
-    return SiftMatcher(root=root, affine_goal=affine)
+    return SiftMatcher(**MATCHERS[variant][0])
 
 
 def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0.75):
@@ -194,32 +197,36 @@ def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0
 
 
 def score_home(explore_path: Path, views_path: Path, matchers: list[str]) -> list[dict]:
-    """Step 3 for one home: one row per (goal, source, matcher) with the true and best-rival s_max."""
-    from splatsearch.fem import goal_features, object_score
+    """Step 3 for one home: one row per (goal, source, matcher) with the true and best-rival s_max. s_max is
+    FEM's (max over an object's views of E); each view's features are computed once per home."""
+    from splatsearch.fem import goal_features
 
     state = pickle.loads(Path(explore_path).read_bytes())
     views = pickle.loads(Path(views_path).read_bytes())
+    features: dict = {}
+
+    def view_features(matcher, on_object: bool, o: LabObject, source: str):
+        key = (matcher.root, on_object, o.index, source)  # view features do not depend on the goal side
+        if key not in features:
+            if source == "frames":
+                imgs, masks = [f[0] for f in o.frames], [f[1] for f in o.frames]
+            else:
+                imgs, masks, _ = views[o.index][source]
+            features[key] = [matcher.features(v, "view", m if on_object else None) for v, m in zip(imgs, masks)]
+        return features[key]
+
     rows = []
     for variant in matchers:
-        matcher, on_object = _matcher(variant), MATCHERS[variant][2]
+        matcher, on_object = _matcher(variant), MATCHERS[variant][1]
         for goal in state["goals"]:
             true, same = _true_entry(goal, state["objects"])
             if true is None:
                 continue
-            mask = goal.mask if on_object else None
-            fg = goal_features(goal.image, matcher, mask)
+            fg = goal_features(goal.image, matcher, goal.mask if on_object else None)
             for source in SOURCES:
-                scores = {}
-                for o in same:
-                    if source == "frames":
-                        imgs = np.stack([f[0] for f in o.frames])
-                        masks = np.stack([f[1] for f in o.frames])
-                    elif o.index in views:
-                        imgs, masks, _ = views[o.index][source]
-                    else:
-                        continue
-                    scores[o.index] = object_score(goal.image, imgs, matcher, None, masks if on_object else None,
-                                                   fg).s_max
+                scores = {o.index: max(matcher.correspondences_of(fg, f)
+                                       for f in view_features(matcher, on_object, o, source))
+                          for o in same if source == "frames" or o.index in views}
                 if true.index not in scores:
                     continue
                 rivals = [s for i, s in scores.items() if i != true.index]
@@ -245,6 +252,11 @@ def fidelity_home(explore_path: Path, views_path: Path) -> dict:
                     out[source].append((psnr(rgb[k], sim_rgb[k], seen), ssim(rgb[k], sim_rgb[k], seen),
                                         float(missing[k].mean())))
     return out
+
+
+def _score_job(job) -> tuple[list[dict], dict]:
+    explore_path, views_path, matchers = job
+    return score_home(explore_path, views_path, matchers), dict(fidelity_home(explore_path, views_path))
 
 
 def summarize(rows: list[dict], taus: dict[str, int]) -> list[dict]:
@@ -342,6 +354,10 @@ def recognition(args: argparse.Namespace) -> int:
 
     from navigate.commands import NavigateConfig
 
+    matchers = args.matchers.split(",")
+    unknown = set(matchers) - set(MATCHERS)
+    if unknown:
+        raise SystemExit(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
     nav = load_config(NavigateConfig, "navigate", args.config, args.overrides)
     cache = Path(args.cache)
     homes = [f"embedded/val/{i}" for i in args.scenes]
@@ -353,15 +369,12 @@ def recognition(args: argparse.Namespace) -> int:
             explored.append(p)
             print(f"explored {i + 1}/{len(jobs)}: {p.name}", flush=True)
         rendered = list(pool.map(render_home, [(p, tuple(args.nvsm), tag) for p in explored]))
-    print(f"views rendered ({tag})", flush=True)
-    matchers = args.matchers.split(",")
-    unknown = set(matchers) - set(MATCHERS)
-    if unknown:
-        raise SystemExit(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
+        print(f"views rendered ({tag})", flush=True)
+        scored = list(pool.map(_score_job, [(e, v, matchers) for e, v in zip(explored, rendered)]))
     rows, fidelity = [], defaultdict(list)
-    for e, v in zip(explored, rendered):
-        rows += score_home(e, v, matchers)
-        for k, vals in fidelity_home(e, v).items():
+    for home_rows, home_fidelity in scored:
+        rows += home_rows
+        for k, vals in home_fidelity.items():
             fidelity[k] += vals
     taus = calibrated_taus(rows)
     out = Path(args.out)
@@ -385,13 +398,15 @@ def add_parser(s) -> None:
     r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
                                          "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
     add_config_args(r, "navigate", "cpu_bench")
-    r.add_argument("--scenes", type=parse_range, default=range(0, 20), help="val homes A:B (default 0:20)")
+    r.add_argument("--scenes", type=parse_range, default=range(25, 45),
+                   help="val homes A:B (default 25:45, apart from the bench's 0:25, so that nothing is tuned on it)")
     r.add_argument("--steps", type=int, default=300, help="exploration steps per home (default 300)")
     r.add_argument("--per-scene", type=int, default=5, help="val_hard goal images per home (default 5)")
     r.add_argument("--seed", type=int, default=0, help="seed of the starts and of the episodes")
     r.add_argument("--nvsm", action="append", default=[], metavar="KEY=VALUE",
                    help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
-    r.add_argument("--matchers", default=",".join(MATCHERS), help=f"comma list of {', '.join(MATCHERS)}")
+    r.add_argument("--matchers", default="sift,rootsift,asift,sift_obj,asift_obj",
+                   help=f"comma list of {', '.join(MATCHERS)} (default: the first five)")
     r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
     r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
     r.add_argument("--num-workers", type=int, default=2, help="processes for exploring and rendering")
