@@ -193,6 +193,6 @@ def register(sub) -> None:
     b.add_argument("--scene", default="embedded/train/0", help="embedded scene of the mapping trajectory")
     b.add_argument("--frames", type=int, default=40, help="frames of the mapping trajectory (>= 30)")
     b.add_argument("--repeats", type=int, default=5, help="timing repeats (the minimum is reported)")
-    b.add_argument("--seed", type=int, default=0)
-    add_config_args(b, "gaussians", "default")
+    b.add_argument("--seed", type=int, default=0, help="seed of the map's initialisation (default 0)")
+    add_config_args(b, "gaussians", "default", "splatsearch.gaussians.online_map:MapConfig")
     b.set_defaults(func=bench)

@@ -28,15 +28,15 @@ def register(subparsers) -> None:
     bench = sub.add_parser("bench", help="time training, loading and inference of the tiny preset; parameter counts")
     bench.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     bench.add_argument("--steps", type=int, default=20, help="timed training steps (after 3 warm-up steps)")
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--seed", type=int, default=0, help="seed of the random model and data (default 0)")
     bench.add_argument("--threads", type=int, default=None,
                        help="torch intra-op threads (default: torch's); 1 is steadier on a CPU shared with other jobs")
     bench.set_defaults(func=_bench)
     convert = sub.add_parser("convert", help="MVInpainter-O checkpoint -> VCICN diffusers folder")
     convert.add_argument("--checkpoint", required=True, help="MVInpainter-O checkpoint folder or .pt/.safetensors")
-    convert.add_argument("--output_dir", required=True, type=Path)
+    convert.add_argument("--output_dir", required=True, type=Path, help="the VCICN diffusers folder to write")
     convert.add_argument("--lora_alpha", type=float, default=None, help="LoRA alpha (default: = rank, scale 1)")
-    add_config_args(convert, "model", "sd15")
+    add_config_args(convert, "model", "sd15", "splatsearch.vcicn.config:VCICNModelConfig")
     convert.add_argument("--base", default=None,
                          help="a VCICN folder to take VAE/text encoder/tokenizer from (default: --config's local paths)")
     convert.set_defaults(func=_convert)

@@ -42,8 +42,10 @@ def register(sub) -> None:
     i = s.add_parser("inpaint", help="complete held-out harvested views with VCICN / Telea / none and score them")
     i.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (needed for the vcicn method)")
     i.add_argument("--data", required=True, help="harvest folder or shard glob with simulator targets")
-    i.add_argument("--out", required=True)
-    i.add_argument("--methods", default="vcicn,telea,none", help=f"comma list of {','.join(('vcicn', 'telea', 'ns', 'none'))}")
+    i.add_argument("--out", required=True, help="folder for summary.json/.md, samples.jsonl and grids/")
+    i.add_argument("--methods", default="vcicn,telea,none",
+                   help="comma list of vcicn (the checkpoint), telea and ns (OpenCV's Telea and Navier-Stokes "
+                        "inpainting), none (the raw render) (default: vcicn,telea,none)")
     i.add_argument("--limit", type=int, default=None, help="at most N samples")
-    add_config_args(i, "eval", "default")
+    add_config_args(i, "eval", "default", "eval.inpaint:InpaintEvalConfig")
     i.set_defaults(func=inpaint)

@@ -153,6 +153,6 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
 
 def register(sub) -> None:
     p = sub.add_parser("quickstart", help="harvest -> fine-tune -> evaluate -> navigate, small, on this CPU")
-    p.add_argument("--out", required=True)
-    add_config_args(p, "quickstart", "default")
+    p.add_argument("--out", required=True, help="run folder; a rerun with the same folder resumes")
+    add_config_args(p, "quickstart", "default", "eval.quickstart:QuickstartConfig")
     p.set_defaults(func=quickstart)

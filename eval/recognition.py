@@ -93,6 +93,6 @@ def add_parser(s) -> None:
     r.add_argument("--scenes", type=parse_range, default=range(0, 3), help="val homes A:B (default 0:3)")
     r.add_argument("--steps", type=int, default=300, help="exploration steps per home")
     r.add_argument("--per-scene", type=int, default=6, help="val_hard goal images per home")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--json", default=None)
+    r.add_argument("--seed", type=int, default=0, help="seed of the exploration and goal cameras (default 0)")
+    r.add_argument("--json", default=None, help="also write the table to this JSON file")
     r.set_defaults(func=recognition)

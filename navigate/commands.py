@@ -180,14 +180,14 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
 
 def _common(p) -> None:
     p.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, help="run folder (episodes.jsonl, summary.json, summary.md); resumes")
     p.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (from train/finetune.py)")
     p.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
     p.add_argument("--limit", type=int, default=None, help="at most N episodes per split (after sharding)")
     p.add_argument("--num-workers", type=int, default=1, help="episodes run in parallel processes")
     p.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
-    add_config_args(p, "navigate", "default")
+    add_config_args(p, "navigate", "default", "navigate.commands:NavigateConfig")
 
 
 def register(sub) -> None:
@@ -195,16 +195,16 @@ def register(sub) -> None:
     s = p.add_subparsers(dest="navigate_command", metavar="ACTION", required=True)
     r = s.add_parser("run", help="run an agent over an episode set (episodes.jsonl, summary.json, summary.md)")
     r.add_argument("--agent", default="splatsearch",
-                   help="oracle, or a preset of configs/agent/ (splatsearch, no_nvsm, no_vcicn, no_scs, no_vcs, "
-                        "n_r4, n_r12, r_v0.5, r_v2, frontier_greedy)")
+                   help=f"oracle, or a preset of configs/agent/: {', '.join(agent_names()[1:])} (default: splatsearch)")
     r.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
     r.add_argument("--pictures", action="store_true", help="a top-down picture per episode")
     r.add_argument("--animation", action="store_true", help="also an animated GIF of each trajectory")
     _common(r)
     r.set_defaults(func=run)
-    b = s.add_parser("bench", help="Table II/III: SR and SPL per agent and split with 95% intervals")
-    b.add_argument("--agents", default="splatsearch,no_nvsm,no_vcicn,no_scs,no_vcs,frontier_greedy,oracle")
-    b.add_argument("--splits", default="val,val_hard")
+    b = s.add_parser("bench", help="Table II/III: SR and SPL per agent and split with 95%% intervals")
+    b.add_argument("--agents", default="splatsearch,no_nvsm,no_vcicn,no_scs,no_vcs,frontier_greedy,oracle",
+                   help="comma list of agents (as --agent of navigate run) (default: %(default)s)")
+    b.add_argument("--splits", default="val,val_hard", help="comma list of splits (default: %(default)s)")
     _common(b)
     b.set_defaults(func=bench)
 

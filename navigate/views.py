@@ -112,7 +112,8 @@ def register(s) -> None:
     v.add_argument("--agent", default="splatsearch", help="splatsearch or one of its ablation presets")
     v.add_argument("--checkpoint", default=None, help="VCICN diffusers folder: adds VCICN's completions")
     v.add_argument("--max-calls", type=int, default=3, help="NVSM calls on the goal instance to picture")
-    v.add_argument("--out", required=True)
-    v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE")
-    add_config_args(v, "navigate", "default")
+    v.add_argument("--out", required=True, help="folder for the pictures")
+    v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
+    add_config_args(v, "navigate", "default", "navigate.commands:NavigateConfig")
     v.set_defaults(func=views)

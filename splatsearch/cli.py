@@ -27,12 +27,61 @@ COMMAND_MODULES = (
 )
 
 
-def add_config_args(parser: argparse.ArgumentParser, group: str, default: str | None) -> None:
-    """``--config`` (a preset of ``configs/<group>/`` or a YAML path) and ``--set key.sub=value``."""
+def add_config_args(parser: argparse.ArgumentParser, group: str, default: str | None, config: str) -> None:
+    """``--config`` (a preset of ``configs/<group>/`` or a YAML path) and ``--set key.sub=value``.
+
+    ``config`` names the command's config dataclass (``"module:Class"``); the ``--set`` example in the
+    help is a real key of it, found when the help is shown, so ``--help`` imports nothing heavy.
+    """
     parser.add_argument("--config", default=default,
                         help=f"preset name in configs/{group}/ or a .yaml path (default: {default})")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field, e.g. --set camera.width=640 (repeatable)")
+                        help=_SetHelp(config, group, default))
+
+
+class _SetHelp(str):
+    """``--set``'s help text; argparse formats help with ``%``, which is when the example is made."""
+
+    def __new__(cls, config: str, group: str, preset: str | None):
+        self = super().__new__(cls, "override a config field (repeatable)")
+        self.config, self.group, self.preset = config, group, preset
+        return self
+
+    def config_class(self) -> type:
+        module, name = self.config.split(":")
+        return getattr(importlib.import_module(module), name)
+
+    def __mod__(self, params):
+        key, value = override_example(self.config_class())
+        return (f"override a field of the resolved config (as written beside the outputs), e.g. --set "
+                f"{key}={value}; repeatable").replace("%", "%%") % params
+
+
+def override_example(cls: type) -> tuple[str, object]:
+    """(dotted key, default) of the first number among the most deeply nested fields of dataclass ``cls``."""
+    import dataclasses
+    import typing
+
+    best: tuple[int, str, object] | None = None
+
+    def walk(c: type, prefix: str, depth: int) -> None:
+        nonlocal best
+        hints = typing.get_type_hints(c)
+        for f in dataclasses.fields(c):
+            value = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+            if dataclasses.is_dataclass(hints[f.name]):
+                walk(hints[f.name], f"{prefix}{f.name}.", depth + 1)
+            elif hints[f.name] in (int, float) and (best is None or depth > best[0]):
+                best = (depth, prefix + f.name, value)
+
+    walk(cls, "", 0)
+    if best is None:
+        raise TypeError(f"{cls.__name__} has no int or float field to show as a --set example")
+    return best[1], best[2]
+
+
+#: What Ctrl-C prints (exit status 130); every long command resumes, and none leaves half-written files.
+INTERRUPTED = "interrupted; rerun the same command to resume"
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -89,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as e:  # user errors: one clear line, no traceback
         print(f"splatsearch: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(INTERRUPTED, file=sys.stderr)
+        return 130
     return int(rc or 0)
 
 

@@ -84,10 +84,13 @@ def _bool(text: str) -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from splatsearch.cli import override_example
+
     parser = argparse.ArgumentParser(description="Fine-tune VCICN (paper V.B). Launch with `accelerate launch`.")
     parser.add_argument("--config", default=None, help="preset in configs/train/ (tiny, paper) or a YAML path")
+    key, value = override_example(TrainConfig)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field (repeatable)")
+                        help=f"override a config field, e.g. --set {key}={value}; repeatable (a --flag wins)")
     hints = typing.get_type_hints(TrainConfig)
     for f in dataclasses.fields(TrainConfig):
         tp = hints[f.name]
