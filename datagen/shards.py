@@ -13,6 +13,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import tarfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -215,6 +216,39 @@ def iter_samples(paths: str | os.PathLike | Iterable[str | os.PathLike]) -> Iter
     """Decoded, validated samples of the shards, in order."""
     for record in iter_records(expand_shards(paths)):
         yield decode_sample(record)
+
+
+class BadShardError(ValueError):
+    """A shard that cannot be read or decoded; the message names it and the fix (:meth:`of`).
+
+    torch re-raises an error from a DataLoader worker with the worker's whole traceback as its message;
+    this class keeps only its own last message from that.
+    """
+
+    def __init__(self, message: str):
+        if "Original Traceback" in message and "BadShardError: " in message:
+            message = message.rsplit("BadShardError: ", 1)[1].strip()
+        super().__init__(message)
+        self.problem = message
+
+    @classmethod
+    def of(cls, shard: str | os.PathLike, problem: str) -> "BadShardError":
+        folder = Path(shard).parent
+        err = cls(f"shard {shard} is unreadable: {problem}. Run `splatsearch datagen check {folder}` to list the "
+                  f"bad shards, then `splatsearch datagen check --repair {folder}` (or the `datagen harvest` "
+                  "command that wrote them) to redo them, or train without them with --bad_shards skip")
+        err.problem = f"{shard}: {problem}"
+        return err
+
+
+def shard_samples(path: str | os.PathLike) -> int:
+    """Samples in a shard, counted from its tar headers (nothing decoded); BadShardError if the tar is
+    truncated or corrupt."""
+    try:
+        with tarfile.open(path) as tf:
+            return len({m.name.split(".", 1)[0] for m in tf.getmembers() if m.isfile()})
+    except (tarfile.TarError, OSError) as e:
+        raise BadShardError.of(path, f"{type(e).__name__}: {e}") from None
 
 
 def _png(img: np.ndarray) -> bytes:

@@ -102,7 +102,7 @@ def quickstart(args: argparse.Namespace) -> int:
               str(out / "data" / "heldout"), *harvest_set),
          _cli("datagen", "check", str(out / "data" / "train")))
     ckpt = out / "vcicn"
-    step("finetune", [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "1",
+    step("finetune", [sys.executable, "-m", "accelerate.commands.launch", "--quiet", "--cpu", "--num_processes", "1",
                       "--num_machines", "1", "--mixed_precision", "no", "--dynamo_backend", "no",
                       "--num_cpu_threads_per_process", "1", str(REPO / "train" / "finetune.py"), "--config", "tiny",
                       "--train_data", str(out / "data" / "train" / "shard-*.tar"),

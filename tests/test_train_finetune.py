@@ -51,7 +51,7 @@ def test_resume_gives_the_same_next_losses(tmp_path, shards):
     np.testing.assert_allclose([resumed[s] for s in (4, 5, 6)], [straight[s] for s in (4, 5, 6)], rtol=1e-5)
 
 
-def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards):
+def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards, capsys):
     out = tmp_path / "run"
     _train(out, shards, "--validation_data", shards[1], "--max_train_steps", "5", "--validation_steps", "1",
            "--validation_inference_steps", "2", "--validation_batches", "1", "--train_batch_size", "1",
@@ -65,8 +65,10 @@ def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards
     assert (out / "validation" / "step-000002.png").is_file() and (out / "config.yaml").is_file()
     from splatsearch.vcicn.pipeline import VCICNPipeline
     VCICNPipeline.from_pretrained(out)
-    with pytest.raises(FileNotFoundError, match="checkpoint-N"):
-        _train(tmp_path / "run", shards, "--resume_from_checkpoint", "checkpoint-99")
+    AcceleratorState._reset_state(True)
+    assert main(["--config", "tiny", "--train_data", shards[0], "--output_dir", str(out), "--report_to", "none",
+                 "--resume_from_checkpoint", "checkpoint-99"]) == 2
+    assert "checkpoint-N" in capsys.readouterr().err
 
 
 def test_lora_trains_motion_modules_and_merges(tmp_path, shards):
@@ -116,3 +118,70 @@ def test_two_process_cpu_training(tmp_path, shards):
     assert sorted(_losses(out)) == [1, 2, 3] and (out / "checkpoint-2" / "unet").is_dir()
     assert (out / "vae_pretrained" / "config.json").is_file()
     assert (out / "model_index.json").is_file()
+
+
+def _copy_with(src_glob, dst, change):
+    """Copy the shards of ``src_glob`` into ``dst``, passing the first one's bytes through ``change``."""
+    dst.mkdir()
+    paths = sorted(Path(p) for p in __import__("glob").glob(src_glob))
+    for i, p in enumerate(paths):
+        (dst / p.name).write_bytes(change(p.read_bytes()) if i == 0 else p.read_bytes())
+    return str(dst / "shard-*.tar"), dst / paths[0].name
+
+
+def _run_main(args, capsys):
+    AcceleratorState._reset_state(True)
+    rc = main(["--config", "tiny", "--report_to", "none", "--vae_pretrain_steps", "0", "--lr_warmup_steps", "1",
+               "--checkpointing_steps", "100", *args])
+    return rc, capsys.readouterr()
+
+
+def test_banner_and_final_line(tmp_path, shards, capsys):
+    rc, io = _run_main(["--train_data", shards[0], "--output_dir", str(tmp_path / "run"), "--max_train_steps", "2",
+                        "--train_batch_size", "2", "--gradient_accumulation_steps", "2",
+                        "--dataloader_num_workers", "0"], capsys)
+    assert rc == 0
+    lines = [ln for ln in io.out.splitlines() if ln.strip()]
+    first = next(ln for ln in lines if ln.startswith("training VCICN"))
+    assert "8 samples in" in first and "effective batch 4 (2 per process x 2 accumulation x 1 processes)" in first
+    assert "2 steps" in first and str((tmp_path / "run").resolve()) in first
+    assert lines[-1].startswith("saved the VCICN pipeline after 2 steps to " + str((tmp_path / "run").resolve()))
+
+
+def test_truncated_shard_is_one_error_or_skipped_with_a_warning(tmp_path, shards, capsys):
+    data, bad = _copy_with(shards[0], tmp_path / "cut", lambda b: b[: len(b) // 2])
+    rc, io = _run_main(["--train_data", data, "--output_dir", str(tmp_path / "a"), "--max_train_steps", "1",
+                        "--dataloader_num_workers", "0"], capsys)
+    assert rc == 2
+    err = io.err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and "splatsearch datagen check" in err[0], io.err
+    assert "Traceback" not in io.err
+    rc, io = _run_main(["--train_data", data, "--output_dir", str(tmp_path / "b"), "--max_train_steps", "1",
+                        "--dataloader_num_workers", "0", "--bad_shards", "skip"], capsys)
+    assert rc == 0 and f"left out 1 of" in io.err and bad.name in io.err
+
+
+def test_unreadable_sample_in_a_worker_is_one_error(tmp_path, shards, capsys):
+    def garble_a_png(data: bytes) -> bytes:  # the tar stays whole: only decoding fails, in a loader worker
+        at = data.index(b"\x89PNG")
+        return data[:at] + b"\0" * 64 + data[at + 64:]
+
+    data, bad = _copy_with(shards[0], tmp_path / "garbled", garble_a_png)
+    rc, io = _run_main(["--train_data", data, "--output_dir", str(tmp_path / "a"), "--max_train_steps", "8",
+                        "--dataloader_num_workers", "1", "--shuffle_buffer", "1"], capsys)
+    assert rc == 2, io.err
+    err = io.err.strip().splitlines()[-1]
+    assert err.startswith(f"finetune: error: shard {bad} is unreadable") and "not a readable PNG" in err, io.err
+    assert "Traceback" not in io.err and "^^^" not in io.err
+
+
+def test_ctrl_c_in_training_is_one_line_and_130(tmp_path, shards, capsys, monkeypatch):
+    import train.finetune as finetune
+
+    def interrupted(run, start):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(finetune, "train", interrupted)
+    rc, io = _run_main(["--train_data", shards[0], "--output_dir", str(tmp_path / "a"), "--dataloader_num_workers",
+                        "0"], capsys)
+    assert rc == 130 and io.err.strip() == "interrupted; rerun the same command to resume"

@@ -70,7 +70,17 @@ def save_checkpoint(accelerator: Accelerator, output_dir: str | Path, step: int,
         for path in old[:max(0, len(old) - total_limit + 1)]:
             shutil.rmtree(path)
     path = Path(output_dir) / f"checkpoint-{step}"
-    accelerator.save_state(str(path))
+    partial = path.with_name(path.name + ".tmp")  # renamed when every process has written: an interrupted
+    if accelerator.is_main_process and partial.exists():  # save never looks like a checkpoint to resume
+        shutil.rmtree(partial)
+    accelerator.wait_for_everyone()
+    accelerator.save_state(str(partial))
+    accelerator.wait_for_everyone()
+    if accelerator.is_main_process:
+        if path.exists():
+            shutil.rmtree(path)
+        partial.rename(path)
+    accelerator.wait_for_everyone()
     return path
 
 

@@ -32,6 +32,8 @@ class TrainConfig:
     # Loader
     dataloader_num_workers: int = _f(2, "loader worker processes per training process")
     shuffle_buffer: int = _f(64, "samples held for shuffling")
+    bad_shards: str = _f("fail", "a shard or sample that cannot be read: fail (one error naming it) or skip (warn, "
+                                 "count and train on the rest)", choices=("fail", "skip"))
     mask_dilation: int = _f(0, "dilate the harvested masks by this many pixels")
     random_mask_prob: float = _f(0.0, "probability of adding random rectangles to a view's mask (views 1..)")
     target_masked_prob: float = _f(0.0, "probability of conditioning on the target masked with the harvested mask "

@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 import random
+import sys
 from dataclasses import dataclass
 
 import cv2
@@ -19,7 +20,7 @@ import torch
 import webdataset as wds
 from torch.utils.data import DataLoader, get_worker_info
 
-from datagen.shards import HarvestedSample, decode_sample, expand_shards
+from datagen.shards import BadShardError, HarvestedSample, decode_sample, expand_shards, shard_samples
 
 
 @dataclass
@@ -34,7 +35,10 @@ class SequenceTransform:
     seed: int = 0
 
     def __call__(self, record: dict) -> dict:
-        sample = decode_sample(record)
+        try:
+            sample = decode_sample(record)
+        except ValueError as e:
+            raise BadShardError.of(record.get("__url__", "?"), str(e)) from None
         if sample.num_views < self.num_views:
             raise ValueError(f"sample {sample.key} has {sample.num_views} views, fewer than --num_views "
                              f"{self.num_views}; lower --num_views or re-harvest")
@@ -61,26 +65,78 @@ def to_sequence(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.G
             "prompts": sample.meta.prompt, "key": sample.key}
 
 
-def make_train_loader(shards: str, transform: SequenceTransform, batch_size: int, num_workers: int,
+class ShardErrors:
+    """A webdataset handler for unreadable shards and samples: ``fail`` raises :class:`BadShardError`
+    naming the shard and the fix; ``skip`` warns with a running count and goes on (as webdataset's
+    ``warn_and_continue``). Other errors (a wrong setting) are raised either way."""
+
+    POLICIES = ("fail", "skip")
+
+    def __init__(self, policy: str = "fail"):
+        if policy not in self.POLICIES:
+            raise ValueError(f"--bad_shards must be one of {self.POLICIES}, got {policy!r}")
+        self.policy, self.skipped = policy, 0
+
+    def __call__(self, exn: Exception) -> bool:
+        """For the tar stages, where any error is the shard's (webdataset appends the shard's path)."""
+        if not isinstance(exn, BadShardError):
+            shard = next((a for a in reversed(exn.args) if isinstance(a, str) and a.endswith(".tar")), "?")
+            exn = BadShardError.of(shard, f"{type(exn).__name__}: {exn.args[0] if exn.args else exn}")
+        return self.decoded(exn)
+
+    def decoded(self, exn: Exception) -> bool:
+        """For the decoding stage: only a :class:`BadShardError` is the data's fault."""
+        if self.policy == "fail" or not isinstance(exn, BadShardError):
+            raise exn
+        self.skipped += 1
+        print(f"warning: skipped unreadable data ({self.skipped} so far in this loader): {exn.problem}",
+              file=sys.stderr)
+        return True
+
+
+def readable_shards(spec: str | list[str], policy: str = "fail") -> tuple[list[str], int]:
+    """The shards of ``spec`` whose tar index reads, and how many samples they hold; an unreadable one
+    raises (``policy`` "fail") or is left out with a warning ("skip")."""
+    errors, kept, samples = ShardErrors(policy), [], 0
+    paths = expand_shards(spec)
+    for path in paths:
+        try:
+            samples += shard_samples(path)
+            kept.append(path)
+        except BadShardError as e:
+            errors.decoded(e)
+    if len(kept) < len(paths):
+        print(f"warning: left out {len(paths) - len(kept)} of {len(paths)} shards (--bad_shards skip)",
+              file=sys.stderr)
+    if not kept:
+        raise BadShardError(f"no readable shard in {spec}; run `splatsearch datagen check` on its folder")
+    return kept, samples
+
+
+def make_train_loader(shards: str | list[str], transform: SequenceTransform, batch_size: int, num_workers: int,
                       shuffle_buffer: int = 64, seed: int = 0, rank: int = 0, world_size: int = 1,
-                      skip_batches: int = 0) -> DataLoader:
+                      skip_batches: int = 0, bad_shards: str = "fail") -> DataLoader:
     """Endless loader of batches (B sequences) for process ``rank`` of ``world_size``.
 
     ``skip_batches``: batches this process already consumed (resume); skipped before decoding.
+    ``bad_shards``: :class:`ShardErrors` policy for data that cannot be read.
     """
     paths = expand_shards(shards)
     workers = max(num_workers, 1)
+    errors = ShardErrors(bad_shards)
     pipeline = wds.DataPipeline(
-        _EpochShards(paths, seed), wds.tarfile_to_samples(), _Shuffle(shuffle_buffer, seed),
-        _Slice(rank, world_size, workers, skip_batches, batch_size), wds.map(transform))
+        _EpochShards(paths, seed), wds.tarfile_to_samples(handler=errors), _Shuffle(shuffle_buffer, seed),
+        _Slice(rank, world_size, workers, skip_batches, batch_size), wds.map(transform, handler=errors.decoded))
     return DataLoader(pipeline, batch_size=batch_size, num_workers=num_workers,
                       persistent_workers=num_workers > 0, prefetch_factor=4 if num_workers > 0 else None)
 
 
-def make_validation_batches(shards: str, transform: SequenceTransform, batch_size: int, max_batches: int) -> list:
+def make_validation_batches(shards: str | list[str], transform: SequenceTransform, batch_size: int,
+                            max_batches: int, bad_shards: str = "fail") -> list:
     """The first ``max_batches`` batches of the validation shards, in file order (decoded once)."""
-    records = wds.DataPipeline(wds.SimpleShardList(expand_shards(shards)), wds.tarfile_to_samples(),
-                               _Slice(0, 1, 1, 0, 1), wds.map(transform))
+    errors = ShardErrors(bad_shards)
+    records = wds.DataPipeline(wds.SimpleShardList(expand_shards(shards)), wds.tarfile_to_samples(handler=errors),
+                               _Slice(0, 1, 1, 0, 1), wds.map(transform, handler=errors.decoded))
     loader = DataLoader(records, batch_size=batch_size, num_workers=0)
     return list(itertools.islice(loader, max_batches))
 

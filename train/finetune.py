@@ -9,7 +9,9 @@ folders, ``--resume_from_checkpoint latest``, validation and early stopping, a f
 ``VCICNPipeline.save_pretrained(output_dir)``. Every process draws its noise from a generator seeded
 by (seed, micro-step, process), and the loader is seeded too, so a resumed run continues exactly.
 Writes ``config.yaml`` and ``losses.jsonl`` (one line per optimiser step, with the seconds since the
-first batch was asked for, and one per validation).
+first batch was asked for, and one per validation). Prints a banner (samples, effective batch, steps,
+output folder) and, at the end, where the pipeline was saved. An unreadable shard is one error naming
+it (``--bad_shards skip`` trains without it); Ctrl-C prints one line and exits 130.
 """
 
 from __future__ import annotations
@@ -31,12 +33,14 @@ from accelerate.utils import ProjectConfiguration, set_seed
 from diffusers.optimization import get_scheduler
 from tqdm.auto import tqdm
 
+from splatsearch.cli import INTERRUPTED
 from splatsearch.config import save_config, to_dict
 from splatsearch.vcicn.loss import diffusion_loss
 from train.checkpoints import (EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume,
                                save_checkpoint)
 from train.config import TrainConfig, parse_args
-from train.data import SequenceTransform, make_train_loader, make_validation_batches, to_device
+from train.data import (SequenceTransform, make_train_loader, make_validation_batches, readable_shards,
+                        to_device)
 from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
 from train.vae import pretrained_vae
 from train.validation import completion_grid, save_grid, validation_loss
@@ -57,6 +61,8 @@ class Run:
     ema: object | None
     stopper: EarlyStopping
     log_path: Path
+    train_shards: list[str]  # the readable ones (--bad_shards skip leaves the others out)
+    train_samples: int
 
 
 def setup(cfg: TrainConfig) -> Run:
@@ -67,11 +73,12 @@ def setup(cfg: TrainConfig) -> Run:
         log_with=None if cfg.report_to == "none" else cfg.report_to,
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
     set_seed(cfg.seed)
+    shards, samples = readable_shards(cfg.train_data, cfg.bad_shards)
     components = load_components(cfg)
     if cfg.vae_pretrain_steps > 0:
         pretrained_vae(components, cfg, accelerator,
-                       lambda: make_train_loader(cfg.train_data, _transform(cfg, components), cfg.train_batch_size,
-                                                 0, cfg.shuffle_buffer, cfg.seed))
+                       lambda: make_train_loader(shards, _transform(cfg, components), cfg.train_batch_size,
+                                                 0, cfg.shuffle_buffer, cfg.seed, bad_shards=cfg.bad_shards))
     prepare_frozen(components, accelerator.device, WEIGHT_DTYPES[cfg.mixed_precision])
     unet = components["unet"]
     params = configure_trainable(unet, cfg)
@@ -87,7 +94,8 @@ def setup(cfg: TrainConfig) -> Run:
     prepared, optimizer, lr_scheduler = accelerator.prepare(unet, optimizer, lr_scheduler)
     stopper = EarlyStopping(cfg.early_stopping_patience, cfg.early_stopping_min_delta)
     accelerator.register_for_checkpointing(stopper)
-    return Run(cfg, accelerator, components, prepared, optimizer, lr_scheduler, ema, stopper, out / "losses.jsonl")
+    return Run(cfg, accelerator, components, prepared, optimizer, lr_scheduler, ema, stopper, out / "losses.jsonl",
+               shards, samples)
 
 
 def resume(run: Run) -> int:
@@ -150,13 +158,14 @@ def make_loaders(run: Run, start_step: int):
     """The endless training loader (resumed past ``start_step``) and the validation batches (main process)."""
     cfg, acc = run.cfg, run.accelerator
     transform = _transform(cfg, run.components)
-    loader = make_train_loader(cfg.train_data, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
+    loader = make_train_loader(run.train_shards, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
                                cfg.shuffle_buffer, cfg.seed, acc.process_index, acc.num_processes,
-                               skip_batches=start_step * cfg.gradient_accumulation_steps)
+                               skip_batches=start_step * cfg.gradient_accumulation_steps, bad_shards=cfg.bad_shards)
     val_batches = []
     if cfg.validation_data and acc.is_main_process:
-        val_batches = make_validation_batches(cfg.validation_data, transform, cfg.train_batch_size,
-                                              cfg.validation_batches)
+        val_shards, _ = readable_shards(cfg.validation_data, cfg.bad_shards)
+        val_batches = make_validation_batches(val_shards, transform, cfg.train_batch_size, cfg.validation_batches,
+                                              cfg.bad_shards)
         if not val_batches:
             raise ValueError(f"--validation_data {cfg.validation_data} holds no sample")
     return loader, val_batches
@@ -177,32 +186,34 @@ def train(run: Run, start_step: int) -> int:
     bar = tqdm(total=cfg.max_train_steps, initial=step, desc="steps", disable=not acc.is_local_main_process)
     run.unet.train()
     start = time.perf_counter()
-    for batch in loader:
-        if step >= cfg.max_train_steps:
-            break
-        loss = train_micro_step(run, batch, micro)
-        micro += 1
-        running += acc.gather(loss).mean().item() / accum
-        if not acc.sync_gradients:
-            continue
-        step += 1
-        if run.ema is not None:
-            run.ema.step(run.unet.parameters())
-        record = {"step": step, "split": "train", "loss": running, "lr": run.lr_scheduler.get_last_lr()[0],
-                  "wall_s": round(time.perf_counter() - start, 4)}
-        acc.log({"train_loss": running, "lr": record["lr"]}, step=step)
-        if acc.is_main_process:
-            _append_log(run.log_path, record)
-        bar.update(1)
-        bar.set_postfix(loss=f"{running:.4f}")
-        running = 0.0
-        if step % cfg.checkpointing_steps == 0:
-            save_checkpoint(acc, cfg.output_dir, step, cfg.checkpoints_total_limit)
-        if cfg.validation_data and step % cfg.validation_steps == 0 and validate(run, val_batches, step):
-            acc.print(f"early stopping at step {step}: best validation loss {run.stopper.best:.4f} "
-                      f"at step {run.stopper.best_step}")
-            break
-    bar.close()
+    try:
+        for batch in loader:
+            if step >= cfg.max_train_steps:
+                break
+            loss = train_micro_step(run, batch, micro)
+            micro += 1
+            running += acc.gather(loss).mean().item() / accum
+            if not acc.sync_gradients:
+                continue
+            step += 1
+            if run.ema is not None:
+                run.ema.step(run.unet.parameters())
+            record = {"step": step, "split": "train", "loss": running, "lr": run.lr_scheduler.get_last_lr()[0],
+                      "wall_s": round(time.perf_counter() - start, 4)}
+            acc.log({"train_loss": running, "lr": record["lr"]}, step=step)
+            if acc.is_main_process:
+                _append_log(run.log_path, record)
+            bar.update(1)
+            bar.set_postfix(loss=f"{running:.4f}")
+            running = 0.0
+            if step % cfg.checkpointing_steps == 0:
+                save_checkpoint(acc, cfg.output_dir, step, cfg.checkpoints_total_limit)
+            if cfg.validation_data and step % cfg.validation_steps == 0 and validate(run, val_batches, step):
+                acc.print(f"early stopping at step {step}: best validation loss {run.stopper.best:.4f} "
+                          f"at step {run.stopper.best_step}")
+                break
+    finally:  # the bar's line ends before any error is printed
+        bar.close()
     return step
 
 
@@ -218,21 +229,59 @@ def save_final(run: Run, step: int) -> None:
         if run.cfg.mixed_precision != "no":  # save the frozen models in full precision
             pipe.vae.to(dtype=torch.float32)
             pipe.text_encoder.to(dtype=torch.float32)
-        pipe.save_pretrained(run.cfg.output_dir)
+        save_pipeline(pipe, Path(run.cfg.output_dir))
         summary = {"steps": step, "best_validation_loss": None if math.isinf(run.stopper.best) else run.stopper.best,
                    "best_validation_step": run.stopper.best_step, "num_processes": acc.num_processes}
         (Path(run.cfg.output_dir) / "training_summary.json").write_text(json.dumps(summary, indent=2))
+    acc.print(f"saved the VCICN pipeline after {step} steps to {Path(run.cfg.output_dir).resolve()} "
+              "(load it with VCICNPipeline.from_pretrained, or pass it as --checkpoint)")
     acc.end_training()
 
 
+def save_pipeline(pipe, out: Path) -> None:
+    """``save_pretrained`` into a temporary folder, then move each part into ``out`` (checkpoints and logs
+    stay), ``model_index.json`` last: an interrupted save leaves no index beside missing parts."""
+    import shutil
+
+    partial = out / ".pipeline.tmp"
+    if partial.exists():
+        shutil.rmtree(partial)
+    pipe.save_pretrained(partial)
+    for part in sorted(partial.iterdir(), key=lambda p: p.name == "model_index.json"):  # the index last
+        target = out / part.name
+        if target.is_dir():
+            shutil.rmtree(target)
+        part.replace(target)
+    partial.rmdir()
+
+
+def banner(run: Run, start_step: int) -> str:
+    """What the run is about to do: data, effective batch, steps, where it writes."""
+    cfg, acc = run.cfg, run.accelerator
+    per_step = cfg.train_batch_size * cfg.gradient_accumulation_steps * acc.num_processes
+    start = f"resuming at step {start_step}, " if start_step else ""
+    return (f"training VCICN on {run.train_samples} samples in {len(run.train_shards)} shards; effective batch "
+            f"{per_step} ({cfg.train_batch_size} per process x {cfg.gradient_accumulation_steps} accumulation x "
+            f"{acc.num_processes} processes); {start}{cfg.max_train_steps} steps; output "
+            f"{Path(cfg.output_dir).resolve()}")
+
+
 def main(argv: list[str] | None = None) -> int:
-    cfg = parse_args(argv)
-    run = setup(cfg)
-    if run.accelerator.is_main_process:
-        save_config(cfg, cfg.output_dir)
-        run.accelerator.init_trackers("vcicn", config=_flat(to_dict(cfg)))
-    step = train(run, resume(run))
-    save_final(run, step)
+    try:
+        cfg = parse_args(argv)
+        run = setup(cfg)
+        if run.accelerator.is_main_process:
+            save_config(cfg, cfg.output_dir)
+            run.accelerator.init_trackers("vcicn", config=_flat(to_dict(cfg)))
+        start = resume(run)
+        run.accelerator.print(banner(run, start))
+        save_final(run, train(run, start))
+    except (ValueError, FileNotFoundError) as e:  # bad data or settings: one clear line, no traceback
+        print(f"finetune: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(INTERRUPTED, file=sys.stderr)
+        return 130
     return 0
 
 
