@@ -9,22 +9,11 @@ from pathlib import Path
 from splatsearch.cli import add_config_args, parse_range, parse_shard
 
 
-def _harvest_one(job) -> dict:
-    from .harvest import harvest_home
-
-    scene_id, out, cfg, seed, index = job
-    return harvest_home(scene_id, Path(out), cfg, seed, index)
-
-
 def harvest(args: argparse.Namespace) -> int:
-    import multiprocessing as mp
-
-    from tqdm import tqdm
-
     from splatsearch.config import load_config, save_config, to_dict
     from splatsearch.sim.scene import SPLITS
 
-    from .harvest import HarvestConfig, record_path, write_manifest
+    from .harvest import HarvestConfig, harvest_homes, home_problem, write_manifest
 
     if args.split not in SPLITS:
         raise ValueError(f"unknown split {args.split!r}; choose one of {SPLITS}")
@@ -34,24 +23,15 @@ def harvest(args: argparse.Namespace) -> int:
     homes = list(args.scenes)
     if args.shard is not None:
         homes = homes[args.shard[0]::args.shard[1]]
-    todo = [i for i in homes if not record_path(out, i).exists()]
-    print(f"harvest: {len(homes) - len(todo)} of {len(homes)} homes already done, {len(todo)} to go", file=sys.stderr)
+    problems = {i: home_problem(out, i) for i in homes}
+    todo = [i for i in homes if problems[i] is not None]
+    for i in todo:
+        if problems[i] != "not harvested yet":
+            print(f"harvest: home {i}: {problems[i]}; harvesting it again", file=sys.stderr)
+    print(f"harvest: {len(homes) - len(todo)} of {len(homes)} homes already done (shards match their records), "
+          f"{len(todo)} to go", file=sys.stderr)
     home_split = "val" if args.split == "val_hard" else args.split
-    jobs = [(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo]
-    bar = tqdm(total=len(jobs), desc="homes")
-    total = 0
-    if args.num_workers > 1:  # spawn: every worker needs its own EGL context
-        with mp.get_context("spawn").Pool(args.num_workers) as pool:
-            for rec in pool.imap_unordered(_harvest_one, jobs):
-                total += rec["samples"]
-                bar.update()
-                bar.set_postfix(samples=total)
-    else:
-        for job in jobs:
-            total += _harvest_one(job)["samples"]
-            bar.update()
-            bar.set_postfix(samples=total)
-    bar.close()
+    harvest_homes([(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo], out, args.num_workers)
     m = write_manifest(out, to_dict(cfg), args.seed)
     print(f"{m['samples']} samples from {m['homes']} homes ({len(m['skipped'])} skipped) in {out}; "
           f"per class {m['classes']}")
@@ -104,7 +84,7 @@ def bench(args: argparse.Namespace) -> int:
 def check(args: argparse.Namespace) -> int:
     from .check import check_dataset
 
-    return check_dataset(Path(args.dir))
+    return check_dataset(Path(args.dir), args.repair, args.num_workers)
 
 
 def register(sub) -> None:
@@ -141,6 +121,9 @@ def register(sub) -> None:
     b.add_argument("--homes", type=int, default=2, help="homes per measurement")
     b.add_argument("--steps", type=int, default=60, help="exploration steps per home")
     b.set_defaults(func=bench)
-    c = s.add_parser("check", help="validate every shard; non-zero exit naming the first bad sample")
-    c.add_argument("dir")
+    c = s.add_parser("check", help="validate every shard (and, in a harvest folder, every home's shard against "
+                                   "its record); non-zero exit naming the bad ones")
+    c.add_argument("dir", help="dataset folder or one shard")
+    c.add_argument("--repair", action="store_true", help="harvest the bad homes of a harvest folder again")
+    c.add_argument("--num-workers", type=int, default=1, help="homes repaired in parallel processes")
     c.set_defaults(func=check)

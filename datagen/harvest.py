@@ -4,12 +4,15 @@ with the simulator's complete render at the same cameras (the target the paper n
 spell out).
 
 One shard per home (``shard-<home>.tar``, written under a temporary name and renamed) and then a
-record ``homes/home-<home>.json``, so a rerun skips homes already done; ``manifest.json`` sums up counts per class, missing-pixel statistics,
-skipped samples with their reasons, the config, seed and code version.
+record ``homes/home-<home>.json`` with the shard's size, SHA-256 and sample count. A rerun keeps a home
+only when its shard still matches its record (:func:`home_problem`) and harvests the others again;
+``manifest.json`` sums up counts per class, missing-pixel statistics, skipped samples with their
+reasons, the config, seed and code version.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -82,7 +85,8 @@ def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, ho
     sim = EmbeddedSimulator(scene_id, cfg.sim)
     agent = SplatSearchAgent(cfg.agent)
     rng = np.random.default_rng([seed, home_index])
-    record = {"scene_id": scene_id, "samples": 0, "skipped": [], "classes": {}, "missing": [], "psnr_observed": []}
+    record = {"scene_id": scene_id, "home_index": home_index, "seed": seed, "samples": 0, "skipped": [],
+              "classes": {}, "missing": [], "psnr_observed": []}
     samples: list[HarvestedSample] = []
 
     def on_nvsm(entry, views, obs):
@@ -106,17 +110,96 @@ def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, ho
     finally:
         agent.close()
         sim.close()
+    shard = shard_path(out_dir, home_index)
+    shard.unlink(missing_ok=True)  # a redone home that now has no sample keeps no old shard
     if samples:
         with ShardWriter(out_dir, max_samples=1 << 30, start_index=home_index) as writer:
             for s in samples:
                 writer.write(s)
     record["samples"] = len(samples)
+    record["shard"] = shard_fingerprint(shard) if samples else None
     _write_json(record_path(out_dir, home_index), record)  # last: a home with a record is done
     return record
 
 
 def record_path(out_dir: Path, home_index: int) -> Path:
     return out_dir / "homes" / f"home-{home_index:06d}.json"
+
+
+def shard_path(out_dir: Path, home_index: int) -> Path:
+    return out_dir / f"shard-{home_index:06d}.tar"
+
+
+def shard_fingerprint(path: Path) -> dict:
+    """What a record remembers of its shard: name, size in bytes and SHA-256."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            digest.update(chunk)
+    return {"name": path.name, "bytes": path.stat().st_size, "sha256": digest.hexdigest()}
+
+
+def home_problem(out_dir: Path, home_index: int) -> str | None:
+    """None if the home is done and its shard is the one its record describes; otherwise what is wrong."""
+    path = record_path(out_dir, home_index)
+    if not path.is_file():
+        return "not harvested yet"
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        return f"its record {path.name} is unreadable ({e})"
+    if "shard" not in record:
+        return f"its record {path.name} has no shard checksum (written before records had one)"
+    shard, want = shard_path(out_dir, home_index), record["shard"]
+    if want is None:
+        return f"{shard.name} exists but its record says the home has no sample" if shard.exists() else None
+    if not shard.is_file():
+        return f"{shard.name} is missing"
+    if shard.stat().st_size != want["bytes"]:
+        return f"{shard.name} is {shard.stat().st_size} bytes, its record says {want['bytes']}"
+    if shard_fingerprint(shard)["sha256"] != want["sha256"]:
+        return f"{shard.name} does not match its record's SHA-256"
+    return None
+
+
+def harvest_homes(jobs: list[tuple], out_dir: Path, num_workers: int = 1) -> int:
+    """Harvest ``(scene_id, out, cfg, seed, index)`` jobs (in ``num_workers`` processes); returns the
+    number of samples. On Ctrl-C, workers are stopped and their partial files removed before it re-raises."""
+    from tqdm import tqdm
+
+    remove_partial(out_dir)  # leftovers of a run killed outright
+    bar, total = tqdm(total=len(jobs), desc="homes"), 0
+    try:
+        if num_workers > 1:
+            from splatsearch.cli import spawn_pool
+
+            with spawn_pool(num_workers) as pool:
+                for rec in pool.imap_unordered(_harvest_job, jobs):
+                    total += rec["samples"]
+                    bar.update()
+                    bar.set_postfix(samples=total)
+        else:
+            for job in jobs:
+                total += _harvest_job(job)["samples"]
+                bar.update()
+                bar.set_postfix(samples=total)
+    except KeyboardInterrupt:  # the pool has terminated its workers when the with-block exits
+        remove_partial(out_dir)
+        raise
+    finally:
+        bar.close()
+    return total
+
+
+def _harvest_job(job: tuple) -> dict:
+    scene_id, out, cfg, seed, index = job
+    return harvest_home(scene_id, Path(out), cfg, seed, index)
+
+
+def remove_partial(out_dir: Path) -> None:
+    """Delete the ``*.tmp`` files of unfinished writes (shards, records, manifest)."""
+    for p in [*out_dir.glob("*.tmp"), *out_dir.glob("homes/*.tmp")]:
+        p.unlink(missing_ok=True)
 
 
 def _write_json(path: Path, data: dict) -> None:

@@ -144,9 +144,9 @@ def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLik
     With ``num_workers`` > 1, scenes run in that many spawned processes (``make_agent`` must then be
     picklable); lines are written by this process as episodes finish, so a killed run resumes.
     """
-    import multiprocessing as mp
-
     from tqdm import tqdm
+
+    from splatsearch.cli import spawn_pool
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -167,7 +167,7 @@ def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLik
                 bar.update()
 
         if num_workers > 1:  # spawn: each worker needs its own EGL context
-            with mp.get_context("spawn").Pool(num_workers) as pool:
+            with spawn_pool(num_workers) as pool:
                 for records in pool.imap_unordered(_run_scene, jobs):
                     write(records)
         else:

@@ -131,3 +131,71 @@ def test_trainer_loader_reads_a_harvested_dataset(harvested):
                                num_workers=0, seed=0)
     batch = next(iter(loader))
     assert batch["inputs"].shape[0] == 2 and batch["inputs"].shape[1] == 8
+
+
+def _renders(folder):
+    return [s.renders.tobytes() for s in iter_samples(str(folder / "shard-*.tar"))]
+
+
+def _corrupt(shard):
+    """Same size, one byte changed inside the last image: only the checksum can tell."""
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+
+
+def test_resume_redoes_a_home_whose_shard_no_longer_matches_its_record(harvested, tmp_path, capsys):
+    copy = tmp_path / "h"
+    shutil.copytree(harvested, copy)
+    first = sorted(copy.glob("shard-*.tar"))[0]
+    home = int(first.stem.split("-")[1])
+    first.write_bytes(first.read_bytes()[:-4096])  # truncated
+    capsys.readouterr()
+    _harvest(copy)
+    err = capsys.readouterr().err
+    assert f"home {home}: {first.name} is" in err and "harvesting it again" in err
+    assert "1 of 2 homes already done" in err
+    assert _renders(copy) == _renders(harvested)
+    _corrupt(first)
+    capsys.readouterr()
+    _harvest(copy)
+    assert "does not match its record's SHA-256" in capsys.readouterr().err
+    assert _renders(copy) == _renders(harvested)
+
+
+def test_check_names_the_bad_home_and_repair_redoes_it(harvested, tmp_path, capsys):
+    copy = tmp_path / "h"
+    shutil.copytree(harvested, copy)
+    first = sorted(copy.glob("shard-*.tar"))[0]
+    home = int(first.stem.split("-")[1])
+    _corrupt(first)
+    capsys.readouterr()
+    assert main(["datagen", "check", str(copy)]) == 1
+    err = capsys.readouterr().err
+    assert f"home {home}: BAD: {first.name} does not match its record's SHA-256" in err and "--repair" in err
+    assert main(["datagen", "check", "--repair", str(copy)]) == 0
+    assert "check: OK" in capsys.readouterr().out
+    assert _renders(copy) == _renders(harvested)
+
+
+def test_ctrl_c_during_a_harvest_is_one_line_exit_130_and_no_partial_file(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "h"
+    cmd = [sys.executable, "-m", "splatsearch.cli", "datagen", "harvest", "--scenes", "0:4", "--out", str(out),
+           "--config", "tiny", "--num-workers", "2"]
+    for o in TINY:
+        cmd += ["--set", o]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    line = proc.stderr.readline()
+    assert "to go" in line, line
+    time.sleep(8)  # the workers are exploring (and writing shards) by now
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "interrupted; rerun the same command to resume"
+    assert not list(out.rglob("*.tmp"))
