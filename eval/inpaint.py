@@ -103,23 +103,22 @@ def _mean(xs) -> float:
     return float(np.mean(xs)) if xs else math.nan
 
 
-def grid(sample, completions: dict[str, np.ndarray]) -> np.ndarray:
-    """Rows: input (missing pixels magenta), mask, each method, target; columns: views 1..N_R."""
-    from datagen.grids import masked_view
+def grid(sample, completions: dict[str, np.ndarray], scores: dict[str, dict]) -> np.ndarray:
+    """Rows: input (missing pixels magenta), mask, each method with its masked PSNR / SSIM, target;
+    columns: views 1..N_R with their missing fraction."""
+    from datagen.grids import labelled_grid, masked_view
 
-    rows = [np.concatenate([masked_view(r, m) for r, m in zip(sample.renders[1:], sample.masks[1:])], axis=1),
-            np.concatenate([np.repeat(m[..., None].astype(np.uint8) * 255, 3, axis=2) for m in sample.masks[1:]], axis=1)]
-    rows += [np.concatenate(list(v), axis=1) for v in completions.values()]
-    rows.append(np.concatenate(list(sample.targets[1:]), axis=1))
-    labels = ["input", "mask", *completions, "target"]
-    pad = 60
-    out = []
-    for label, row in zip(labels, rows):
-        canvas = np.full((row.shape[0], row.shape[1] + pad, 3), 255, np.uint8)
-        canvas[:, pad:] = row
-        cv2.putText(canvas, label[:8], (2, row.shape[0] // 2), cv2.FONT_HERSHEY_PLAIN, 0.8, (0, 0, 0), 1)
-        out.append(canvas)
-    return np.concatenate(out, axis=0)
+    masks = sample.masks[1:]
+    rows = [[masked_view(r, m) for r, m in zip(sample.renders[1:], masks)],
+            [np.repeat(m[..., None].astype(np.uint8) * 255, 3, axis=2) for m in masks]]
+    rows += [list(v) for v in completions.values()] + [list(sample.targets[1:])]
+    labels = [["input", "(3DGS map)"], ["mask", "(white:", "missing)"]]
+    labels += [[m, f"PSNR_m {scores[m]['psnr_masked']:.1f}", f"SSIM_m {scores[m]['ssim_masked']:.2f}"]
+               for m in completions]
+    labels.append(["target", "(simulator)"])
+    cols = [[f"view {i + 1}", f"{m.mean():.0%} missing"] for i, m in enumerate(masks)]
+    return labelled_grid(rows, labels, cols, f"{sample.key} ({sample.meta.object_class}). Magenta: missing pixels "
+                         "to inpaint. PSNR_m (dB) / SSIM_m: on the missing pixels, mean over the row's views.")
 
 
 def summarize(rows: list[dict], methods: list[str]) -> dict:
@@ -161,10 +160,10 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
                 break
             g = goals(sample)
             completions = {m: complete(m, sample, pipe, cfg) for m in methods}
-            for m, views in completions.items():
-                rows.append({"key": sample.key, "method": m, **score(views, sample, g, matcher)})
+            scores = {m: score(views, sample, g, matcher) for m, views in completions.items()}
+            rows += [{"key": sample.key, "method": m, **s} for m, s in scores.items()]
             if n < cfg.grid_samples:
-                cv2.imwrite(str(out / "grids" / f"{sample.key}.png"), grid(sample, completions)[..., ::-1])
+                cv2.imwrite(str(out / "grids" / f"{sample.key}.png"), grid(sample, completions, scores)[..., ::-1])
     finally:
         goals.close()
     if not rows:

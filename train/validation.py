@@ -27,15 +27,26 @@ def validation_loss(unet, components: dict, batches: list[dict], seed: int, devi
 
 @torch.no_grad()
 def completion_grid(pipe: VCICNPipeline, batch: dict, steps: int, guidance: float, seed: int) -> np.ndarray:
-    """uint8 (3B*R, F*R, 3) image: per sequence a row of masked inputs, completions and targets."""
+    """uint8 labelled picture: per sequence a row of inputs (missing pixels magenta), VCICN's completions
+    and the targets; one column per view, with its missing fraction."""
+    from datagen.grids import labelled_grid, masked_view
+
     masks = batch["masks"].clone()
     masks[:, 0] = 0
     inputs = batch["inputs"] * (masks < 0.5)
     out = pipe(inputs, masks, batch["prompts"], num_inference_steps=steps, guidance_scale=guidance,
                generator=torch.Generator().manual_seed(seed)).images           # (B, F, R, R, 3)
     to_u8 = lambda x: ((x.clamp(-1, 1) + 1) * 127.5).round().byte().permute(0, 1, 3, 4, 2).cpu().numpy()  # noqa: E731
-    rows = [r for b in range(out.shape[0]) for r in (to_u8(inputs)[b], out[b], to_u8(batch["targets"])[b])]
-    return np.concatenate([np.concatenate(list(r), axis=1) for r in rows], axis=0)
+    missing = masks[:, :, 0].cpu().numpy() > 0.5                               # (B, F, R, R)
+    tiles, labels = [], []
+    for b in range(out.shape[0]):
+        tiles += [[masked_view(v, m) for v, m in zip(to_u8(inputs)[b], missing[b])], list(out[b]),
+                  list(to_u8(batch["targets"])[b])]
+        labels += [[f"seq {b}", "input"], [f"seq {b}", "VCICN"], [f"seq {b}", "target"]]
+    cols = [["view 0", "reference"]] + [[f"view {i}", f"{missing[:, i].mean():.0%} missing"]
+                                        for i in range(1, missing.shape[1])]
+    return labelled_grid(tiles, labels, cols, f"Prompts: {'; '.join(batch['prompts'])}. Magenta: missing "
+                         f"pixels VCICN fills (header: mean over the sequences); {steps} DDIM steps, guidance {guidance}.")
 
 
 def save_grid(grid: np.ndarray, out_dir: str | Path, step: int) -> Path:
