@@ -50,7 +50,7 @@ def generate(args: argparse.Namespace) -> int:
 
 
 def show(args: argparse.Namespace) -> int:
-    from navigate.visualize import save_rgb, topdown
+    from navigate.visualize import episode_picture, episode_title, save_rgb
     from splatsearch.sim import EmbeddedSimulator
     from splatsearch.sim.episodes import load_episodes, render_goal_image
 
@@ -64,7 +64,7 @@ def show(args: argparse.Namespace) -> int:
     goal = render_goal_image(sim, ep)
     stem = f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
     save_rgb(out / f"{stem}_goal.png", goal)
-    save_rgb(out / f"{stem}_map.png", topdown(sim, ep))
+    save_rgb(out / f"{stem}_map.png", episode_picture(sim, ep, title=episode_title(ep)))
     print(f"{ep.object_category} (object {ep.goal_object_id}) in {ep.scene_id}: "
           f"{out / (stem + '_goal.png')}, {out / (stem + '_map.png')}")
     sim.close()

@@ -104,7 +104,7 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpo
     if pictures or animation:
         from .visualize import save_episode_pictures
 
-        save_episode_pictures(rows, episodes, out / "pictures", animation)
+        save_episode_pictures(rows, episodes, out / "pictures", animation, name)
     return write_summary(rows, out, f"{name}")
 
 

@@ -144,6 +144,26 @@ def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):
     gif = sorted((tmp_path / "pictures").glob("*.gif"))
     assert len(gif) == 1 and Image.open(gif[0]).n_frames > 1
     assert (tmp_path / "summary.md").exists() and (tmp_path / "episodes.jsonl").exists()
+    from navigate.visualize import episode_title
+
+    row = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
+    ep = load_episodes(str(dataset), "val")[0]
+    title = episode_title(ep, row, "oracle")
+    assert title[0].startswith(f"{ep.scene_id} episode {ep.episode_id}: find the {ep.object_category}")
+    assert title[1].startswith(f"oracle: SUCCESS after {row['steps']} steps; ended")
+    png = Image.open(gif[0].with_suffix(".png"))
+    assert png.width > Image.open(gif[0]).width + 200  # the legend beside the map, the title above it
+    assert png.height > Image.open(gif[0]).height
+
+
+def test_map_labels_never_overlap():
+    from navigate.visualize import _Labels, _overlap
+
+    labels = _Labels(np.full((120, 160, 3), 255, np.uint8))
+    placed = [labels.put(text, (60, 50, 80, 70)) for text in ("chair", "table", "plant", "sofa", "bed", "tv")]
+    assert placed[:3] == [True] * 3 and not all(placed)  # inside, above, below the box; then it runs out
+    rects = labels.taken
+    assert not any(_overlap(a, b) for i, a in enumerate(rects) for b in rects[i + 1:])
 
 
 def test_bench_in_parts_shares_one_table(dataset, tmp_path):
