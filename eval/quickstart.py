@@ -129,7 +129,9 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
     manifest = json.loads((out / "data" / "train" / "manifest.json").read_text())
     last = loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
     inpaint = (out / "eval" / "summary.md").read_text().split("\n", 2)[2].strip()
+    methods = json.loads((out / "eval" / "summary.json").read_text())["methods"]
     nav = json.loads((out / "navigate" / "summary.json").read_text())
+    episodes = [json.loads(x) for x in (out / "navigate" / "episodes.jsonl").read_text().splitlines() if x.strip()]
     pictures = sorted((out / "navigate" / "pictures").glob("*.png"))
     lines = [
         "# SplatSearch quickstart", "",
@@ -139,16 +141,43 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         f"- fine-tuning: VAE pretrained {cfg.vae_pretrain_steps} steps, then {cfg.train_steps} steps of the tiny "
         f"VCICN, last loss {last:.4f}; curve: "
         f"{out / 'loss_curve.png'}", "",
-        "## Offline inpainting (held-out home)", "", inpaint, "",
+        "## Offline inpainting (held-out home)", "", inpaint, "", inpaint_note(methods, cfg, manifest["samples"]), "",
         f"Grids: {out / 'eval' / 'grids'}", "",
         f"## Navigation: {nav['episodes']} val_hard episodes with the checkpoint", "",
         f"SR {nav['success_rate']:.3f} ± {nav['success_rate_ci95']:.3f}, SPL {nav['spl']:.3f} ± "
-        f"{nav['spl_ci95']:.3f} ({nav['errors']} errors)", "",
+        f"{nav['spl_ci95']:.3f} ({nav['errors']} errors)", "", *navigation_note(episodes, cfg), "",
         "Trajectories: " + ", ".join(str(p) for p in pictures), "",
         "## Commands run", "", "```", *log, "```"]
     text = "\n".join(lines) + "\n"
     (out / "summary.md").write_text(text)
     return text
+
+
+def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:
+    """What the inpainting table means at this size."""
+    text = (f"At this size VCICN is a tiny random-initialised model ({cfg.view_size} px views, {cfg.train_steps} "
+            f"steps on {samples} samples; the paper fine-tunes MVInpainter-O at 256 px for 10k steps at batch 64), "
+            "so it is not expected to beat Telea's classical inpainting; the quickstart shows that every stage "
+            "runs, not the paper's numbers.")
+    if "vcicn" in methods and "telea" in methods:
+        v, t = methods["vcicn"]["psnr_masked"], methods["telea"]["psnr_masked"]
+        text += f" Here PSNR on the missing pixels is {v:.1f} dB for VCICN and {t:.1f} dB for Telea."
+    return text
+
+
+def navigation_note(episodes: list[dict], cfg: QuickstartConfig) -> list[str]:
+    """The step budget, how many episodes used it up, and where each robot ended relative to its goal."""
+    ok = [e for e in episodes if "error" not in e]
+    ran_out = sum(e.get("stop_reason") == "step_budget" for e in ok)
+    lines = [f"Step budget {cfg.navigate_steps} per episode (the default is 500; Habitat's IIN uses 1000): "
+             f"{ran_out} of {len(ok)} episodes used it up without calling STOP. Success needs STOP within 0.1 m "
+             "of a view point of the goal (view points lie within 1 m of the object). Where each robot ended:", ""]
+    for e in ok:
+        outcome = "success" if e["success"] else ("stopped" if e.get("stop_reason") == "stop" else "out of steps")
+        lines.append(f"- {e['scene_id']} episode {e['episode_id']}: {outcome} after {e['steps']} steps, "
+                     f"{e['distance_to_goal']:.2f} m from the goal (geodesic; it started {e['start_distance']:.2f} "
+                     f"m away), path {e['path_length']:.1f} m")
+    return lines
 
 
 def register(sub) -> None:

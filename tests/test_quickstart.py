@@ -1,10 +1,13 @@
-"""The quickstart end to end at an even smaller size than its default: every stage runs and the
-summary names its results."""
+"""The quickstart: its summary says what the numbers mean (fast), and end to end at an even smaller
+size than its default, every stage runs (slow: ``python -m pytest -m slow``)."""
 
 from __future__ import annotations
 
 import json
 
+import pytest
+
+from eval.quickstart import QuickstartConfig, write_summary
 from splatsearch.cli import main
 
 TINIER = ["train_homes=1", "heldout_homes=1", "harvest_steps=30", "view_size=32", "train_steps=3",
@@ -12,6 +15,7 @@ TINIER = ["train_homes=1", "heldout_homes=1", "harvest_steps=30", "view_size=32"
           "navigate_steps=20"]
 
 
+@pytest.mark.slow
 def test_quickstart_smoke(tmp_path):
     args = ["quickstart", "--out", str(tmp_path)]
     for o in TINIER:
@@ -22,3 +26,28 @@ def test_quickstart_smoke(tmp_path):
     assert (tmp_path / "loss_curve.png").is_file()
     assert json.loads((tmp_path / "navigate" / "summary.json").read_text())["episodes"] == 1
     assert set(json.loads((tmp_path / "eval" / "summary.json").read_text())["methods"]) == {"vcicn", "telea", "none"}
+
+
+def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_model(tmp_path):
+    (tmp_path / "data" / "train").mkdir(parents=True)
+    (tmp_path / "data" / "train" / "manifest.json").write_text(json.dumps(
+        {"samples": 52, "homes": 3, "classes": {"chair": 52}, "missing_fraction": {"mean": 0.16}}))
+    (tmp_path / "vcicn").mkdir()
+    (tmp_path / "vcicn" / "losses.jsonl").write_text(json.dumps({"step": 1, "split": "train", "loss": 0.5}) + "\n")
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "summary.md").write_text("# Inpainting\n\n| table |\n")
+    metrics = {m: {"psnr_masked": v} for m, v in (("vcicn", 16.2), ("telea", 18.5), ("none", 12.0))}
+    (tmp_path / "eval" / "summary.json").write_text(json.dumps({"methods": metrics}))
+    (tmp_path / "navigate").mkdir()
+    rows = [{"scene_id": "embedded/val/0", "episode_id": "0", "success": 0.0, "steps": 250, "stop_reason": "step_budget",
+             "distance_to_goal": 2.31, "start_distance": 7.11, "path_length": 29.0},
+            {"scene_id": "embedded/val/1", "episode_id": "0", "success": 1.0, "steps": 180, "stop_reason": "stop",
+             "distance_to_goal": 0.05, "start_distance": 4.0, "path_length": 6.0}]
+    (tmp_path / "navigate" / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (tmp_path / "navigate" / "summary.json").write_text(json.dumps(
+        {"episodes": 2, "success_rate": 0.5, "success_rate_ci95": 0.69, "spl": 0.3, "spl_ci95": 0.4, "errors": 0}))
+    text = write_summary(tmp_path, QuickstartConfig(navigate_steps=250), {"navigate": 1.0}, 60.0, [])
+    assert "Step budget 250 per episode" in text and "1 of 2 episodes used it up" in text
+    assert "embedded/val/0 episode 0: out of steps after 250 steps, 2.31 m from the goal" in text
+    assert "embedded/val/1 episode 0: success after 180 steps, 0.05 m from the goal" in text
+    assert "not expected to beat Telea" in text and "16.2 dB for VCICN and 18.5 dB for Telea" in text
