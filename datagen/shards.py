@@ -1,4 +1,4 @@
-"""The harvested-sample format (DESIGN.md "Harvested sample"): webdataset tar shards.
+"""The harvested-sample format (docs/formats.md, "Harvested samples"): webdataset tar shards.
 
 One sample = N_R views around one object, stored as ``<key>.view{i}.render.png`` (the 3DGS render),
 ``<key>.view{i}.mask.png`` (uint8 {0, 255}, 255 = missing) and ``<key>.view{i}.target.png`` (the
@@ -56,7 +56,7 @@ class SampleMeta:
         missing = [k for k in required if k not in d]
         if missing:
             raise ValueError(f"sample {key}: {key}.json lacks {missing}; re-harvest it with datagen "
-                             "(the format is in DESIGN.md, 'Harvested sample')")
+                             "(the format is in docs/formats.md, 'Harvested samples')")
         known = {k: d.pop(k) for k in required}
         return cls(object_class=known["class"], prompt=known["prompt"], scene_id=known["scene_id"],
                    object_id=known["object_id"], poses=np.asarray(known["poses"], np.float64),
@@ -170,7 +170,7 @@ def decode_sample(record: dict[str, Any]) -> HarvestedSample:
     key = record.get("__key__", "?")
     where = f"sample {key}" + (f" in {record['__url__']}" if "__url__" in record else "")
     if "json" not in record:
-        raise ValueError(f"{where}: no {key}.json; every sample needs its metadata (see DESIGN.md)")
+        raise ValueError(f"{where}: no {key}.json; every sample needs its metadata (see docs/formats.md)")
     meta = SampleMeta.from_json(record["json"], key)
     n = len(meta.poses)
     views = {}

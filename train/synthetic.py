@@ -1,4 +1,4 @@
-"""Synthetic harvested samples (DESIGN.md format) for tests, benchmarks and the quickstart.
+"""Synthetic harvested samples (docs/formats.md format) for tests, benchmarks and the quickstart.
 
 Not harvested data: each sample is a coloured disc on a two-tone background seen from N views (the
 disc shifts with the view), with random rectangular holes in views 1.. as the "missing" 3DGS pixels.

@@ -1,7 +1,7 @@
 # Episode generation (habitat-lab InstanceImageNav format).
 sim: {}               # fields of configs/sim/default.yaml may be overridden here
 episodes:
-  goal_image_size: 256          # DESIGN.md; Mod-IIN uses 512x512
+  goal_image_size: 256          # Mod-IIN uses 512x512
   goal_hfov_deg: 79.0
   view_point_radius: 1.0        # habitat IIN: navigable points within 1 m of the object's box
   view_point_spacing: 0.1       # GOAT-bench spaces view points 0.1-0.25 m

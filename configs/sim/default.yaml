@@ -1,6 +1,6 @@
 # Embedded simulator: Habitat IIN v1 agent (radius 0.18 m, camera 0.88 m, hfov 79 deg) at 320x240.
 camera:
-  width: 320          # habitat v1 is 640x480; 320x240 is this CPU's default (DESIGN.md)
+  width: 320          # habitat v1 is 640x480; 320x240 is this CPU's default
   height: 240
   hfov_deg: 79.0
   min_depth: 0.0
