@@ -36,7 +36,7 @@ class QuickstartConfig:
     episodes_per_home: int = 2
     navigate_limit: int = 3
     navigate_camera: tuple[int, int] = (160, 120)  # robot camera while navigating (default: 320x240)
-    navigate_steps: int = 250
+    navigate_steps: int = 500  # the default budget: a first episode that succeeded needed 491 steps
     seed: int = 0
 
 

@@ -11,5 +11,5 @@ episode_homes: 2
 episodes_per_home: 2
 navigate_limit: 3       # val_hard episodes navigated with the checkpoint
 navigate_camera: [160, 120]  # robot camera while navigating (default 320x240)
-navigate_steps: 250     # step budget per episode (default 500)
+navigate_steps: 500     # step budget per episode (the default; at 250 every episode ran out of steps)
 seed: 0
