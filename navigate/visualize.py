@@ -60,7 +60,8 @@ class _Labels:
             rect = (x - 1, y - h - 1, x + w + 1, y + base)
             inside = rect[0] >= 0 and rect[1] >= 0 and rect[2] < self.img.shape[1] and rect[3] < self.img.shape[0]
             if inside and not any(_overlap(rect, t) for t in self.taken):
-                cv2.putText(self.img, text, (x, y), FONT, LABEL_SCALE, (255, 255, 255), 3, cv2.LINE_AA)
+                patch = self.img[rect[1]:rect[3], rect[0]:rect[2]]  # a pale box behind the text keeps it legible
+                patch[:] = (0.35 * patch + 0.65 * 255).astype(np.uint8)
                 cv2.putText(self.img, text, (x, y), FONT, LABEL_SCALE, color, 1, cv2.LINE_AA)
                 self.taken.append(rect)
                 return True
