@@ -50,7 +50,7 @@ def generate(args: argparse.Namespace) -> int:
 
 
 def show(args: argparse.Namespace) -> int:
-    from navigate.visualize import save_rgb, topdown
+    from navigate.visualize import episode_picture, episode_title, save_rgb
     from splatsearch.sim import EmbeddedSimulator
     from splatsearch.sim.episodes import load_episodes, render_goal_image
 
@@ -64,7 +64,7 @@ def show(args: argparse.Namespace) -> int:
     goal = render_goal_image(sim, ep)
     stem = f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
     save_rgb(out / f"{stem}_goal.png", goal)
-    save_rgb(out / f"{stem}_map.png", topdown(sim, ep))
+    save_rgb(out / f"{stem}_map.png", episode_picture(sim, ep, title=episode_title(ep)))
     print(f"{ep.object_category} (object {ep.goal_object_id}) in {ep.scene_id}: "
           f"{out / (stem + '_goal.png')}, {out / (stem + '_map.png')}")
     sim.close()
@@ -78,13 +78,13 @@ def register(sub) -> None:
     g.add_argument("--split", required=True, help="train, val, val_hard or test")
     g.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
     g.add_argument("--per-scene", type=int, default=5, help="episodes per home")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="seed of the starts, goals and goal cameras (default 0)")
     g.add_argument("--out", required=True, help="dataset folder (<out>/<split>/content/*.json.gz)")
-    add_config_args(g, "episodes", "default")
+    add_config_args(g, "episodes", "default", "datagen.episodes_cli:EpisodesCommandConfig")
     g.set_defaults(func=generate)
     w = s.add_parser("show", help="write an episode's goal image and a top-down map")
     w.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
-    w.add_argument("--split", default=None)
-    w.add_argument("--index", type=int, default=0)
-    w.add_argument("--out", required=True)
+    w.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
+    w.add_argument("--index", type=int, default=0, help="episode index within the split (default 0)")
+    w.add_argument("--out", required=True, help="folder for the goal image and the map")
     w.set_defaults(func=show)
