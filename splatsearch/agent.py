@@ -308,7 +308,7 @@ class SplatSearchAgent:
             return Action.TURN_LEFT
         occ = self.occupancy
         if self.matched is not None:
-            goal = self._disk_cells(self.matched.centroid[[0, 2]], self.cfg.tau_succ - 0.1)
+            goal = self._stop_cells(self.matched, xz)
             action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=0.0)
             if action is None:
                 self.stop_reason = "matched"
@@ -354,6 +354,28 @@ class SplatSearchAgent:
         rr, cc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
         keep = rr ** 2 + cc ** 2 <= rad ** 2
         return np.stack([rr[keep] + c[0], cc[keep] + c[1]], axis=1)
+
+    def _stop_cells(self, entry: ObjectEntry, xz: np.ndarray) -> np.ndarray:
+        """Where to STOP after a match: the known-free cells within ``tau_succ`` - 0.1 m of the object's
+        points (x, z) that the planner reaches from here; if there are none, the reachable cell nearest
+        the object, so the agent always stops. (Success is STOP within 0.1 m of a view point, and view
+        points lie within ``tau_succ`` of the object's box: the margin keeps the stop inside that band.)
+        A disk around the centroid alone can lie inside a large object, never reached."""
+        import cv2
+
+        occ, g = self.occupancy, self.occupancy.grid
+        here = tuple(int(v) for v in g.to_cells(xz))
+        cells = g.to_cells(np.asarray(entry.points)[:, [0, 2]])
+        away = np.ones(occ.occupied.shape, np.uint8)
+        away[tuple(cells[g.inside(cells)].T)] = 0
+        dist = cv2.distanceTransform(away, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * g.resolution
+        for scale in (1.0, 0.6):  # as the planner does: a thinner obstacle dilation when boxed in
+            trav = self.planner.traversible(occ.occupied, here, scale)
+            reach = np.isfinite(self.planner.distance_field(trav, np.array([here]), here))
+            target = reach & occ.free & (dist <= self.cfg.tau_succ - 0.1)
+            if target.any():
+                return np.argwhere(target)
+        return np.argwhere(reach & (dist == dist[reach].min()))[:1]
 
     def _best_frontier(self, xz: np.ndarray) -> np.ndarray | None:
         occ = self.occupancy

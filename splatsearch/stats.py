@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -14,3 +15,36 @@ def mean_ci95(values) -> tuple[float, float]:
     if len(v) == 0:
         return math.nan, math.nan
     return float(v.mean()), float(1.96 * v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
+
+
+class PairedDifference(NamedTuple):
+    """Mean of the per-pair differences a - b, its 95% interval (low, high) and the pairs used."""
+
+    mean: float
+    low: float
+    high: float
+    n: int
+
+
+def paired_difference_ci95(a, b, seed: int = 0, n_resamples: int = 9999) -> PairedDifference:
+    """Mean of ``a - b`` over pairs (the same episodes) with a paired-bootstrap 95% interval
+    (``scipy.stats.bootstrap``, BCa, resampling pairs; deterministic for a fixed ``seed``).
+
+    Degenerate cases: no pairs gives nan throughout; a single pair, the mean and a nan interval
+    (undefined); all differences equal, the exact zero-width interval [d, d] (every resample agrees).
+    """
+    from scipy.stats import bootstrap
+
+    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    if d.ndim != 1:
+        raise ValueError(f"a and b must be 1-D and of one length, got a - b of shape {d.shape}")
+    if len(d) == 0:
+        return PairedDifference(math.nan, math.nan, math.nan, 0)
+    mean = float(d.mean())
+    if len(d) == 1:
+        return PairedDifference(mean, math.nan, math.nan, 1)
+    if np.all(d == d[0]):
+        return PairedDifference(mean, mean, mean, len(d))
+    ci = bootstrap((d,), np.mean, n_resamples=n_resamples, vectorized=True, confidence_level=0.95,
+                   method="BCa", random_state=seed).confidence_interval
+    return PairedDifference(mean, float(ci.low), float(ci.high), len(d))

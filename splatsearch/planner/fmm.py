@@ -118,8 +118,9 @@ class FMMPlanner:
         f = geometry.yaw_forward(yaw)[[0, 2]]
         side = np.array([-f[1], f[0]])
         b = self.cfg.collision_box_m
-        pts = [np.asarray(position_xz) + f * a + side * s for a in np.linspace(0.15, 0.15 + b, 4)
-               for s in np.linspace(-b / 2, b / 2, 5)]
-        rc = self.grid.to_cells(np.array(pts))
+        n = int(math.ceil(b / (0.5 * self.grid.resolution))) + 1  # half a cell apart: no gap the FMM slips through
+        a, s = np.meshgrid(np.linspace(0.15, 0.15 + b, n), np.linspace(-b / 2, b / 2, n))
+        pts = np.asarray(position_xz) + a.reshape(-1, 1) * f + s.reshape(-1, 1) * side
+        rc = self.grid.to_cells(pts)
         rc = rc[self.grid.inside(rc)]
         self.collision[rc[:, 0], rc[:, 1]] = True
