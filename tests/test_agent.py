@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent_scenes import small_sim
+from agent_scenes import LARGE_TABLE, large_table, small_home, small_sim
 from navigate.commands import load_agent_config
 from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
@@ -39,6 +39,25 @@ def test_agent_finds_the_goal_in_a_small_home(home):
     true = np.asarray(sim.scene.object(int(ep.goal_object_id)).center)
     assert np.linalg.norm(agent.matched.centroid[[0, 2]] - true[[0, 2]]) < 0.4  # the right chair
     assert r["success"] == 1.0, r
+
+
+def test_after_a_match_the_agent_stops_beside_a_large_object():
+    """A 2.6 x 1.6 m table: a disk of tau_succ - 0.1 around its centroid has no reachable cell, so the
+    stop target is the free cells within reach of the table's points; the agent stops at a view point."""
+    sim = small_sim(max_steps=120, scene=small_home(LARGE_TABLE, (8.0, 5.0), large_table))
+    try:
+        eps = EpisodeGenerator(sim, EpisodeConfig(min_geodesic_m=1.5), "val", np.random.default_rng(0)).generate(2)
+        assert len(eps) == 2
+        for ep in eps:
+            cfg = AgentConfig(recognition="frame", use_gaussian_map=False, initial_turns=0)
+            cfg.fem.tau_m = 0  # the first sighting matches: this test is about what follows
+            agent = SplatSearchAgent(cfg)
+            r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
+            assert agent.matched is not None
+            assert agent.stop_reason == "matched", (r["stop_reason"], r["steps"])
+            assert r["success"] == 1.0, r["distance_to_goal"]
+    finally:
+        sim.close()
 
 
 @pytest.mark.parametrize("name,check", [

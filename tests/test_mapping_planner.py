@@ -111,3 +111,21 @@ def test_fmm_paths_avoid_obstacles_and_reach_the_goal_on_a_maze():
             yaw = geometry.wrap_angle(yaw + (1 if a == Action.TURN_LEFT else -1) * math.radians(30))
     assert np.linalg.norm(pos - np.array([3.5, 3.7])) < 0.5
     assert planner.act(occ, pos, yaw, grid.to_cells(np.array([[0.5, 0.3]])), 0.2)[1] > 2 * 3.0  # the S is long
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, -102.0, 37.0])
+def test_a_blocked_step_marks_the_whole_box_ahead(yaw_deg):
+    """Every cell inside the collision box ahead is marked, at any heading: a gap would let the FMM
+    plan through the obstacle again and the robot push into it for the rest of the episode."""
+    grid = MapGrid((0.0, 0.0), 0.05, 40)
+    planner = FMMPlanner(grid, PlannerConfig())
+    pos, yaw = np.array([1.0, 1.0]), math.radians(yaw_deg)
+    planner.mark_collision(pos, yaw)
+    f = geometry.yaw_forward(yaw)[[0, 2]]
+    rr, cc = np.mgrid[:40, :40]
+    rel = grid.to_world(np.stack([rr, cc], -1)) - pos
+    ahead, side = rel @ f, rel @ np.array([-f[1], f[0]])
+    b, inset = planner.cfg.collision_box_m, 0.5 * grid.resolution * math.sqrt(2)  # cells wholly inside
+    inside = (ahead >= 0.15 + inset) & (ahead <= 0.15 + b - inset) & (np.abs(side) <= b / 2 - inset)
+    assert inside.sum() > 10 and planner.collision[inside].all()
+    assert not planner.collision[(ahead < 0.1) | (ahead > 0.15 + b + 0.05)].any()  # and nothing else
