@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 from splatsearch.cli import add_config_args, parse_shard
 from splatsearch.sim.embedded import SimConfig
 
-from .metrics import SUCCESS_DISTANCE
+from .metrics import NEAR_GOAL_M, SUCCESS_DISTANCE
 
 
 @dataclass
@@ -133,14 +134,48 @@ def bench(args: argparse.Namespace) -> int:
         for name in agents:
             run_agent(name, episodes, Path(args.out) / name / split, cfg, args.checkpoint, args.agent_overrides,
                       num_workers=args.num_workers)
-    print(write_bench_tables(Path(args.out), agents, splits))
+    return report(args)
+
+
+def report(args: argparse.Namespace) -> int:
+    """Write (and print) the bench's tables from the cells under ``--out``; with ``--doc``, also
+    into that page between its bench markers."""
+    if not any(Path(args.out).glob("*/*/summary.json")):
+        raise SystemExit(f"{args.out}: no <agent>/<split>/summary.json (run navigate bench --out {args.out})")
+    md = write_bench_tables(Path(args.out), [a for a in args.agents.split(",") if a],
+                            [s for s in args.splits.split(",") if s], args.baseline)
+    print(md)
+    if args.doc:
+        update_doc(Path(args.doc), md)
+        print(f"rewrote the bench tables in {args.doc}")
     return 0
 
 
-def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
+DOC_BEGIN, DOC_END = "<!-- bench:begin -->", "<!-- bench:end -->"
+
+
+def update_doc(doc: Path, md: str) -> None:
+    """Replace what lies between ``DOC_BEGIN`` and ``DOC_END`` in ``doc`` by ``md``, the rest untouched."""
+    text = doc.read_text()
+    i, j = text.find(DOC_BEGIN), text.find(DOC_END)
+    if i < 0 or j < i:
+        raise SystemExit(f"{doc}: needs the lines {DOC_BEGIN} and {DOC_END} (in that order) around the tables")
+    doc.write_text(text[:i + len(DOC_BEGIN)] + "\n" + md + text[j:])
+
+
+def _signed_ci(d: dict) -> str:
+    ci = "-" if math.isnan(d["low"]) else f"{d['low']:+.3f}, {d['high']:+.3f}"
+    return "-" if math.isnan(d["mean"]) else f"{d['mean']:+.3f} [{ci}]"
+
+
+def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str = "frontier_greedy") -> str:
     """table.md / table.json over every finished cell under ``out`` (``<agent>/<split>/summary.json``),
-    so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -."""
+    so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -.
+    Every agent's cell also gets its SR and SPL minus ``baseline``'s over the episodes both ran, with
+    paired-bootstrap 95% intervals (``paired`` in table.json)."""
     import json
+
+    from .runner import paired_differences, read_results
 
     cells = {}
     for f in sorted(out.glob("*/*/summary.json")):
@@ -153,6 +188,12 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
             return "- | -"
         return (f"{c['success_rate']:.3f} ± {c['success_rate_ci95']:.3f} ({c['episodes']}) | "
                 f"{c['spl']:.3f} ± {c['spl_ci95']:.3f}")
+
+    for a in cells:
+        for s in cells[a]:
+            if a != baseline and s in cells.get(baseline, {}):
+                cells[a][s]["paired"] = {"baseline": baseline, **paired_differences(
+                    read_results(out / a / s / "episodes.jsonl"), read_results(out / baseline / s / "episodes.jsonl"))}
 
     lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
@@ -172,6 +213,23 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
                              f"{num(c['matched_goal'])} | {num(c['matched_other'])} | "
                              f"{num(c['nvsm_calls_per_episode'], '{:.1f}')} | {num(c['nvsm_vcicn_s_per_call'], '{:.2f}')} | "
                              f"{num(c['main_loop_s_per_step'])} |")
+    paired = [f"| {a} | {s} | {p['n']} | {_signed_ci(p['success'])} | {_signed_ci(p['spl'])} |"
+              for a in agents for s in splits if (p := cells[a].get(s, {}).get("paired"))]
+    lines += ["", f"Paired against {baseline} over the same episodes (matched by id): the mean difference in SR "
+              "and SPL with its paired-bootstrap 95% interval (scipy.stats.bootstrap, BCa, 9999 resamples of the "
+              "episodes, seed 0); - where undefined (one pair)."]
+    lines += ["", "| agent | split | n paired | ΔSR [95% CI] | ΔSPL [95% CI] |", "|---|---|---|---|---|", *paired] \
+        if paired else [f"No agent shares a split with {baseline}."]
+    lines += ["", f"Episodes lost at the goal: FEM matched (the goal or another instance) but the agent never "
+              f"called STOP; the episode ended within {NEAR_GOAL_M} m of a goal view point without success.", "",
+              f"| agent | split | episodes | matched, no STOP | within {NEAR_GOAL_M} m, no success |",
+              "|---|---|---|---|---|"]
+    for a in agents:
+        for s in splits:
+            if s in cells[a]:
+                c = cells[a][s]
+                lines.append(f"| {a} | {s} | {c['episodes']} | {num(c.get('matched_no_stop'), '{}')} | "
+                             f"{num(c.get('near_goal_no_success'), '{}')} |")
     md = "\n".join(lines) + "\n"
     (out / "table.md").write_text(md)
     (out / "table.json").write_text(json.dumps(cells, indent=2))
@@ -190,6 +248,13 @@ def _common(p) -> None:
     add_config_args(p, "navigate", "default")
 
 
+def _report_args(p) -> None:
+    p.add_argument("--baseline", default="frontier_greedy",
+                   help="every agent's SR and SPL minus this agent's over the same episodes, with paired 95%% intervals")
+    p.add_argument("--doc", default=None, help=f"also write the tables into this page between {DOC_BEGIN} and "
+                                               f"{DOC_END} (e.g. docs/bench.md)")
+
+
 def register(sub) -> None:
     p = sub.add_parser("navigate", help="run Instance Image Goal Navigation episodes")
     s = p.add_subparsers(dest="navigate_command", metavar="ACTION", required=True)
@@ -205,8 +270,16 @@ def register(sub) -> None:
     b = s.add_parser("bench", help="Table II/III: SR and SPL per agent and split with 95% intervals")
     b.add_argument("--agents", default="splatsearch,no_nvsm,no_vcicn,no_scs,no_vcs,frontier_greedy,oracle")
     b.add_argument("--splits", default="val,val_hard")
+    _report_args(b)
     _common(b)
     b.set_defaults(func=bench)
+    t = s.add_parser("report", help="the bench's tables from the finished cells under --out, without running; "
+                                    "--doc rewrites them in a page (docs/bench.md)")
+    t.add_argument("--out", required=True, help="a navigate bench --out folder")
+    t.add_argument("--agents", default="", help="row order (default: every agent found)")
+    t.add_argument("--splits", default="", help="column order (default: every split found)")
+    _report_args(t)
+    t.set_defaults(func=report)
 
     from .views import register as register_views
 

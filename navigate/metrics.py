@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 SUCCESS_DISTANCE = 0.1
+NEAR_GOAL_M = 0.5  # ours, for reports: an episode that ends this close without success was lost at the goal
 
 
 def distance_to_goal(sim, position, episode) -> float:

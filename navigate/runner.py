@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from splatsearch.sim import EmbeddedSimulator, SimConfig
-from splatsearch.stats import mean_ci95
+from splatsearch.stats import mean_ci95, paired_difference_ci95
 from splatsearch.sim.base import Action
 from splatsearch.sim.episodes import render_goal_image
 
@@ -31,6 +31,11 @@ class RunConfig:
 
 def episode_key(ep) -> str:
     return f"{ep.scene_id}#{ep.episode_id}"
+
+
+def row_key(row: dict) -> str:
+    """:func:`episode_key` of an ``episodes.jsonl`` record."""
+    return f"{row['scene_id']}#{row['episode_id']}"
 
 
 def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
@@ -107,7 +112,7 @@ def _done_keys(path: Path) -> set[str]:
             r = json.loads(line)
         except json.JSONDecodeError:  # a line cut by a killed run: that episode reruns
             continue
-        keys.add(f"{r['scene_id']}#{r['episode_id']}")
+        keys.add(row_key(r))
     return keys
 
 
@@ -197,13 +202,15 @@ def summarize(rows: list[dict]) -> dict:
             "mean_steps": (sum(r["steps"] for r in ok) / len(ok)) if ok else None,
             "main_loop_s_per_step": (float(np.median([r["main_loop_s_per_step"] for r in ok]))
                                      if ok and all("main_loop_s_per_step" in r for r in ok) else None),
+            "near_goal_no_success": sum(r["distance_to_goal"] < metrics.NEAR_GOAL_M and not r["success"] for r in ok),
             **recognition_summary(ok)}
 
 
 def recognition_summary(rows: list[dict]) -> dict:
     """How FEM decided: the share of episodes whose match was the goal / another instance, whose goal
     entered D_O and got a non-zero s_max, NVSM calls
-    per episode and the seconds of NVSM + VCICN per call (the issue's ``nvsm_vcicn_s_per_call``)."""
+    per episode and the seconds of NVSM + VCICN per call (the issue's ``nvsm_vcicn_s_per_call``); and the
+    number of episodes where FEM matched (the goal or not) but the agent never called STOP."""
     rows = [r for r in rows if "matched" in r]
     if not rows:
         return {}
@@ -214,8 +221,18 @@ def recognition_summary(rows: list[dict]) -> dict:
             "matched_other": sum(r["matched"] == "other" for r in rows) / len(rows),
             "goal_in_db": sum(r["goal_s_max"] is not None for r in scored) / len(scored) if scored else None,
             "goal_scored": sum(bool(r["goal_s_max"]) for r in scored) / len(scored) if scored else None,
+            "matched_no_stop": sum(r["matched"] != "none" and r["stop_reason"] != "stop" for r in rows),
             "nvsm_calls_per_episode": float(np.mean(calls)),
             "nvsm_vcicn_s_per_call": secs / sum(calls) if sum(calls) else None}
+
+
+def paired_differences(rows: list[dict], baseline: list[dict], seed: int = 0) -> dict:
+    """SR and SPL of ``rows`` minus ``baseline`` over the episodes both ran (matched by scene and
+    episode id), each as :func:`~splatsearch.stats.paired_difference_ci95` (mean, low, high, n)."""
+    base = {row_key(r): r for r in baseline}
+    pairs = [(r, base[row_key(r)]) for r in rows if row_key(r) in base]
+    return {"n": len(pairs), **{m: paired_difference_ci95([a[m] for a, _ in pairs], [b[m] for _, b in pairs],
+                                                          seed)._asdict() for m in ("success", "spl")}}
 
 
 def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> dict:

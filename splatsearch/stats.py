@@ -35,9 +35,10 @@ def paired_difference_ci95(a, b, seed: int = 0, n_resamples: int = 9999) -> Pair
     """
     from scipy.stats import bootstrap
 
-    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
-    if d.ndim != 1:
-        raise ValueError(f"a and b must be 1-D and of one length, got a - b of shape {d.shape}")
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.ndim != 1 or a.shape != b.shape:
+        raise ValueError(f"a and b must be 1-D and of one length (pairs), got shapes {a.shape} and {b.shape}")
+    d = a - b
     if len(d) == 0:
         return PairedDifference(math.nan, math.nan, math.nan, 0)
     mean = float(d.mean())

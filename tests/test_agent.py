@@ -10,6 +10,8 @@ from agent_scenes import LARGE_TABLE, large_table, small_home, small_sim
 from navigate.commands import load_agent_config
 from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
+from splatsearch.mapping import OccupancyMap
+from splatsearch.planner import FMMPlanner
 from splatsearch.perception.oracle import OracleDetector, OracleSegmenter
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
@@ -58,6 +60,26 @@ def test_after_a_match_the_agent_stops_beside_a_large_object():
             assert r["success"] == 1.0, r["distance_to_goal"]
     finally:
         sim.close()
+
+
+def test_stop_target_falls_back_to_the_reachable_cell_nearest_the_object():
+    """An object walled in, nothing within reach of it reachable: the stop target is the one reachable
+    cell nearest it (just outside the wall's thinner dilation), so the agent still stops there."""
+    from types import SimpleNamespace
+
+    cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
+    agent = SplatSearchAgent(cfg)
+    agent.reset(None, None)
+    occ = agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
+    agent.planner = FMMPlanner(occ.grid, cfg.planner)
+    xz = occ.grid.to_world(np.stack(np.mgrid[:occ.grid.size, :occ.grid.size], -1))
+    ring = np.abs(xz).max(axis=-1)
+    occ.occupied[:] = (ring > 1.5) & (ring < 1.55)  # a closed square wall around the object
+    occ.explored[:] = True
+    cells = agent._stop_cells(SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]])), np.array([3.0, 0.0]))
+    assert len(cells) == 1
+    d = float(np.linalg.norm(occ.grid.to_world(cells[0])))
+    assert 1.55 + 0.15 < d < 1.55 + 0.15 + 0.1, d
 
 
 @pytest.mark.parametrize("name,check", [

@@ -1,0 +1,93 @@
+"""The bench's paired statistics against hand-computed cases, the episodes lost at the goal, and
+`navigate report --doc` rewriting only the region between the bench markers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from navigate.runner import paired_differences, write_summary
+from splatsearch.cli import main
+from splatsearch.stats import paired_difference_ci95
+
+
+def test_paired_difference_by_hand():
+    # differences 1, 0, 0, 1, 0, 0, 1, 0: mean 3/8, and no resample of them can leave [0, 1]
+    a = [1, 1, 0, 1, 0, 1, 1, 0]
+    b = [0, 1, 0, 0, 0, 1, 0, 0]
+    d = paired_difference_ci95(a, b)
+    assert d.mean == pytest.approx(0.375) and d.n == 8
+    assert 0.0 <= d.low < 0.375 < d.high <= 1.0
+    assert paired_difference_ci95(a, b) == d  # a fixed seed: the same interval every time
+    assert paired_difference_ci95(b, a).mean == pytest.approx(-0.375)
+
+
+def test_pairing_removes_the_spread_shared_by_both_samples():
+    # b spreads over [0.1, 0.9]; a is b plus 0.08-0.12: every mean of resampled differences is in there
+    b = np.array([0.1, 0.5, 0.9, 0.3, 0.7, 0.2, 0.8, 0.4])
+    a = b + np.array([0.10, 0.12, 0.08, 0.10, 0.11, 0.09, 0.10, 0.10])
+    d = paired_difference_ci95(a, b)
+    assert d.mean == pytest.approx(0.1)
+    assert 0.08 <= d.low < 0.1 < d.high <= 0.12
+
+
+def test_paired_difference_degenerate_cases():
+    same = paired_difference_ci95([0.5, 0.7, 0.2], [0.25, 0.45, -0.05])  # every difference 0.25
+    assert same == (pytest.approx(0.25), pytest.approx(0.25), pytest.approx(0.25), 3)
+    one = paired_difference_ci95([1.0], [0.0])
+    assert one.mean == 1.0 and one.n == 1 and math.isnan(one.low) and math.isnan(one.high)
+    none = paired_difference_ci95([], [])
+    assert none.n == 0 and math.isnan(none.mean)
+    with pytest.raises(ValueError, match="one length"):
+        paired_difference_ci95([1, 0, 1], [1])  # would broadcast silently
+
+
+def _row(scene, i, success, spl, distance=2.0, matched=None, stopped=True):
+    r = {"scene_id": scene, "episode_id": str(i), "success": float(success), "spl": spl, "distance_to_goal": distance,
+         "steps": 10, "stop_reason": "stop" if stopped else "step_budget"}
+    if matched is not None:
+        r.update(matched=matched, module_seconds={}, agent_recognitions=[], goal_s_max=None)
+    return r
+
+
+def test_episodes_are_paired_by_id_not_by_order():
+    base = [_row("s/0", 0, 1, 0.5), _row("s/0", 1, 0, 0.0), _row("s/1", 0, 0, 0.0)]
+    mine = [_row("s/1", 0, 1, 0.8), _row("s/0", 0, 1, 0.6), _row("s/2", 0, 1, 1.0)]  # s/2 has no pair
+    p = paired_differences(mine, base)
+    assert p["n"] == 2
+    assert p["success"]["mean"] == pytest.approx(0.5)  # s/1#0: 1 - 0, s/0#0: 1 - 1
+    assert p["spl"]["mean"] == pytest.approx(0.45)  # (0.8 - 0) and (0.6 - 0.5)
+
+
+def test_report_tables_and_doc_region(tmp_path):
+    base = [_row("s/0", i, s, 0.5 * s, matched="none") for i, s in enumerate([1, 0, 0, 1])]
+    mine = [_row("s/0", 0, 1, 0.9, matched="goal"), _row("s/0", 1, 1, 0.8, matched="goal"),
+            _row("s/0", 2, 0, 0.0, 0.03, matched="goal", stopped=False),  # matched, never stopped, 3 cm away
+            _row("s/0", 3, 0, 0.0, 0.4, matched="other")]  # stopped 0.4 m from the goal
+    for name, rows in (("frontier_greedy", base), ("splatsearch", mine)):
+        (tmp_path / "nav" / name / "val").mkdir(parents=True)
+        with open(tmp_path / "nav" / name / "val" / "episodes.jsonl", "w") as f:
+            f.writelines(json.dumps(r) + "\n" for r in rows)
+        write_summary(rows, tmp_path / "nav" / name / "val", name)
+    doc = tmp_path / "bench.md"
+    doc.write_text("# Bench\nkept above\n<!-- bench:begin -->\nold table\n<!-- bench:end -->\nkept below\n")
+    args = ["navigate", "report", "--out", str(tmp_path / "nav"), "--doc", str(doc)]
+    assert main(args) == 0
+    text = doc.read_text()
+    assert text.startswith("# Bench\nkept above\n<!-- bench:begin -->\n") and text.endswith("<!-- bench:end -->\nkept below\n")
+    assert "old table" not in text and text.count("<!-- bench:begin -->") == 1
+    table = (tmp_path / "nav" / "table.md").read_text()
+    assert table in text
+    # SR 0.5 - 0.5 = +0.000, SPL (0.9 + 0.8) / 4 - 0.25 = +0.175, both over 4 pairs
+    paired = next(line for line in table.splitlines() if line.startswith("| splatsearch | val | 4 |"))
+    assert "+0.000 [" in paired and "+0.175 [" in paired
+    assert "| splatsearch | val | 4 | 1 | 2 |" in table  # 1 matched without STOP; 2 within 0.5 m, no success
+    assert "| frontier_greedy | val | 4 | 0 | 0 |" in table
+    assert json.loads((tmp_path / "nav" / "table.json").read_text())["splatsearch"]["val"]["paired"]["n"] == 4
+    assert main(args) == 0 and doc.read_text() == text  # regenerating changes nothing
+    doc.write_text("no markers here\n")
+    with pytest.raises(SystemExit, match="bench:begin"):
+        main(args)
