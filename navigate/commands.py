@@ -199,6 +199,10 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
              "|---|" + "---|---|" * len(splits)]
     lines += [f"| {a} | " + " | ".join(sr_spl(cells[a].get(s)) for s in splits) + " |" for a in agents]
     lines += ["", "± is the half-width of a 95% confidence interval; (n) episodes.", "",
+              "How FEM decided, per agent and split: the share of episodes whose goal instance entered D_O, whose "
+              "goal entry got s_max > 0, and whose match was the goal or another instance of its class (judged with "
+              "the simulator's ground truth, for this report only); NVSM calls per episode and the seconds of NVSM + "
+              "VCICN per call; the main loop's median seconds per step (VCICN excluded).", "",
               "| agent | split | goal in D_O | goal s_max > 0 | matched goal | matched other | NVSM calls / ep | "
               "NVSM+VCICN s / call | main loop s / step |", "|---|---|---|---|---|---|---|---|---|"]
 
