@@ -43,45 +43,6 @@ def test_agent_finds_the_goal_in_a_small_home(home):
     assert r["success"] == 1.0, r
 
 
-def test_after_a_match_the_agent_stops_beside_a_large_object():
-    """A 2.6 x 1.6 m table: a disk of tau_succ - 0.1 around its centroid has no reachable cell, so the
-    stop target is the free cells within reach of the table's points; the agent stops at a view point."""
-    sim = small_sim(max_steps=120, scene=small_home(LARGE_TABLE, (8.0, 5.0), large_table))
-    try:
-        eps = EpisodeGenerator(sim, EpisodeConfig(min_geodesic_m=1.5), "val", np.random.default_rng(0)).generate(2)
-        assert len(eps) == 2
-        for ep in eps:
-            cfg = AgentConfig(recognition="frame", use_gaussian_map=False, initial_turns=0)
-            cfg.fem.tau_m = 0  # the first sighting matches: this test is about what follows
-            agent = SplatSearchAgent(cfg)
-            r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
-            assert agent.matched is not None
-            assert agent.stop_reason == "matched", (r["stop_reason"], r["steps"])
-            assert r["success"] == 1.0, r["distance_to_goal"]
-    finally:
-        sim.close()
-
-
-def test_stop_target_falls_back_to_the_reachable_cell_nearest_the_object():
-    """An object walled in, nothing within reach of it reachable: the stop target is the one reachable
-    cell nearest it (just outside the wall's thinner dilation), so the agent still stops there."""
-    from types import SimpleNamespace
-
-    cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
-    agent = SplatSearchAgent(cfg)
-    agent.reset(None, None)
-    occ = agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
-    agent.planner = FMMPlanner(occ.grid, cfg.planner)
-    xz = occ.grid.to_world(np.stack(np.mgrid[:occ.grid.size, :occ.grid.size], -1))
-    ring = np.abs(xz).max(axis=-1)
-    occ.occupied[:] = (ring > 1.5) & (ring < 1.55)  # a closed square wall around the object
-    occ.explored[:] = True
-    cells = agent._stop_cells(SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]])), np.array([3.0, 0.0]))
-    assert len(cells) == 1
-    d = float(np.linalg.norm(occ.grid.to_world(cells[0])))
-    assert 1.55 + 0.15 < d < 1.55 + 0.15 + 0.1, d
-
-
 @pytest.mark.parametrize("name,check", [
     ("no_vcs", lambda c: c.effective_weights().beta == 0.0 and c.effective_weights().delta == 1.0),
     ("no_scs", lambda c: c.effective_weights().delta == 0.0 and c.effective_weights().beta == 1.0),
@@ -213,3 +174,42 @@ def test_navigate_views_pictures_the_goal_through_nvsm(home):
     assert c["counts"]["map"] == c["counts"]["simulator"] and len(c["counts"]["map"]) == 8
     grid = views_grid(c["goal"], c["rows"], c["counts"])
     assert grid.shape == (2 * 48, 9 * 48, 3)
+
+
+def test_after_a_match_the_agent_stops_beside_a_large_object():
+    """A 2.6 x 1.6 m table: a disk of tau_succ - 0.1 around its centroid has no reachable cell, so the
+    stop target is the free cells within reach of the table's points; the agent stops at a view point."""
+    sim = small_sim(max_steps=120, scene=small_home(LARGE_TABLE, (8.0, 5.0), large_table))
+    try:
+        eps = EpisodeGenerator(sim, EpisodeConfig(min_geodesic_m=1.5), "val", np.random.default_rng(0)).generate(2)
+        assert len(eps) == 2
+        for ep in eps:
+            cfg = AgentConfig(recognition="frame", use_gaussian_map=False, initial_turns=0)
+            cfg.fem.tau_m = 0  # the first sighting matches: this test is about what follows
+            agent = SplatSearchAgent(cfg)
+            r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
+            assert agent.matched is not None
+            assert agent.stop_reason == "matched", (r["stop_reason"], r["steps"])
+            assert r["success"] == 1.0, r["distance_to_goal"]
+    finally:
+        sim.close()
+
+
+def test_stop_target_falls_back_to_the_reachable_cell_nearest_the_object():
+    """An object walled in, nothing within reach of it reachable: the stop target is the one reachable
+    cell nearest it (just outside the wall's thinner dilation), so the agent still stops there."""
+    from types import SimpleNamespace
+
+    cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
+    agent = SplatSearchAgent(cfg)
+    agent.reset(None, None)
+    occ = agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
+    agent.planner = FMMPlanner(occ.grid, cfg.planner)
+    xz = occ.grid.to_world(np.stack(np.mgrid[:occ.grid.size, :occ.grid.size], -1))
+    ring = np.abs(xz).max(axis=-1)
+    occ.occupied[:] = (ring > 1.5) & (ring < 1.55)  # a closed square wall around the object
+    occ.explored[:] = True
+    cells = agent._stop_cells(SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]])), np.array([3.0, 0.0]))
+    assert len(cells) == 1
+    d = float(np.linalg.norm(occ.grid.to_world(cells[0])))
+    assert 1.55 + 0.15 < d < 1.55 + 0.15 + 0.1, d
