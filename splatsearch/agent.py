@@ -308,8 +308,8 @@ class SplatSearchAgent:
             return Action.TURN_LEFT
         occ = self.occupancy
         if self.matched is not None:
-            goal = self._stop_cells(self.matched, xz)
-            action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=0.0)
+            goal = self._stop_cells(self.matched, xz)  # within a cell is there: a blocked step may not get closer
+            action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=occ.grid.resolution)
             if action is None:
                 self.stop_reason = "matched"
                 return Action.STOP

@@ -3,6 +3,8 @@ they claim, it runs without ground truth, and NVSM fires for the harvester."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -195,21 +197,41 @@ def test_after_a_match_the_agent_stops_beside_a_large_object():
         sim.close()
 
 
-def test_stop_target_falls_back_to_the_reachable_cell_nearest_the_object():
-    """An object walled in, nothing within reach of it reachable: the stop target is the one reachable
-    cell nearest it (just outside the wall's thinner dilation), so the agent still stops there."""
+def _matched_on_an_open_map() -> SplatSearchAgent:
+    """An agent past its initial turns on a hand-made map, explored and free, that matched an object
+    at the world origin."""
     from types import SimpleNamespace
 
     cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
     agent = SplatSearchAgent(cfg)
     agent.reset(None, None)
-    occ = agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
-    agent.planner = FMMPlanner(occ.grid, cfg.planner)
+    agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
+    agent.occupancy.explored[:] = True
+    agent.planner = FMMPlanner(agent.occupancy.grid, cfg.planner)
+    agent.matched = SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]]))
+    agent.steps = cfg.initial_turns + 1
+    return agent
+
+
+def test_stop_target_falls_back_to_the_reachable_cell_nearest_the_object():
+    """An object walled in, nothing within reach of it reachable: the stop target is the one reachable
+    cell nearest it (just outside the wall's thinner dilation), so the agent still stops there."""
+    agent = _matched_on_an_open_map()
+    occ = agent.occupancy
     xz = occ.grid.to_world(np.stack(np.mgrid[:occ.grid.size, :occ.grid.size], -1))
     ring = np.abs(xz).max(axis=-1)
     occ.occupied[:] = (ring > 1.5) & (ring < 1.55)  # a closed square wall around the object
-    occ.explored[:] = True
-    cells = agent._stop_cells(SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]])), np.array([3.0, 0.0]))
+    cells = agent._stop_cells(agent.matched, np.array([3.0, 0.0]))
     assert len(cells) == 1
     d = float(np.linalg.norm(occ.grid.to_world(cells[0])))
     assert 1.55 + 0.15 < d < 1.55 + 0.15 + 0.1, d
+
+
+def test_after_a_match_one_cell_from_the_stop_target_is_there():
+    """A blocked step may leave the robot a few centimetres short of the target: it stops there rather
+    than push forward for the rest of the episode (0.9 m from the object is tau_succ - 0.1)."""
+    from splatsearch.sim.base import Action
+
+    agent = _matched_on_an_open_map()
+    assert agent._ep(np.array([0.93, 0.0]), math.pi / 2) == Action.STOP
+    assert agent._ep(np.array([1.0, 0.0]), math.pi / 2) != Action.STOP  # two cells out: go closer
