@@ -8,8 +8,8 @@ Per observation (RGB-D, pose):
 3. NVSM renders N_R views around its centroid from the map (main thread: the map is consistent),
    VCICN completes them beside the main loop (a worker thread, as in the paper), FEM scores them
    (s_max, Eq. in IV.E); if NVSM or VCICN fails, FEM falls back to the robot's own view.
-4. EP: after a match, FMM to the matched centroid and STOP within tau_succ; otherwise the frontier
-   maximising Eq. 9 (d_t, E_t from Eq. 10, V(f)).
+4. EP: after a match, FMM to the free cells within tau_succ of the matched object's points, then STOP;
+   otherwise the frontier maximising Eq. 9 (d_t, E_t from Eq. 10, V(f)).
 
 Ablations of Table III are switches (``use_nvsm``, ``use_vcicn``, ``use_scs``, ``use_vcs``; N_R and
 r_v are ``nvsm.n_views`` / ``nvsm.radius_m``). ``frontier_greedy`` (Mod-IIN-like) is
