@@ -397,7 +397,7 @@ def add_parser(s) -> None:
 
     r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
                                          "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
-    add_config_args(r, "navigate", "cpu_bench")
+    add_config_args(r, "navigate", "cpu_bench", "navigate.commands:NavigateConfig")
     r.add_argument("--scenes", type=parse_range, default=range(25, 45),
                    help="val homes A:B (default 25:45, apart from the bench's 0:25, so that nothing is tuned on it)")
     r.add_argument("--steps", type=int, default=300, help="exploration steps per home (default 300)")
