@@ -114,7 +114,7 @@ class SplatSearchAgent:
             raise ValueError(f"recognition must be 'nvsm' or 'frame', got {cfg.recognition!r}")
         if cfg.nvsm_views not in NVSM_VIEWS:
             raise ValueError(f"nvsm_views must be one of {NVSM_VIEWS}, got {cfg.nvsm_views!r}")
-        if cfg.nvsm_views == "hybrid" and not cfg.use_gaussian_map:
+        if cfg.nvsm_views == "hybrid" and self.uses_nvsm(cfg) and not cfg.use_gaussian_map:
             raise ValueError("nvsm_views='hybrid' fills holes from the 3DGS map: set use_gaussian_map=true")
         if (cfg.nvsm_views == "simulator") != (view_source is not None):
             raise ValueError(f"nvsm_views={cfg.nvsm_views!r} needs view_source "
@@ -125,6 +125,11 @@ class SplatSearchAgent:
         self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
         self.on_sighting: list[Callable[[ObjectEntry, np.ndarray, Observation], None]] = []  # entry, mask, frame
         self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline is not None else None
+
+    @staticmethod
+    def uses_nvsm(cfg: AgentConfig) -> bool:
+        """Does recognition go through NVSM's views (not the robot's frame alone)?"""
+        return cfg.recognition == "nvsm" and cfg.use_nvsm
 
     # ---- episode life cycle ------------------------------------------------------------------
     def reset(self, goal_image: np.ndarray | None, category: str | None, goal_observation: Observation | None = None):

@@ -8,6 +8,11 @@ use_gaussian_map: true
 initial_turns: 11        # ours (VLFM also looks around first)
 tau_succ: 1.0            # paper
 map_every: 1
+# NVSM's view source. The paper renders the 3DGS map ("map"); that stays the path to use on a GPU with
+# gsplat at full resolution. Ours, the default here: "hybrid" = the object's RGB-D keyframes reprojected
+# into NVSM's cameras, the 3DGS map only filling their holes. The recognition lab picked it
+# (docs/recognition.md: goal ranked first 0.47 vs 0.32 for map renders with ASIFT, 0.12 vs 0.06 with SIFT).
+nvsm_views: hybrid
 utility:                 # Eq. 9-10 weights: the paper gives no numbers (ours)
   alpha: 1.0
   beta: 1.0
@@ -16,6 +21,13 @@ utility:                 # Eq. 9-10 weights: the paper gives no numbers (ours)
 nvsm:
   n_views: 8             # N_R, paper
   radius_m: 1.5          # r_v, ours (the paper ablates 0.5 and 2.0)
+backends:
+  # FEM stands in for Efficient LoFTR with SIFT; ours: ASIFT (OpenCV AffineFeature) on the goal image, once
+  # per episode, ranked the goal first most often in the recognition lab (docs/recognition.md)
+  sift_affine_goal: true
+fem:
+  tau_m: 15              # ours, for ASIFT: the lab's smallest tau_m whose false-positive rate (0.08 on hybrid
+                         # views) is below SIFT's at tau_m = 7 on frames (0.11); docs/recognition.md
 vcicn:
   num_inference_steps: 20  # ours on CPU; MVInpainter uses 50
   guidance_scale: 1.0
