@@ -2,7 +2,7 @@
 
 generate episodes -> harvest a small training set -> fine-tune the tiny VCICN with
 ``accelerate launch train/finetune.py`` -> evaluate it offline -> run a handful of val_hard episodes
-with it -> one summary (``summary.md``). Each step is the command a user would run (printed before
+with it and with the frontier_greedy baseline on the same episodes -> one summary (``summary.md``). Each step is the command a user would run (printed before
 it runs), so the quickstart doubles as a worked example; a rerun resumes where it stopped.
 """
 
@@ -20,6 +20,8 @@ from pathlib import Path
 from splatsearch.cli import add_config_args
 
 REPO = Path(__file__).resolve().parents[1]
+#: navigated on the same episodes: the Mod-IIN-like baseline, then SplatSearch with the fine-tuned VCICN
+NAVIGATE_AGENTS = ("frontier_greedy", "splatsearch")
 
 
 @dataclass
@@ -113,13 +115,13 @@ def quickstart(args: argparse.Namespace) -> int:
     step("evaluate", _cli("eval", "inpaint", "--checkpoint", str(ckpt), "--data", str(out / "data" / "heldout"),
                           "--out", str(out / "eval"), "--methods", "vcicn,telea,none", "--limit",
                           str(cfg.eval_limit)))
-    step("navigate", _cli("navigate", "run", "--agent", "splatsearch", "--checkpoint", str(ckpt), "--episodes",
-                          str(out / "episodes"), "--split", "val_hard", "--limit", str(cfg.navigate_limit),
-                          "--out", str(out / "navigate"), "--pictures",
-                          "--agent-set", f"nvsm.image_size={size}", "--agent-set", "vcicn.asynchronous=false",
-                          "--set", f"sim.camera.width={cfg.navigate_camera[0]}",
-                          "--set", f"sim.camera.height={cfg.navigate_camera[1]}",
-                          "--set", f"sim.max_steps={cfg.navigate_steps}"))
+    nav_args = ["--episodes", str(out / "episodes"), "--split", "val_hard", "--limit", str(cfg.navigate_limit),
+                "--pictures", "--num-workers", "2", "--agent-set", f"nvsm.image_size={size}",
+                "--agent-set", "vcicn.asynchronous=false", "--set", f"sim.camera.width={cfg.navigate_camera[0]}",
+                "--set", f"sim.camera.height={cfg.navigate_camera[1]}", "--set", f"sim.max_steps={cfg.navigate_steps}"]
+    step("navigate", *[_cli("navigate", "run", "--agent", agent, *(["--checkpoint", str(ckpt)] if agent == "splatsearch"
+                                                                  else []), "--out", str(out / "navigate" / agent),
+                            *nav_args) for agent in NAVIGATE_AGENTS])
     summary = write_summary(out, cfg, times, time.perf_counter() - t0, log)
     print("\n" + summary)
     return 0
@@ -130,9 +132,16 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
     last = loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
     inpaint = (out / "eval" / "summary.md").read_text().split("\n", 2)[2].strip()
     methods = json.loads((out / "eval" / "summary.json").read_text())["methods"]
-    nav = json.loads((out / "navigate" / "summary.json").read_text())
-    episodes = [json.loads(x) for x in (out / "navigate" / "episodes.jsonl").read_text().splitlines() if x.strip()]
-    pictures = sorted((out / "navigate" / "pictures").glob("*.png"))
+    navigation = []
+    for agent in NAVIGATE_AGENTS:
+        folder = out / "navigate" / agent
+        nav = json.loads((folder / "summary.json").read_text())
+        episodes = [json.loads(x) for x in (folder / "episodes.jsonl").read_text().splitlines() if x.strip()]
+        pictures = sorted((folder / "pictures").glob("*.png"))
+        navigation += [f"### {agent}{' (with the checkpoint)' if agent == 'splatsearch' else ''}", "",
+                       f"SR {nav['success_rate']:.3f} {_interval(nav, 'success_rate')}, SPL {nav['spl']:.3f} "
+                       f"{_interval(nav, 'spl')} ({nav['errors']} errors)", "", *navigation_note(episodes, cfg), "",
+                       "Trajectories: " + ", ".join(str(p) for p in pictures), ""]
     lines = [
         "# SplatSearch quickstart", "",
         f"Wall time {total_s / 60:.1f} min: " + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()) + ".", "",
@@ -143,14 +152,16 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         f"{out / 'loss_curve.png'}", "",
         "## Offline inpainting (held-out home)", "", inpaint, "", inpaint_note(methods, cfg, manifest["samples"]), "",
         f"Grids: {out / 'eval' / 'grids'}", "",
-        f"## Navigation: {nav['episodes']} val_hard episodes with the checkpoint", "",
-        f"SR {nav['success_rate']:.3f} ± {nav['success_rate_ci95']:.3f}, SPL {nav['spl']:.3f} ± "
-        f"{nav['spl_ci95']:.3f} ({nav['errors']} errors)", "", *navigation_note(episodes, cfg), "",
-        "Trajectories: " + ", ".join(str(p) for p in pictures), "",
+        f"## Navigation: the same {cfg.navigate_limit} val_hard episodes for {' and '.join(NAVIGATE_AGENTS)}", "",
+        *navigation,
         "## Commands run", "", "```", *log, "```"]
     text = "\n".join(lines) + "\n"
     (out / "summary.md").write_text(text)
     return text
+
+
+def _interval(summary: dict, key: str) -> str:
+    return f"± {summary[key + '_ci95']:.3f}"
 
 
 def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:

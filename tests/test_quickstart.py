@@ -24,7 +24,9 @@ def test_quickstart_smoke(tmp_path):
     summary = (tmp_path / "summary.md").read_text()
     assert "Offline inpainting" in summary and "SR " in summary
     assert (tmp_path / "loss_curve.png").is_file()
-    assert json.loads((tmp_path / "navigate" / "summary.json").read_text())["episodes"] == 1
+    for agent in ("frontier_greedy", "splatsearch"):  # both on the same episode
+        assert json.loads((tmp_path / "navigate" / agent / "summary.json").read_text())["episodes"] == 1
+        assert f"### {agent}" in summary
     assert set(json.loads((tmp_path / "eval" / "summary.json").read_text())["methods"]) == {"vcicn", "telea", "none"}
 
 
@@ -38,16 +40,18 @@ def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_m
     (tmp_path / "eval" / "summary.md").write_text("# Inpainting\n\n| table |\n")
     metrics = {m: {"psnr_masked": v} for m, v in (("vcicn", 16.2), ("telea", 18.5), ("none", 12.0))}
     (tmp_path / "eval" / "summary.json").write_text(json.dumps({"methods": metrics}))
-    (tmp_path / "navigate").mkdir()
     rows = [{"scene_id": "embedded/val/0", "episode_id": "0", "success": 0.0, "steps": 250, "stop_reason": "step_budget",
              "distance_to_goal": 2.31, "start_distance": 7.11, "path_length": 29.0},
             {"scene_id": "embedded/val/1", "episode_id": "0", "success": 1.0, "steps": 180, "stop_reason": "stop",
              "distance_to_goal": 0.05, "start_distance": 4.0, "path_length": 6.0}]
-    (tmp_path / "navigate" / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    (tmp_path / "navigate" / "summary.json").write_text(json.dumps(
-        {"episodes": 2, "success_rate": 0.5, "success_rate_ci95": 0.69, "spl": 0.3, "spl_ci95": 0.4, "errors": 0}))
+    for agent, sr in (("frontier_greedy", 0.0), ("splatsearch", 0.5)):
+        (tmp_path / "navigate" / agent).mkdir(parents=True)
+        (tmp_path / "navigate" / agent / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        (tmp_path / "navigate" / agent / "summary.json").write_text(json.dumps(
+            {"episodes": 2, "success_rate": sr, "success_rate_ci95": 0.69, "spl": 0.3, "spl_ci95": 0.4, "errors": 0}))
     text = write_summary(tmp_path, QuickstartConfig(navigate_steps=250), {"navigate": 1.0}, 60.0, [])
     assert "Step budget 250 per episode" in text and "1 of 2 episodes used it up" in text
     assert "embedded/val/0 episode 0: out of steps after 250 steps, 2.31 m from the goal" in text
     assert "embedded/val/1 episode 0: success after 180 steps, 0.05 m from the goal" in text
+    assert "### frontier_greedy\n\nSR 0.000" in text and "### splatsearch (with the checkpoint)\n\nSR 0.500" in text
     assert "not expected to beat Telea" in text and "16.2 dB for VCICN and 18.5 dB for Telea" in text
