@@ -306,38 +306,49 @@ def markdown(table: list[dict], fidelity: dict, title: str) -> str:
 
 def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, variant: str, path: Path,
                     limit: int = 6) -> Path | None:
-    """Goals whose true instance is not ranked first under (source, matcher): goal image | the true object's
-    views (object pixels outlined in green) | the best rival's views."""
+    """Goals whose true instance is not ranked first under (source, matcher), a row each: the goal image,
+    then four views of the true object and four of the best-scoring rival, each tile with its E."""
     import cv2
+
+    from splatsearch.fem import goal_features
 
     fails = [r for r in rows if r["source"] == source and r["matcher"] == variant and r["rivals"]
              and not (r["true"] > 0 and r["true"] > r["rival"])][:limit]
     if not fails:
         return None
     by_scene = {Path(p).stem: (p, v) for p, v in zip(explore_paths, views_paths)}
-    lines = []
+    matcher, on_object = _matcher(variant), MATCHERS[variant][1]
+    size, lines = 96, []
+
+    def tile(image, text):
+        t = cv2.resize(np.ascontiguousarray(image), (size, size), interpolation=cv2.INTER_AREA)
+        cv2.putText(t, text, (2, size - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 0), 1)
+        return t
+
     for r in fails:
-        scene = r["episode"].split("#")[0].replace("/", "_")
-        ep, vp = by_scene[scene]
+        ep, vp = by_scene[r["episode"].split("#")[0].replace("/", "_")]
         state, views = pickle.loads(Path(ep).read_bytes()), pickle.loads(Path(vp).read_bytes())
         goal = next(g for g in state["goals"] if g.episode == r["episode"])
         true, same = _true_entry(goal, state["objects"])
-        rival = max((o for o in same if o.index != true.index and (o.index in views or source == "frames")),
-                    key=lambda o: o.index, default=None)
-        size = 96
-        tiles = [cv2.resize(goal.image, (size, size))]
-        for o in (true, rival):
-            if o is None:
-                continue
+        fg = goal_features(goal.image, matcher, goal.mask if on_object else None)
+
+        def scored(o):
             if source == "frames":
-                imgs = [f[0] for f in o.frames[:4]]
+                imgs, masks = [f[0] for f in o.frames], [f[1] for f in o.frames]
             else:
-                imgs = list(views[o.index][source][0][:4]) if o.index in views else []
-            tiles += [cv2.resize(np.ascontiguousarray(im), (size, size)) for im in imgs]
-        row = np.concatenate(tiles, axis=1)
-        cv2.putText(row, f"{r['category']} true {r['true']} rival {r['rival']}", (2, 12), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.35, (255, 255, 0), 1)
-        lines.append(row)
+                imgs, masks, _ = views[o.index][source]
+            e = [matcher.correspondences_of(fg, matcher.features(v, "view", m if on_object else None))
+                 for v, m in zip(imgs, masks)]
+            return imgs, e
+
+        tiles = [tile(goal.image, f"goal {r['category']}")]
+        rivals = [o for o in same if o.index != true.index and (source == "frames" or o.index in views)]
+        best = {o.index: scored(o) for o in rivals}
+        rival = max(rivals, key=lambda o: max(best[o.index][1]))
+        for who, (imgs, e) in (("true", scored(true)), ("rival", best[rival.index])):
+            order = np.argsort(e)[::-1][:4]
+            tiles += [tile(imgs[k], f"{who} E={e[k]}") for k in order]
+        lines.append(np.concatenate(tiles, axis=1))
     width = max(line.shape[1] for line in lines)
     img = np.concatenate([np.pad(line, ((0, 0), (0, width - line.shape[1]), (0, 0))) for line in lines])
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -383,7 +394,7 @@ def recognition(args: argparse.Namespace) -> int:
              f"{args.steps} exploration steps, NVSM {tag}")
     text = markdown(summarize(rows, taus), fidelity, title)
     text += "\n" + markdown(summarize(rows, {m: 7 for m in matchers}), {}, "the same at tau_m = 7 (today's SIFT)")
-    pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.jpg")
+    pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png")
             for s in SOURCES for m in matchers]
     (out / "table.md").write_text(text)
     (out / "rows.json").write_text(json.dumps({"taus": taus, "rows": rows}, indent=1))
