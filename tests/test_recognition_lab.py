@@ -1,0 +1,45 @@
+"""The recognition lab's metrics (eval/recognition.py) against hand-computed rows."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from eval.recognition import LabGoal, LabObject, _true_entry, summarize
+
+
+def _row(true, rival, rivals=1, source="hybrid", matcher="asift"):
+    return {"episode": "e", "category": "chair", "source": source, "matcher": matcher, "true": true,
+            "rival": rival, "rivals": rivals}
+
+
+def test_ranked_first_tpr_and_fpr_by_hand():
+    rows = [_row(20, 3), _row(9, 9), _row(0, 0), _row(16, 30), _row(12, None, rivals=0)]
+    (t,) = summarize(rows, {"asift": 15})
+    assert (t["goals"], t["with_rivals"]) == (5, 4)
+    assert t["rank1"] == 0.25  # only 20 > 3; a tie (9, 9) and 0 > 0 are not wins; no-rival goals are left out
+    assert t["tpr"] == 2 / 5  # 20 and 16 reach 15, over every goal
+    assert t["fpr"] == 1 / 4  # the rival at 30, over goals with rivals
+    (t7,) = summarize(rows, {"asift": 7})
+    assert (t7["tpr"], t7["fpr"]) == (4 / 5, 2 / 4)
+
+
+def test_summaries_are_per_source_and_matcher():
+    rows = [_row(5, 1, source="map"), _row(1, 5, source="frames"), _row(1, 5, source="map", matcher="sift")]
+    table = summarize(rows, {"asift": 3, "sift": 3})
+    got = {(t["source"], t["matcher"]): t["rank1"] for t in table}
+    assert got == {("map", "asift"): 1.0, ("frames", "asift"): 0.0, ("map", "sift"): 0.0}
+    assert math.isnan(summarize([_row(5, None, rivals=0)], {"asift": 3})[0]["rank1"])
+
+
+def test_the_true_entry_is_the_nearest_same_class_object_within_0_75_m():
+    def obj(i, cat, x):
+        return LabObject(i, cat, np.array([x, 0.0, 0.0]), np.zeros((1, 3)), None, [])
+
+    objects = [obj(0, "chair", 0.0), obj(1, "chair", 2.0), obj(2, "sofa", 1.9)]
+    goal = LabGoal("e", "chair", np.array([1.8, 0.0, 0.0]), np.zeros((4, 4, 3), np.uint8), None)
+    true, same = _true_entry(goal, objects)
+    assert true.index == 1 and [o.index for o in same] == [0, 1]
+    far = LabGoal("e", "chair", np.array([1.0, 0.0, 0.0]), goal.image, None)
+    assert _true_entry(far, objects)[0] is None  # 1 m from either chair: never mapped
