@@ -3,8 +3,10 @@ classical inpainting or none?
 
 For each held-out harvested sample, views 1..N_R are completed by each method (``vcicn``: the
 checkpoint's pipeline; ``telea`` / ``ns``: OpenCV's Telea and Navier-Stokes inpainting; ``none``: the
-raw render). Against the simulator target: PSNR and SSIM on the masked pixels and on the whole image.
-Multi-view consistency: mean E(v_i, v_i+1) between neighbouring completed views. The task metric:
+raw render). Against the simulator target: PSNR and SSIM on the masked pixels and on the whole image
+(masked SSIM takes its window statistics from masked pixels only). Multi-view consistency: how well
+each completed pixel agrees with the neighbouring view's pixel of the same surface point, found with
+the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`, dB). The task metric:
 E(I^g, v_i) between the object's goal images (rendered from val_hard viewpoints) and the completed
 views, max over views (what FEM uses), averaged over goal images.
 """
@@ -21,7 +23,7 @@ import numpy as np
 
 from splatsearch.stats import mean_ci95
 
-from .metrics import psnr, ssim
+from .metrics import psnr, ssim, view_consistency
 
 METHODS = ("vcicn", "telea", "ns", "none")
 METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches")
@@ -57,43 +59,64 @@ def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
     raise ValueError(f"unknown method {method!r}; choose from {METHODS}")
 
 
-class GoalImages:
-    """The goal images of a harvested sample's object, rendered from val_hard viewpoints (embedded homes)."""
+class SceneOracle:
+    """What the simulator knows of a harvested sample's embedded home: the goal images of its object,
+    rendered from val_hard viewpoints, and the true depth of its views (for the consistency metric)."""
 
     def __init__(self, cfg: InpaintEvalConfig):
-        self.cfg, self._sims, self._cache = cfg, {}, {}
+        self.cfg, self._sims, self._goals = cfg, {}, {}
 
-    def __call__(self, sample) -> list[np.ndarray]:
+    def _sim(self, sample):
         from splatsearch.sim import EmbeddedSimulator
+
+        if not str(sample.meta.scene_id).startswith("embedded/"):
+            return None
+        return self._sims.setdefault(sample.meta.scene_id, EmbeddedSimulator(sample.meta.scene_id))
+
+    def goal_images(self, sample) -> list[np.ndarray]:
         from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
         key = (sample.meta.scene_id, sample.meta.object_id)
-        if key in self._cache:
-            return self._cache[key]
-        if not str(sample.meta.scene_id).startswith("embedded/") or int(sample.meta.object_id) < 1:
+        if key in self._goals:
+            return self._goals[key]
+        sim = self._sim(sample)
+        if sim is None or int(sample.meta.object_id) < 1:
             return []
-        sim = self._sims.setdefault(sample.meta.scene_id, EmbeddedSimulator(sample.meta.scene_id))
         obj = sim.scene.object(int(sample.meta.object_id))
         gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=self.cfg.goal_images), "val_hard",
                                np.random.default_rng([self.cfg.seed, int(sample.meta.object_id)]))
         imgs = [sim.render(g.pose_c2w(), g.intrinsics(), (g.image_dimensions[1], g.image_dimensions[0])).rgb
                 for g in gen.image_goals(obj)]
-        self._cache[key] = imgs
+        self._goals[key] = imgs
         return imgs
+
+    def depths(self, sample) -> np.ndarray | None:
+        """z-depth (N_R - 1, H, W) of views 1..N_R, None outside the embedded homes. Raises if the
+        simulator no longer renders the sample's targets (the home changed since the harvest)."""
+        sim = self._sim(sample)
+        if sim is None:
+            return None
+        h, w = sample.targets.shape[1:3]
+        renders = [sim.render(pose, sample.meta.K, (w, h)) for pose in sample.meta.poses[1:]]
+        if not all(np.array_equal(r.rgb, t) for r, t in zip(renders, sample.targets[1:])):
+            raise ValueError(f"sample {sample.key}: the simulator's views of {sample.meta.scene_id} differ from the "
+                             f"sample's targets (harvested by {sample.meta.generator_version}); re-harvest it")
+        return np.stack([r.depth for r in renders])
 
     def close(self) -> None:
         for s in self._sims.values():
             s.close()
 
 
-def score(views: np.ndarray, sample, goals: list[np.ndarray], matcher) -> dict:
-    """The metrics of one method on one sample (views 1..N_R)."""
+def score(views: np.ndarray, sample, goals: list[np.ndarray], depths: np.ndarray | None, matcher) -> dict:
+    """The metrics of one method on one sample (views 1..N_R); consistency is nan without ``depths``."""
     targets, masks = sample.targets[1:], sample.masks[1:]
     m = {"psnr_masked": _mean([psnr(v, t, k) for v, t, k in zip(views, targets, masks)]),
          "ssim_masked": _mean([ssim(v, t, k) for v, t, k in zip(views, targets, masks)]),
          "psnr_full": _mean([psnr(v, t) for v, t in zip(views, targets)]),
          "ssim_full": _mean([ssim(v, t) for v, t in zip(views, targets)]),
-         "consistency": _mean([matcher.correspondences(a, b) for a, b in zip(views[:-1], views[1:])])}
+         "consistency": (view_consistency(views, masks, depths, sample.meta.poses[1:], sample.meta.K)
+                         if depths is not None else math.nan)}
     m["goal_matches"] = _mean([max(matcher.correspondences(g, v) for v in views) for g in goals]) if goals else math.nan
     return m
 
@@ -153,20 +176,20 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "grids").mkdir(exist_ok=True)
-    goals = GoalImages(cfg)
+    oracle = SceneOracle(cfg)
     rows = []
     try:
         for n, sample in enumerate(tqdm(iter_samples(data), desc="samples", total=limit, disable=not progress)):
             if limit is not None and n >= limit:
                 break
-            g = goals(sample)
+            g, depths = oracle.goal_images(sample), oracle.depths(sample)
             completions = {m: complete(m, sample, pipe, cfg) for m in methods}
             for m, views in completions.items():
-                rows.append({"key": sample.key, "method": m, **score(views, sample, g, matcher)})
+                rows.append({"key": sample.key, "method": m, **score(views, sample, g, depths, matcher)})
             if n < cfg.grid_samples:
                 cv2.imwrite(str(out / "grids" / f"{sample.key}.png"), grid(sample, completions)[..., ::-1])
     finally:
-        goals.close()
+        oracle.close()
     if not rows:
         raise ValueError(f"no samples in {data}")
     (out / "samples.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))

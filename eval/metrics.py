@@ -8,7 +8,7 @@ import math
 import numpy as np
 import torch
 
-from splatsearch.gaussians.ssim import ssim_map
+from splatsearch.gaussians.ssim import ssim_map, weighted_ssim_map
 
 WINDOW = 11  # SSIM's Gaussian window (sigma 1.5), as skimage with gaussian_weights=True
 
@@ -28,12 +28,44 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None, data_rang
 
 
 def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
-    """SSIM of uint8 images (H, W, 3): the mean of the SSIM map over pixels whose window lies inside
-    the image, or over those of them inside ``mask``; nan if no such pixel."""
+    """SSIM of uint8 images (H, W, 3). Without ``mask``: the mean of the SSIM map over pixels whose
+    window lies inside the image (skimage's). With ``mask`` (H, W): the mean over the masked pixels of an
+    SSIM map whose window statistics use masked pixels only (:func:`weighted_ssim_map`), so the known
+    pixels around a hole cannot move it; nan if the mask is empty."""
     t = lambda x: torch.from_numpy(x.astype(np.float64) / 255.0)  # noqa: E731
-    smap = ssim_map(t(a), t(b), WINDOW).numpy()  # (H - 10, W - 10), channel mean
     if mask is None:
-        return float(smap.mean())
-    h = WINDOW // 2
-    m = mask.astype(bool)[h:h + smap.shape[0], h:h + smap.shape[1]]
-    return float(smap[m].mean()) if m.any() else math.nan
+        return float(ssim_map(t(a), t(b), WINDOW).mean())
+    m = mask.astype(bool)
+    if not m.any():
+        return math.nan
+    return float(weighted_ssim_map(t(a), t(b), torch.from_numpy(m.astype(np.float64)), WINDOW)[torch.from_numpy(m)].mean())
+
+
+def view_consistency(views: np.ndarray, masks: np.ndarray, depths: np.ndarray, poses: np.ndarray, K: np.ndarray,
+                     depth_tolerance: float = 0.03, data_range: float = 255.0) -> float:
+    """Multi-view consistency (dB) of completed views (N, H, W, 3) uint8: PSNR between every completed
+    pixel p of view i (``masks`` (N, H, W), True = completed) and the pixel q of view i +- 1 that sees the
+    same surface point, q = pi(K, T_j^-1 T_i P(p, z_i(p))) with the known poses T (N, 4, 4, c2w) and the
+    true z-depths (N, H, W) (0 = none), kept when z_j(q) is within ``depth_tolerance`` of the projected
+    depth (visible). A warping error (Lai et al. 2018) over completed pixels only: a hole left empty
+    disagrees with whatever the neighbour shows there; inf if they agree exactly, nan if no pair."""
+    from splatsearch.geometry import backproject, project
+
+    h, w = masks.shape[1:]
+    sq_err, count = 0.0, 0
+    for i in range(len(views)):
+        for j in (i - 1, i + 1):
+            if not 0 <= j < len(views):
+                continue
+            v, u = np.nonzero(masks[i] & (depths[i] > 0))
+            uv, z = project(backproject(depths[i], K, poses[i], np.stack([u, v], 1)), poses[j], K)
+            with np.errstate(invalid="ignore"):
+                qu, qv = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+            ok = (z > 0) & (qu >= 0) & (qu < w) & (qv >= 0) & (qv < h)
+            qu, qv, z, u, v = qu[ok], qv[ok], z[ok], u[ok], v[ok]
+            seen = np.abs(depths[j][qv, qu] - z) <= depth_tolerance * z
+            d = views[i][v[seen], u[seen]].astype(np.float64) - views[j][qv[seen], qu[seen]].astype(np.float64)
+            sq_err, count = sq_err + float((d ** 2).sum()), count + d.size
+    if count == 0:
+        return math.nan
+    return math.inf if sq_err == 0 else 10.0 * math.log10(data_range ** 2 / (sq_err / count))

@@ -1,5 +1,6 @@
-"""Offline inpainting evaluation: metrics by hand, masked metrics ignore unmasked pixels, the
-evaluator end to end on a fixture dataset and a tiny checkpoint, clear errors."""
+"""Offline inpainting evaluation: metrics by hand, masked metrics ignore unmasked pixels, multi-view
+consistency on a plane seen by shifted cameras, the evaluator end to end on a fixture dataset and a
+tiny checkpoint, clear errors."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import pytest
 from skimage.metrics import structural_similarity
 
 from datagen.shards import HarvestedSample, SampleMeta, ShardWriter
-from eval.metrics import psnr, ssim
+from eval.inpaint import InpaintEvalConfig, complete
+from eval.metrics import psnr, ssim, view_consistency
+from splatsearch.gaussians.ssim import C1
 from splatsearch.cli import main
 
 
@@ -44,6 +47,67 @@ def test_masked_metrics_ignore_unmasked_pixels():
     worse[~mask] = 255 - worse[~mask]  # change only the unmasked pixels
     assert psnr(good, target, mask) == psnr(worse, target, mask)
     assert psnr(good, target) != psnr(worse, target)
+    assert ssim(good, target, mask) == ssim(worse, target, mask)
+    assert ssim(good, target) != ssim(worse, target)
+
+
+def test_masked_ssim_by_hand():
+    rng = np.random.default_rng(2)
+    target = rng.integers(100, 255, (32, 32, 3), dtype=np.uint8)  # bright texture
+    hole = np.zeros((32, 32), bool)
+    hole[10:13, 10:13] = True
+    black = target.copy()
+    black[hole] = 0  # mu_x = var_x = cov = 0: SSIM = C1 C2 / ((mu_y^2 + C1)(var_y + C2)) < C1 / mu_y^2
+    assert 0.0 <= ssim(black, target, hole) < C1 / (100 / 255) ** 2
+    perfect = 255 - target  # wrong everywhere but in the hole
+    perfect[hole] = target[hole]
+    assert ssim(perfect, target, hole) == pytest.approx(1.0)
+    a, b = np.full((32, 32, 3), 51, np.uint8), np.full((32, 32, 3), 204, np.uint8)  # constant: SSIM = luminance term
+    x, y = 0.2, 0.8
+    assert ssim(a, b, hole) == pytest.approx((2 * x * y + C1) / (x * x + y * y + C1))
+
+
+def _plane_views(n=3, shift=4, size=32):
+    """n cameras 0.25 m apart along x facing a plane 2 m ahead (f = size): view i+1 sees view i's pixel
+    (u, v) at (u - shift, v). Texture: a smooth pattern; returns targets, depths, poses, K."""
+    f, z = float(size), 2.0
+    K = np.array([[f, 0, size / 2], [0, f, size / 2], [0, 0, 1]])
+    u = np.arange(size + shift * (n - 1))
+    v = np.arange(size)[:, None]
+    tex = np.stack(np.broadcast_arrays(120 + 60 * np.sin(u / 3.0 + v / 5.0), 120 + 60 * np.cos(u / 4.0), 80 + 3 * v), -1)
+    targets = np.stack([tex[:, shift * i: shift * i + size] for i in range(n)]).astype(np.uint8)
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = np.arange(n) * shift * z / f
+    return targets, np.full((n, size, size), z, np.float32), poses, K
+
+
+def test_view_consistency_by_hand():
+    targets, depths, poses, K = _plane_views(n=2)
+    masks = np.zeros((2, 32, 32), bool)
+    masks[0, 8:20, 8:20] = True  # completed in view 0 only, all of it seen by view 1 (u - 4 >= 0)
+    assert view_consistency(targets, masks, depths, poses, K) == math.inf  # the true views agree exactly
+    off = targets.copy()
+    off[0][masks[0]] += 10  # the completion is 10 off what view 1 sees there: MSE 100
+    assert view_consistency(off, masks, depths, poses, K) == pytest.approx(10 * math.log10(255 ** 2 / 100))
+    hidden = depths.copy()
+    hidden[1] = 1.0  # view 1 sees something nearer: no pixel of view 0 is visible there
+    assert math.isnan(view_consistency(off, masks, depths=hidden, poses=poses, K=K))
+
+
+def test_consistency_ranks_ground_truth_first_and_empty_holes_last():
+    targets, depths, poses, K = _plane_views(n=4)
+    masks = np.zeros((4, 32, 32), bool)
+    for i in range(4):  # a hole on the same patch of the plane in every view, plus one of each view's own
+        masks[i, 6:18, 14 - 4 * i: 26 - 4 * i] = True
+        masks[i, 22:28, 4 + 5 * i: 12 + 5 * i] = True
+    renders = targets.copy()
+    renders[masks] = 0
+    meta = SampleMeta("chair", "a photo of a chair", "import/test", 1, poses, K, np.zeros(3), 1.0, 0.5, "test")
+    sample = HarvestedSample("s", renders, masks, targets, meta)
+    score = {m: view_consistency(complete(m, sample, None, InpaintEvalConfig()), masks[1:], depths[1:], poses[1:], K)
+             for m in ("none", "telea", "ns")}
+    truth = view_consistency(targets[1:], masks[1:], depths[1:], poses[1:], K)
+    assert truth >= max(score.values()) and score["none"] < min(score["telea"], score["ns"])
 
 
 def _fixture_shards(root, with_targets=True):

@@ -44,10 +44,33 @@ def ssim_map(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> 
     to_planes = lambda x: x.movedim(-1, -3).reshape(-1, H, W)  # noqa: E731  [..., H, W, C] -> [B*C, H, W]
     x, y = to_planes(img1), to_planes(img2)
     stats = _blur(torch.cat([x, y, x * x, y * y, x * y]), gaussian_window(size, sigma).to(x))  # one pass for all five
-    mu_x, mu_y, xx, yy, xy = stats.chunk(5)
-    var_x, var_y, cov = xx - mu_x ** 2, yy - mu_y ** 2, xy - mu_x * mu_y
-    s = ((2 * mu_x * mu_y + C1) * (2 * cov + C2)) / ((mu_x ** 2 + mu_y ** 2 + C1) * (var_x + var_y + C2))
+    s = _ssim_of_moments(*stats.chunk(5))
     return s.reshape(*img1.shape[:-3], C, H - size + 1, W - size + 1).mean(-3)
+
+
+def weighted_ssim_map(img1: Tensor, img2: Tensor, weight: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
+    """Per-pixel SSIM of images [H, W, C] in [0, 1] whose window statistics come from the pixels of
+    ``weight`` [H, W] only: each Gaussian window is multiplied by ``weight`` and renormalised
+    (normalised convolution, Knutsson & Westin 1993), mu_x = G*(w x) / G*w and so on for the second
+    moments. [H, W], channel mean; nan where the window holds no weight. Outside the image w = 0."""
+    if img1.shape != img2.shape or img1.ndim != 3 or weight.shape != img1.shape[:2]:
+        raise ValueError(f"weighted ssim needs two images [H, W, C] and a weight [H, W], got {tuple(img1.shape)}, "
+                         f"{tuple(img2.shape)} and {tuple(weight.shape)}")
+    H, W, C = img1.shape
+    pad = lambda t: torch.nn.functional.pad(t, (size // 2,) * 4)  # noqa: E731  zeros: no weight outside
+    x, y = img1.movedim(-1, 0), img2.movedim(-1, 0)  # [C, H, W]
+    w = weight.to(x).expand(C, H, W)
+    taps = gaussian_window(size, sigma).to(x)
+    stats = _blur(pad(torch.cat([w, w * x, w * y, w * x * x, w * y * y, w * x * y])), taps)  # [6C, H, W]
+    norm, moments = stats[:C], stats[C:]
+    s = _ssim_of_moments(*(moments / norm.clamp_min(1e-12).repeat(5, 1, 1)).chunk(5))
+    return s.masked_fill(norm <= 1e-12, float("nan")).mean(0)
+
+
+def _ssim_of_moments(mu_x: Tensor, mu_y: Tensor, xx: Tensor, yy: Tensor, xy: Tensor) -> Tensor:
+    """Wang et al. 2004, Eq. 13, from the window means of x, y, x^2, y^2 and xy."""
+    var_x, var_y, cov = xx - mu_x ** 2, yy - mu_y ** 2, xy - mu_x * mu_y
+    return ((2 * mu_x * mu_y + C1) * (2 * cov + C2)) / ((mu_x ** 2 + mu_y ** 2 + C1) * (var_x + var_y + C2))
 
 
 def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
