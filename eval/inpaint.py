@@ -21,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from splatsearch.stats import mean_ci95
+from splatsearch.stats import format_ci, mean_ci95
 
 from .metrics import psnr, ssim, view_consistency
 
@@ -151,7 +151,7 @@ def summarize(rows: list[dict], methods: list[str]) -> dict:
         mine = [r for r in rows if r["method"] == m]
         out["methods"][m] = {}
         for k in METRICS:
-            mean, ci = mean_ci95(r[k] for r in mine)
+            mean, *ci = mean_ci95(r[k] for r in mine)
             out["methods"][m][k], out["methods"][m][f"{k}_ci95"] = mean, ci
     return out
 
@@ -161,10 +161,12 @@ def summary_markdown(summary: dict, methods: list[str]) -> str:
              "| method | " + " | ".join(METRICS) + " |", "|---|" + "---|" * len(METRICS)]
     for m in methods:
         s = summary["methods"][m]
-        lines.append(f"| {m} | " + " | ".join(f"{s[k]:.3f} ± {s[k + '_ci95']:.3f}" for k in METRICS) + " |")
-    lines += ["", "Masked metrics use only the missing pixels of views 1..N_R; ± is the half-width of a 95% "
-              "confidence interval over samples. goal_matches: SIFT correspondences with val_hard goal images, "
-              "max over views."]
+        lines.append(f"| {m} | " + " | ".join(format_ci(s[k], s[k + '_ci95']) for k in METRICS) + " |")
+    lines += ["", "Masked metrics use only the missing pixels of views 1..N_R (masked SSIM: window statistics from "
+              "missing pixels only). consistency (dB): PSNR between each completed pixel and the neighbouring "
+              "view's pixel of the same surface point (known poses, simulator depth). goal_matches: SIFT "
+              "correspondences with val_hard goal images, max over views. [low, high]: 95% BCa bootstrap "
+              "interval over samples."]
     return "\n".join(lines) + "\n"
 
 

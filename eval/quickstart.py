@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from splatsearch.cli import add_config_args
+from splatsearch.stats import format_ci
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -142,8 +143,8 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         "## Offline inpainting (held-out home)", "", inpaint, "",
         f"Grids: {out / 'eval' / 'grids'}", "",
         f"## Navigation: {nav['episodes']} val_hard episodes with the checkpoint", "",
-        f"SR {nav['success_rate']:.3f} ± {nav['success_rate_ci95']:.3f}, SPL {nav['spl']:.3f} ± "
-        f"{nav['spl_ci95']:.3f} ({nav['errors']} errors)", "",
+        f"SR {format_ci(nav['success_rate'], nav['success_rate_ci95'])}, SPL "
+        f"{format_ci(nav['spl'], nav['spl_ci95'])} ({nav['errors']} errors; 95% intervals)", "",
         "Trajectories: " + ", ".join(str(p) for p in pictures), "",
         "## Commands run", "", "```", *log, "```"]
     text = "\n".join(lines) + "\n"

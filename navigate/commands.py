@@ -142,6 +142,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
     so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -."""
     import json
 
+    from splatsearch.stats import format_ci
+
     cells = {}
     for f in sorted(out.glob("*/*/summary.json")):
         cells.setdefault(f.parent.parent.name, {})[f.parent.name] = json.loads(f.read_text())
@@ -151,13 +153,13 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
     def sr_spl(c: dict | None) -> str:
         if c is None:
             return "- | -"
-        return (f"{c['success_rate']:.3f} ± {c['success_rate_ci95']:.3f} ({c['episodes']}) | "
-                f"{c['spl']:.3f} ± {c['spl_ci95']:.3f}")
+        return (f"{format_ci(c['success_rate'], c['success_rate_ci95'])} ({c['episodes']}) | "
+                f"{format_ci(c['spl'], c['spl_ci95'])}")
 
     lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
     lines += [f"| {a} | " + " | ".join(sr_spl(cells[a].get(s)) for s in splits) + " |" for a in agents]
-    lines += ["", "± is the half-width of a 95% confidence interval; (n) episodes.", "",
+    lines += ["", "[low, high]: 95% confidence intervals (SR: Wilson; SPL: BCa bootstrap over episodes); (n) episodes.", "",
               "| agent | split | goal in D_O | goal s_max > 0 | matched goal | matched other | NVSM calls / ep | "
               "NVSM+VCICN s / call | main loop s / step |", "|---|---|---|---|---|---|---|---|---|"]
 

@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from splatsearch.sim import EmbeddedSimulator, SimConfig
-from splatsearch.stats import mean_ci95
+from splatsearch.stats import format_ci, mean_ci95, rate_ci95
 from splatsearch.sim.base import Action
 from splatsearch.sim.episodes import render_goal_image
 
@@ -188,8 +188,8 @@ def read_results(path: str | os.PathLike) -> list[dict]:
 
 
 def summarize(rows: list[dict]) -> dict:
-    sr, sr_ci = mean_ci95(r["success"] for r in rows)
-    spl, spl_ci = mean_ci95(r["spl"] for r in rows)
+    sr, *sr_ci = rate_ci95(r["success"] for r in rows)
+    spl, *spl_ci = mean_ci95(r["spl"] for r in rows)
     ok = [r for r in rows if "error" not in r]
     return {"episodes": len(rows), "errors": len(rows) - len(ok), "success_rate": sr, "success_rate_ci95": sr_ci,
             "spl": spl, "spl_ci95": spl_ci, "successes": int(sum(r["success"] for r in rows)),
@@ -223,8 +223,9 @@ def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> d
     out = Path(out_dir)
     (out / "summary.json").write_text(json.dumps(s, indent=2))
     md = [f"# {title}", "", "| episodes | errors | SR | SPL |", "|---|---|---|---|",
-          f"| {s['episodes']} | {s['errors']} | {s['success_rate']:.3f} ± {s['success_rate_ci95']:.3f} | "
-          f"{s['spl']:.3f} ± {s['spl_ci95']:.3f} |", "", "± is the half-width of a 95% confidence interval."]
+          f"| {s['episodes']} | {s['errors']} | {format_ci(s['success_rate'], s['success_rate_ci95'])} | "
+          f"{format_ci(s['spl'], s['spl_ci95'])} |", "", "[low, high]: 95% confidence intervals (SR: Wilson; SPL: "
+          "BCa bootstrap over episodes)."]
     (out / "summary.md").write_text("\n".join(md) + "\n")
     return s
 

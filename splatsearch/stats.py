@@ -1,16 +1,60 @@
-"""Summary statistics shared by every report: the mean and its 95% confidence interval."""
+"""Summary statistics shared by every report: a rate or a mean with its 95% confidence interval.
+
+Rates (success over episodes) get the Wilson score interval, which stays inside [0, 1] and keeps its
+coverage for few episodes, where the normal approximation p +- 1.96 sqrt(p (1 - p) / n) reaches below
+0. Means of other per-item values (SPL, PSNR, ...) get scipy's BCa bootstrap interval (seeded, so a
+report is reproducible). Both return (estimate, low, high); nan where undefined.
+"""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from scipy import stats
+
+Z95 = 1.959963984540054  #: the 97.5% quantile of the standard normal
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
 
 
-def mean_ci95(values) -> tuple[float, float]:
-    """Mean of the finite values and the half-width of its normal-approximation 95% interval
-    (nan when undefined: no values, or a single one)."""
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)
+def _finite(values) -> np.ndarray:
+    return np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)
+
+
+def rate_ci95(values) -> tuple[float, float, float]:
+    """Share of successes among 0/1 values and its Wilson score interval (Wilson 1927):
+    (p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n), z = 1.96. nan for no values."""
+    v = _finite(values)
+    if not np.isin(v, (0.0, 1.0)).all():
+        raise ValueError(f"rate_ci95 takes 0/1 outcomes, got {sorted(set(v.tolist()) - {0.0, 1.0})[:5]}; "
+                         "use mean_ci95 for other values")
+    n = len(v)
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    p, z2 = float(v.mean()), Z95 ** 2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return p, max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_ci95(values) -> tuple[float, float, float]:
+    """Mean of the finite values and its 95% BCa bootstrap interval (Efron 1987; scipy.stats.bootstrap,
+    9999 resamples, seed 0). The interval is (mean, mean) when all values are equal, nan for fewer than 2."""
+    v = _finite(values)
     if len(v) == 0:
-        return math.nan, math.nan
-    return float(v.mean()), float(1.96 * v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
+        return math.nan, math.nan, math.nan
+    mean = float(v.mean())
+    if len(v) == 1:
+        return mean, math.nan, math.nan
+    if np.all(v == v[0]):
+        return mean, mean, mean
+    ci = stats.bootstrap((v,), np.mean, n_resamples=BOOTSTRAP_RESAMPLES, rng=np.random.default_rng(BOOTSTRAP_SEED),
+                         method="BCa").confidence_interval
+    return mean, float(ci.low), float(ci.high)
+
+
+def format_ci(value: float, interval) -> str:
+    """``0.280 [0.175, 0.417]``: an estimate and its 95% interval (low, high)."""
+    low, high = interval
+    return f"{value:.3f} [{low:.3f}, {high:.3f}]"

@@ -55,3 +55,48 @@ def test_tau_m_calibration_separates_positive_from_negative_pairs():
     assert c.roc[0] == (0, 1.0, 1.0) and [t for t, _, _ in c.roc] == sorted(t for t, _, _ in c.roc)
     with pytest.raises(ValueError, match="positive and negative"):
         calibrate_tau_m([], [1])
+
+
+def test_goal_pairs_pair_one_instance_as_positives_and_its_rivals_as_negatives(monkeypatch):
+    """``perception calibrate``'s pairs (tau_m = 7 comes from them), checked against the object whose
+    goal camera rendered each image: a positive is two images of one instance, a negative an image
+    of it and one of another instance of its class, every rival once."""
+    from eval.bench_perception import goal_pairs
+    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim.episode_generation import EpisodeGenerator
+
+    camera_of, object_of = {}, {}  # image bytes -> camera pose; camera pose -> (object id, category)
+    render, image_goals = EmbeddedSimulator.render, EpisodeGenerator.image_goals
+
+    def recording_render(self, pose, K, size):
+        r = render(self, pose, K, size)
+        camera_of[r.rgb.tobytes()] = np.asarray(pose).tobytes()
+        return r
+
+    def recording_image_goals(self, obj):
+        goals = image_goals(self, obj)
+        object_of.update({g.pose_c2w().tobytes(): (obj.object_id, obj.category) for g in goals})
+        return goals
+
+    class PairMatcher:
+        def __init__(self):
+            self.pairs = []
+
+        def correspondences(self, a, b) -> int:
+            (ia, ca), (ib, cb) = (object_of[camera_of[x.tobytes()]] for x in (a, b))
+            self.pairs.append((ia, ib, ca, cb, a.tobytes() == b.tobytes()))
+            return 100 if ia == ib else 1
+
+    monkeypatch.setattr(EmbeddedSimulator, "render", recording_render)
+    monkeypatch.setattr(EpisodeGenerator, "image_goals", recording_image_goals)
+    matcher = PairMatcher()
+    pos, neg = goal_pairs(["embedded/val/0"], "val", 0, matcher)
+    assert pos and neg and set(pos) == {100} and set(neg) == {1}
+    partners, category = {}, {}
+    for a, b, ca, cb, same_image in matcher.pairs:
+        assert not same_image and ca == cb
+        partners.setdefault(a, []).append(b)
+        category[a] = ca
+    for a, bs in partners.items():  # one positive, then each rival of its class once
+        assert bs[0] == a and sorted(bs[1:]) == sorted(i for i in partners if i != a and category[i] == category[a])
+    assert len(pos) == len(partners) and len(neg) == sum(len(b) - 1 for b in partners.values())

@@ -115,3 +115,46 @@ def test_the_recognition_chain_runs_without_ground_truth(entry):
     score = object_score(goal, nv.images, sift)
     assert score.s_max == max(score.counts) and len(score.counts) == 8
     assert score.best_view == 0  # the goal is the robot's own frame, which view 0 crops
+
+
+def test_a_real_occluder_makes_the_check_replace_the_view():
+    """An opaque grey board of Gaussians 0.3 m in front of camera 3 of a textured map: SIFT finds no
+    correspondence between view 2 and the board, so view 3 moves on by replacement steps to a camera
+    the board does not block; the views before it do not change."""
+    import torch
+
+    from perception_scenes import observe, orbit_pose
+    from splatsearch.gaussians import Gaussians
+    from splatsearch.gaussians.online_map import OnlineGaussianMap
+
+    sim, _, _ = chair_frames()
+    center = np.asarray(sim.scene.object(1).center)
+    frames = [observe(sim, orbit_pose(center, az)) for az in range(0, 360, 30)]
+    pts = np.concatenate([geometry.backproject(o.depth, o.K, o.pose_c2w)[::2, ::2][o.depth[::2, ::2] > 0] for o in frames])
+    rgb = np.concatenate([o.rgb[::2, ::2][o.depth[::2, ::2] > 0] / 255.0 for o in frames])
+
+    def textured_map(board=None):  # Gaussians on the surfaces the frames see, in their colours
+        g = Gaussians.from_points(torch.tensor(pts, dtype=torch.float32), torch.tensor(rgb, dtype=torch.float32),
+                                  torch.full((len(pts),), 0.01), 0.9)
+        if board is not None:
+            g.grow(Gaussians.from_points(board, torch.full_like(board, 0.3), torch.full((len(board),), 0.02), 0.99))
+        return OnlineGaussianMap(gaussians=g)
+
+    gmap, db = textured_map(), ObjectDatabase()
+    for obs in frames[:4]:
+        db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w,
+                   make_segmenter("oracle").segment(obs, make_detector("oracle").detect(obs, ["chair"])), gmap)
+    sift, k = make_matcher("sift"), 3
+    cfg = NVSMConfig(n_views=12, image_size=128, replacement_step_deg=20.0)
+    free = synthesize_views(db.entries[0], gmap, sift, cfg)
+    step = 360.0 / cfg.n_views
+    assert not free.occluded[k] and (free.azimuths_deg[k] - free.azimuths_deg[0]) % 360.0 == pytest.approx(k * step)
+    eye, (right, up, fwd) = free.poses_c2w[k][:3, 3], free.poses_c2w[k][:3, :3].T
+    s = np.linspace(-0.25, 0.25, 26)  # the board fills camera k's 60 deg view at 0.3 m
+    board = eye + 0.3 * fwd + s[:, None, None] * right + s[None, :, None] * up
+    blocked = synthesize_views(db.entries[0], textured_map(torch.tensor(board.reshape(-1, 3), dtype=torch.float32)),
+                               sift, cfg)
+    np.testing.assert_array_equal(blocked.azimuths_deg[:k], free.azimuths_deg[:k])
+    moved = (blocked.azimuths_deg[k] - free.azimuths_deg[k]) % 360.0
+    assert moved in (pytest.approx(20.0), pytest.approx(40.0)) and not blocked.occluded[k]
+    assert sift.correspondences(blocked.images[k - 1], blocked.images[k]) >= cfg.min_correspondences
