@@ -4,7 +4,9 @@
 - Success: STOP was called and DistanceToGoal < ``success_distance`` (habitat: 0.1 m; the view
   points already lie within 1 m of the object, the paper's tau_succ).
 - SPL (Anderson et al. 2018): success * d0 / max(d0, L), d0 the geodesic DistanceToGoal at reset,
-  L the sum of straight-line per-step displacements actually travelled.
+  L the sum of straight-line per-step displacements actually travelled. d0 = 0 (a start on a view
+  point) is an error, as in habitat-lab, whose SPL.reset_metric divides 0 by max(0, 0): such an
+  episode has no path to weigh, and generators exclude it (ours: ``min_geodesic_m``).
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ def success(called_stop: bool, distance: float, success_distance: float = SUCCES
 
 
 def spl(is_success: float, d0: float, length: float) -> float:
-    if not is_success:
-        return 0.0
-    if d0 <= 0.0:
-        return 1.0
-    return float(d0 / max(d0, length))
+    """success * d0 / max(d0, L); a ValueError for d0 <= 0 (see the module docstring)."""
+    if not d0 > 0.0:
+        raise ValueError(f"SPL is undefined for a start distance d0 = {d0} m (the episode starts on a goal view "
+                         "point); habitat-lab fails such episodes too: drop it from the episode set")
+    return float(is_success) * d0 / max(d0, length)

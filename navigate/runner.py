@@ -38,6 +38,7 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     obs = sim.reset(episode)
     goal_image = render_goal_image(sim, episode)
     d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
+    metrics.spl(0.0, d0, 0.0)  # fails now, not after the agent's run, for an episode that starts at the goal
     t0 = time.perf_counter()
     agent.reset(goal_image, episode.object_category)
     while not sim.episode_over:
