@@ -22,6 +22,9 @@ def check_dataset(root: Path) -> int:
                 tf.getmembers()
             for record in iter_records([str(shard)]):
                 s = decode_sample(record)
+                if "sha256" not in record:
+                    raise ValueError(f"sample {s.key}: no {s.key}.sha256 checksum (written before checksums "
+                                     "existed); re-harvest it, or `datagen export` the data to add them")
                 if size is None:
                     size = s.renders.shape[1:3]
                 elif s.renders.shape[1:3] != size:

@@ -3,14 +3,17 @@
 One sample = N_R views around one object, stored as ``<key>.view{i}.render.png`` (the 3DGS render),
 ``<key>.view{i}.mask.png`` (uint8 {0, 255}, 255 = missing) and ``<key>.view{i}.target.png`` (the
 simulator's complete render at the same pose) for i < N_R, plus ``<key>.json`` (:class:`SampleMeta`).
-View 0 is the robot's own observation, so its mask is empty. Shards are ``shard-%06d.tar``, written
-under a temporary name and renamed when complete. Readable by webdataset and by ``datasets``
+View 0 is the robot's own observation, so its mask is empty. ``<key>.sha256`` holds the hex SHA-256
+of the sample's other files (:func:`sample_checksum`), so a changed byte of any of them is caught when
+it is read (``datagen check`` also requires it; readers accept samples written before it existed). Shards are ``shard-%06d.tar``, written under a temporary name and renamed when complete;
+tar headers carry a fixed mtime (0), so writing the same samples again gives the same bytes. Readable by webdataset and by ``datasets``
 ("webdataset" builder). Keys contain no dots (webdataset splits the key at the first dot).
 """
 
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -139,7 +142,7 @@ class ShardWriter:
         self.close()
         self._tmp = self.out_dir / f"shard-{self.index:06d}.tar.tmp"
         self._file = open(self._tmp, "wb")
-        self._tar = wds.TarWriter(self._file, encoder=False)
+        self._tar = wds.TarWriter(self._file, encoder=False, mtime=0)
         self.index, self._count, self._bytes = self.index + 1, 0, 0
 
     def __enter__(self) -> "ShardWriter":
@@ -161,7 +164,18 @@ def encode_sample(sample: HarvestedSample) -> dict[str, Any]:
         record[f"view{i}.render.png"] = _png(sample.renders[i][..., ::-1])
         record[f"view{i}.mask.png"] = _png(sample.masks[i].astype(np.uint8) * 255)
         record[f"view{i}.target.png"] = _png(sample.targets[i][..., ::-1])
+    record["sha256"] = sample_checksum(record).encode()
     return record
+
+
+def sample_checksum(record: dict[str, Any]) -> str:
+    """Hex SHA-256 over the record's files (name, length, bytes; sorted by name), its ``sha256`` and
+    webdataset's ``__key__``/``__url__`` fields left out."""
+    h = hashlib.sha256()
+    for name in sorted(k for k in record if not k.startswith("_") and k != "sha256"):
+        data = record[name]
+        h.update(name.encode() + b"\0" + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
 
 
 def decode_sample(record: dict[str, Any]) -> HarvestedSample:
@@ -188,6 +202,9 @@ def decode_sample(record: dict[str, Any]) -> HarvestedSample:
                              masks=_stack([v[1] > 127 for v in views.values()], where, "mask"),
                              targets=_stack([v[2] for v in views.values()], where, "target"))
     sample.validate()
+    if "sha256" in record and bytes(record["sha256"]).decode() != sample_checksum(record):
+        raise ValueError(f"{where}: its files do not match {key}.sha256: a file changed after it was written; "
+                         "re-harvest the sample")
     return sample
 
 

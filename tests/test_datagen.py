@@ -3,14 +3,21 @@ trainer's loader on harvested data."""
 
 from __future__ import annotations
 
-import shutil
+import io
+import signal
+import subprocess
+import sys
 import tarfile
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from datagen.shards import iter_samples
 from splatsearch.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
 
 #: A harvest small enough for the default test run (seconds per home).
 TINY = ["sim.max_steps=30", "sim.camera.width=96", "sim.camera.height=72", "agent.initial_turns=11",
@@ -53,20 +60,29 @@ def test_harvest_samples_are_sane(harvested):
     assert sum(manifest["classes"].values()) == len(samples)
 
 
-def test_resume_after_a_killed_run_gives_the_same_dataset(harvested, tmp_path):
-    shutil.copytree(harvested, tmp_path / "h", ignore=shutil.ignore_patterns("manifest.json"))
-    # a run killed while harvesting home 1: its record and shard never got written (a half shard is .tmp)
-    (tmp_path / "h" / "homes" / "home-000001.json").unlink()
-    shard = tmp_path / "h" / "shard-000001.tar"
-    if shard.exists():
-        shard.rename(tmp_path / "h" / "shard-000001.tar.tmp")
-    _harvest(tmp_path / "h")
-    for name in ("shard-000000.tar", "shard-000001.tar"):
-        a, b = harvested / name, tmp_path / "h" / name
-        assert a.exists() == b.exists()
-        if a.exists():
-            assert [s.renders.tobytes() for s in iter_samples(str(a))] == [s.renders.tobytes()
-                                                                          for s in iter_samples(str(b))]
+def _harvest_command(out) -> list[str]:
+    return [sys.executable, "-m", "splatsearch.cli", "datagen", "harvest", "--scenes", "0:2", "--out", str(out),
+            "--config", "tiny", *[a for o in TINY for a in ("--set", o)]]
+
+
+def _files(root):
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_resume_after_sigkill_gives_the_same_bytes(harvested, tmp_path):
+    """A harvest killed (SIGKILL) while it explores home 1, then rerun: every file (shards byte for
+    byte, so masks, targets and JSON too; home records; manifest) equals the uninterrupted harvest's."""
+    out = tmp_path / "h"
+    proc = subprocess.Popen(_harvest_command(out), cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not (out / "homes" / "home-000000.json").exists():  # home 0 done: home 1 is being explored
+        assert proc.poll() is None and time.monotonic() < deadline, "the harvest ended before home 0 was done"
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (out / "homes" / "home-000001.json").exists() and not (out / "manifest.json").exists()
+    subprocess.run(_harvest_command(out), cwd=REPO, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    assert _files(out) == _files(harvested)
 
 
 def test_check_catches_truncated_shards_and_missing_views(harvested, tmp_path, capsys):
@@ -85,6 +101,18 @@ def test_check_catches_truncated_shards_and_missing_views(harvested, tmp_path, c
                 dst.addfile(m, src.extractfile(m))
     assert main(["datagen", "check", str(lacking)]) == 1
     assert "view 3" in capsys.readouterr().err
+    edited = tmp_path / "edited"  # one JSON value changed, the file still whole and valid
+    edited.mkdir()
+    with tarfile.open(shard) as src, tarfile.open(edited / shard.name, "w") as dst:
+        for m in src.getmembers():
+            data = src.extractfile(m).read()
+            if m.name.endswith(".json"):
+                assert b'"r_v": 1.5' in data
+                data = data.replace(b'"r_v": 1.5', b'"r_v": 2.5')
+            m.size = len(data)
+            dst.addfile(m, io.BytesIO(data))
+    assert main(["datagen", "check", str(edited)]) == 1
+    assert "sha256" in capsys.readouterr().err
 
 
 def test_export_to_hf_roundtrips_the_arrays(harvested, tmp_path):
