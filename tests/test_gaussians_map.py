@@ -124,3 +124,25 @@ def test_bad_frames_raise_or_are_masked():
     assert all(torch.isfinite(t).all() for t in m.gaussians.tensors().values())
     uv, _ = geometry.project(m.means.double().numpy(), POSE, K)
     assert np.all(uv[:, 0] >= 40 - 2) and np.all(uv[:, 1] >= 5 - 2)
+
+
+def test_map_fidelity_on_training_and_novel_views():
+    """PSNR of the map built from three frames (each seen twice) against the analytic room: the
+    middle training view, and the observed pixels (opacity >= 0.5, 61% of them) of a novel view turned
+    towards the corner; both rise with the Adam iterations per frame (measured: train 27.9 / 29.5 /
+    31.5 dB and novel 25.4 / 26.4 / 27.9 dB for 1 / 2 / 4 iterations)."""
+    from eval.metrics import psnr
+
+    train = [geometry.look_at([x, 1.2, 0.0], [0.3, 1.1, 2.0]) for x in (-0.2, 0.0, 0.2)]
+    novel = geometry.look_at([0.1, 1.3, 0.1], [1.4, 1.0, 1.6])
+    scores = []
+    for iterations in (1, 2, 4):
+        m = OnlineGaussianMap(MapConfig(iterations=iterations))
+        for pose in train + train:
+            m.update(*box_room_frame(pose, K, W, H), K, pose)
+        seen = m.render(novel, K, W, H)
+        scores.append((psnr(m.render(train[1], K, W, H).rgb, box_room_frame(train[1], K, W, H)[0]),
+                       psnr(seen.rgb, box_room_frame(novel, K, W, H)[0], seen.opacity >= 0.5)))
+    assert scores[1][0] > 29.0 and scores[1][1] > 25.9  # the default, 2 iterations
+    for (train_a, novel_a), (train_b, novel_b) in zip(scores, scores[1:]):
+        assert train_b > train_a - 0.2 and novel_b > novel_a - 0.2
