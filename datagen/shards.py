@@ -5,9 +5,11 @@ One sample = N_R views around one object, stored as ``<key>.view{i}.render.png``
 simulator's complete render at the same pose) for i < N_R, plus ``<key>.json`` (:class:`SampleMeta`).
 View 0 is the robot's own observation, so its mask is empty. ``<key>.sha256`` holds the hex SHA-256
 of the sample's other files (:func:`sample_checksum`), so a changed byte of any of them is caught when
-it is read (``datagen check`` also requires it; readers accept samples written before it existed). Shards are ``shard-%06d.tar``, written under a temporary name and renamed when complete;
-tar headers carry a fixed mtime (0), so writing the same samples again gives the same bytes. Readable by webdataset and by ``datasets``
-("webdataset" builder). Keys contain no dots (webdataset splits the key at the first dot).
+it is read (``datagen check`` also requires it; readers accept samples written before it existed).
+Shards are ``shard-%06d.tar``, written under a temporary name and renamed when complete; tar headers
+carry a fixed mtime (0), so writing the same samples again gives the same bytes. Readable by
+webdataset and by ``datasets`` ("webdataset" builder). Keys contain no dots (webdataset splits the
+key at the first dot).
 """
 
 from __future__ import annotations

@@ -38,7 +38,8 @@ def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     m = mask.astype(bool)
     if not m.any():
         return math.nan
-    return float(weighted_ssim_map(t(a), t(b), torch.from_numpy(m.astype(np.float64)), WINDOW)[torch.from_numpy(m)].mean())
+    smap = weighted_ssim_map(t(a), t(b), torch.from_numpy(m.astype(np.float64)), WINDOW)  # (H, W)
+    return float(smap[torch.from_numpy(m)].mean())
 
 
 def view_consistency(views: np.ndarray, masks: np.ndarray, depths: np.ndarray, poses: np.ndarray, K: np.ndarray,

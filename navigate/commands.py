@@ -159,7 +159,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str]) -> str:
     lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
     lines += [f"| {a} | " + " | ".join(sr_spl(cells[a].get(s)) for s in splits) + " |" for a in agents]
-    lines += ["", "[low, high]: 95% confidence intervals (SR: Wilson; SPL: BCa bootstrap over episodes); (n) episodes.", "",
+    lines += ["", "[low, high]: 95% confidence intervals (SR: Wilson; SPL: BCa bootstrap over episodes); "
+              "(n) episodes.", "",
               "| agent | split | goal in D_O | goal s_max > 0 | matched goal | matched other | NVSM calls / ep | "
               "NVSM+VCICN s / call | main loop s / step |", "|---|---|---|---|---|---|---|---|---|"]
 

@@ -152,7 +152,7 @@ def test_bench_in_parts_shares_one_table(dataset, tmp_path):
                      "--episodes", str(dataset), "--out", str(tmp_path)]) == 0
     table = (tmp_path / "table.md").read_text()
     row = next(line for line in table.splitlines() if line.startswith("| oracle |"))
-    assert row.count("1.000 [0.342, 1.000] (2)") == 2, table  # both splits' cells (Wilson for 2 of 2), from the two runs
+    assert row.count("1.000 [0.342, 1.000] (2)") == 2, table  # both splits' cells (Wilson, 2 of 2), from two runs
     assert set(json.loads((tmp_path / "table.json").read_text())["oracle"]) == {"val", "val_hard"}
 
 

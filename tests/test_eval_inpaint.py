@@ -74,7 +74,7 @@ def _plane_views(n=3, shift=4, size=32):
     K = np.array([[f, 0, size / 2], [0, f, size / 2], [0, 0, 1]])
     u = np.arange(size + shift * (n - 1))
     v = np.arange(size)[:, None]
-    tex = np.stack(np.broadcast_arrays(120 + 60 * np.sin(u / 3.0 + v / 5.0), 120 + 60 * np.cos(u / 4.0), 80 + 3 * v), -1)
+    tex = np.stack(np.broadcast_arrays(120 + 60 * np.sin(u / 3 + v / 5), 120 + 60 * np.cos(u / 4), 80 + 3 * v), -1)
     targets = np.stack([tex[:, shift * i: shift * i + size] for i in range(n)]).astype(np.uint8)
     poses = np.tile(np.eye(4), (n, 1, 1))
     poses[:, 0, 3] = np.arange(n) * shift * z / f

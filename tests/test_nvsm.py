@@ -130,8 +130,9 @@ def test_a_real_occluder_makes_the_check_replace_the_view():
     sim, _, _ = chair_frames()
     center = np.asarray(sim.scene.object(1).center)
     frames = [observe(sim, orbit_pose(center, az)) for az in range(0, 360, 30)]
-    pts = np.concatenate([geometry.backproject(o.depth, o.K, o.pose_c2w)[::2, ::2][o.depth[::2, ::2] > 0] for o in frames])
-    rgb = np.concatenate([o.rgb[::2, ::2][o.depth[::2, ::2] > 0] / 255.0 for o in frames])
+    seen = [o.depth[::2, ::2] > 0 for o in frames]
+    pts = np.concatenate([geometry.backproject(o.depth, o.K, o.pose_c2w)[::2, ::2][s] for o, s in zip(frames, seen)])
+    rgb = np.concatenate([o.rgb[::2, ::2][s] / 255.0 for o, s in zip(frames, seen)])
 
     def textured_map(board=None):  # Gaussians on the surfaces the frames see, in their colours
         g = Gaussians.from_points(torch.tensor(pts, dtype=torch.float32), torch.tensor(rgb, dtype=torch.float32),
