@@ -66,6 +66,20 @@ class SteppedPipeline:
         self.go.clear()
 
 
+class GuardedGoal:
+    """The agent, with the goal camera's observation (``reset``'s third argument) guarded as well."""
+
+    def __init__(self, agent):
+        self.agent = agent
+
+    def __getattr__(self, name):
+        return getattr(self.agent, name)
+
+    def reset(self, goal_image, category, goal_observation=None):
+        guarded = None if goal_observation is None else replace(goal_observation, gt=OracleOnly(goal_observation.gt))
+        self.agent.reset(goal_image, category, guarded)
+
+
 class Recorder:
     """The simulator as run_episode sees it; records actions, lets VCICN finish between steps and,
     with ``guard``, hands the agent observations whose ground truth only the oracle may read."""
@@ -122,7 +136,7 @@ def test_an_episode_takes_the_same_actions_when_only_the_oracle_may_read_ground_
         agent = SplatSearchAgent(_config(recognition), pipeline=stepped)
         recorder = Recorder(sim, stepped, guard)
         try:
-            out = run_episode(recorder, agent, episodes[index], RunConfig(sim.cfg))
+            out = run_episode(recorder, GuardedGoal(agent) if guard else agent, episodes[index], RunConfig(sim.cfg))
         finally:
             agent.close()
         runs[guard] = recorder.actions, out["stop_reason"], agent.stop_reason, stepped.calls

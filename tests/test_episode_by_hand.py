@@ -27,7 +27,7 @@ class Scripted:
     def __init__(self, actions):
         self.actions = list(actions)
 
-    def reset(self, goal_image, category):
+    def reset(self, goal_image, category, goal_observation=None):
         self.i = 0
 
     def act(self, obs):

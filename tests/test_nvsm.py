@@ -145,8 +145,8 @@ def test_the_recognition_chain_runs_without_ground_truth(entry):
 
 def test_a_real_occluder_makes_the_check_replace_the_view():
     """An opaque grey board of Gaussians 0.3 m in front of camera 3 of a textured map: SIFT finds no
-    correspondence between view 2 and the board, so view 3 moves on by replacement steps to a camera
-    the board does not block; the views before it do not change."""
+    correspondence between view 2 and the board, so view 3 is replaced by a camera the board does not
+    block (closer along its ray, or the next angle); the views before it do not change."""
     import torch
 
     from perception_scenes import observe, orbit_pose
@@ -179,9 +179,10 @@ def test_a_real_occluder_makes_the_check_replace_the_view():
     eye, (right, up, fwd) = free.poses_c2w[k][:3, 3], free.poses_c2w[k][:3, :3].T
     s = np.linspace(-0.25, 0.25, 26)  # the board fills camera k's 60 deg view at 0.3 m
     board = eye + 0.3 * fwd + s[:, None, None] * right + s[None, :, None] * up
-    blocked = synthesize_views(db.entries[0], textured_map(torch.tensor(board.reshape(-1, 3), dtype=torch.float32)),
-                               sift, cfg)
-    np.testing.assert_array_equal(blocked.azimuths_deg[:k], free.azimuths_deg[:k])
-    moved = (blocked.azimuths_deg[k] - free.azimuths_deg[k]) % 360.0
-    assert moved in (pytest.approx(20.0), pytest.approx(40.0)) and not blocked.occluded[k]
+    with_board = textured_map(torch.tensor(board.reshape(-1, 3), dtype=torch.float32))
+    behind_board = with_board.render(free.poses_c2w[k], free.Ks[k], cfg.image_size, cfg.image_size).rgb
+    assert sift.correspondences(free.images[k - 1], behind_board) < cfg.min_correspondences
+    blocked = synthesize_views(db.entries[0], with_board, sift, cfg)
+    np.testing.assert_array_equal(blocked.poses_c2w[:k], free.poses_c2w[:k])
+    assert not np.allclose(blocked.poses_c2w[k][:3, 3], free.poses_c2w[k][:3, 3]) and not blocked.occluded[k]
     assert sift.correspondences(blocked.images[k - 1], blocked.images[k]) >= cfg.min_correspondences
