@@ -9,22 +9,11 @@ from pathlib import Path
 from splatsearch.cli import add_config_args, parse_range, parse_shard
 
 
-def _harvest_one(job) -> dict:
-    from .harvest import harvest_home
-
-    scene_id, out, cfg, seed, index = job
-    return harvest_home(scene_id, Path(out), cfg, seed, index)
-
-
 def harvest(args: argparse.Namespace) -> int:
-    import multiprocessing as mp
-
-    from tqdm import tqdm
-
     from splatsearch.config import load_config, save_config, to_dict
     from splatsearch.sim.scene import SPLITS
 
-    from .harvest import HarvestConfig, record_path, write_manifest
+    from .harvest import HarvestConfig, harvest_homes, home_problem, write_manifest
 
     if args.split not in SPLITS:
         raise ValueError(f"unknown split {args.split!r}; choose one of {SPLITS}")
@@ -34,24 +23,15 @@ def harvest(args: argparse.Namespace) -> int:
     homes = list(args.scenes)
     if args.shard is not None:
         homes = homes[args.shard[0]::args.shard[1]]
-    todo = [i for i in homes if not record_path(out, i).exists()]
-    print(f"harvest: {len(homes) - len(todo)} of {len(homes)} homes already done, {len(todo)} to go", file=sys.stderr)
+    problems = {i: home_problem(out, i) for i in homes}
+    todo = [i for i in homes if problems[i] is not None]
+    for i in todo:
+        if problems[i] != "not harvested yet":
+            print(f"harvest: home {i}: {problems[i]}; harvesting it again", file=sys.stderr)
+    print(f"harvest: {len(homes) - len(todo)} of {len(homes)} homes already done (shards match their records), "
+          f"{len(todo)} to go", file=sys.stderr)
     home_split = "val" if args.split == "val_hard" else args.split
-    jobs = [(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo]
-    bar = tqdm(total=len(jobs), desc="homes")
-    total = 0
-    if args.num_workers > 1:  # spawn: every worker needs its own EGL context
-        with mp.get_context("spawn").Pool(args.num_workers) as pool:
-            for rec in pool.imap_unordered(_harvest_one, jobs):
-                total += rec["samples"]
-                bar.update()
-                bar.set_postfix(samples=total)
-    else:
-        for job in jobs:
-            total += _harvest_one(job)["samples"]
-            bar.update()
-            bar.set_postfix(samples=total)
-    bar.close()
+    harvest_homes([(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo], out, args.num_workers)
     m = write_manifest(out, to_dict(cfg), args.seed)
     print(f"{m['samples']} samples from {m['homes']} homes ({len(m['skipped'])} skipped) in {out}; "
           f"per class {m['classes']}")
@@ -104,39 +84,46 @@ def bench(args: argparse.Namespace) -> int:
 def check(args: argparse.Namespace) -> int:
     from .check import check_dataset
 
-    return check_dataset(Path(args.dir))
+    return check_dataset(Path(args.dir), args.repair, args.num_workers)
 
 
 def register(sub) -> None:
     p = sub.add_parser("datagen", help="harvest, check and export VCICN training data")
     s = p.add_subparsers(dest="datagen_command", metavar="ACTION", required=True)
-    h = s.add_parser("harvest", help="run SplatSearch without VCICN over homes; every NVSM trigger is a sample")
-    h.add_argument("--split", default="train")
+    h = s.add_parser("harvest", help="run SplatSearch without VCICN over homes; every NVSM trigger is a sample",
+                     description="Run SplatSearch without VCICN over each home; every NVSM trigger becomes one "
+                                 "8-view sample. Resumes: rerun the same command and homes whose shard matches "
+                                 "its record are kept; a missing or changed shard is harvested again.")
+    h.add_argument("--split", default="train", help="embedded split whose homes are explored (default: train)")
     h.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
-    h.add_argument("--out", required=True)
-    h.add_argument("--seed", type=int, default=0)
+    h.add_argument("--out", required=True, help="dataset folder (shards, homes/ records, manifest.json)")
+    h.add_argument("--seed", type=int, default=0, help="seed of the start poses (default 0); same seed, same shards")
     h.add_argument("--shard", type=parse_shard, default=None, help="i/n: take every n-th home from i")
     h.add_argument("--num-workers", type=int, default=1, help="homes harvested in parallel processes")
-    add_config_args(h, "datagen", "default")
+    add_config_args(h, "datagen", "default", "datagen.harvest:HarvestConfig")
     h.set_defaults(func=harvest)
     e = s.add_parser("export", help="reshard as webdataset, or write a Hugging Face dataset with a card")
     e.add_argument("--in", dest="inp", required=True, help="harvest folder or shard glob")
-    e.add_argument("--out", required=True)
-    e.add_argument("--format", choices=("webdataset", "hf"), default="hf")
-    e.add_argument("--samples-per-shard", type=int, default=1000)
+    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--format", choices=("webdataset", "hf"), default="hf",
+                   help="webdataset: reshard; hf: a Hugging Face dataset with a card (default: hf)")
+    e.add_argument("--samples-per-shard", type=int, default=1000, help="webdataset shard size (default 1000)")
     e.set_defaults(func=export)
     m = s.add_parser("import-multiview", help="turn folders of multi-view images into samples with generated masks")
     m.add_argument("--in", dest="inp", required=True, help="FOLDER/<sequence>/*.png|jpg")
-    m.add_argument("--out", required=True)
-    m.add_argument("--size", type=int, default=256)
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--samples-per-shard", type=int, default=1000)
+    m.add_argument("--out", required=True, help="dataset folder for the shards")
+    m.add_argument("--size", type=int, default=256, help="square view size in pixels (default 256)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the generated masks (default 0)")
+    m.add_argument("--samples-per-shard", type=int, default=1000, help="samples per shard (default 1000)")
     m.set_defaults(func=import_multiview)
     b = s.add_parser("bench", help="harvest speed (1 and 2 workers), missing fraction, render/target alignment")
-    b.add_argument("--json", default=None)
+    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     b.add_argument("--homes", type=int, default=2, help="homes per measurement")
     b.add_argument("--steps", type=int, default=60, help="exploration steps per home")
     b.set_defaults(func=bench)
-    c = s.add_parser("check", help="validate every shard; non-zero exit naming the first bad sample")
-    c.add_argument("dir")
+    c = s.add_parser("check", help="validate every shard (and, in a harvest folder, every home's shard against "
+                                   "its record); non-zero exit naming the bad ones")
+    c.add_argument("dir", help="dataset folder or one shard")
+    c.add_argument("--repair", action="store_true", help="harvest the bad homes of a harvest folder again")
+    c.add_argument("--num-workers", type=int, default=1, help="homes repaired in parallel processes")
     c.set_defaults(func=check)

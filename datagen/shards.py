@@ -1,4 +1,4 @@
-"""The harvested-sample format (DESIGN.md "Harvested sample"): webdataset tar shards.
+"""The harvested-sample format (docs/formats.md, "Harvested samples"): webdataset tar shards.
 
 One sample = N_R views around one object, stored as ``<key>.view{i}.render.png`` (the 3DGS render),
 ``<key>.view{i}.mask.png`` (uint8 {0, 255}, 255 = missing) and ``<key>.view{i}.target.png`` (the
@@ -18,6 +18,7 @@ import glob
 import hashlib
 import json
 import os
+import tarfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -60,7 +61,7 @@ class SampleMeta:
         missing = [k for k in required if k not in d]
         if missing:
             raise ValueError(f"sample {key}: {key}.json lacks {missing}; re-harvest it with datagen "
-                             "(the format is in DESIGN.md, 'Harvested sample')")
+                             "(the format is in docs/formats.md, 'Harvested samples')")
         known = {k: d.pop(k) for k in required}
         return cls(object_class=known["class"], prompt=known["prompt"], scene_id=known["scene_id"],
                    object_id=known["object_id"], poses=np.asarray(known["poses"], np.float64),
@@ -185,7 +186,7 @@ def decode_sample(record: dict[str, Any]) -> HarvestedSample:
     key = record.get("__key__", "?")
     where = f"sample {key}" + (f" in {record['__url__']}" if "__url__" in record else "")
     if "json" not in record:
-        raise ValueError(f"{where}: no {key}.json; every sample needs its metadata (see DESIGN.md)")
+        raise ValueError(f"{where}: no {key}.json; every sample needs its metadata (see docs/formats.md)")
     meta = SampleMeta.from_json(record["json"], key)
     n = len(meta.poses)
     views = {}
@@ -234,6 +235,39 @@ def iter_samples(paths: str | os.PathLike | Iterable[str | os.PathLike]) -> Iter
     """Decoded, validated samples of the shards, in order."""
     for record in iter_records(expand_shards(paths)):
         yield decode_sample(record)
+
+
+class BadShardError(ValueError):
+    """A shard that cannot be read or decoded; the message names it and the fix (:meth:`of`).
+
+    torch re-raises an error from a DataLoader worker with the worker's whole traceback as its message;
+    this class keeps only its own last message from that.
+    """
+
+    def __init__(self, message: str):
+        if "Original Traceback" in message and "BadShardError: " in message:
+            message = message.rsplit("BadShardError: ", 1)[1].strip()
+        super().__init__(message)
+        self.problem = message
+
+    @classmethod
+    def of(cls, shard: str | os.PathLike, problem: str) -> "BadShardError":
+        folder = Path(shard).parent
+        err = cls(f"shard {shard} is unreadable: {problem}. Run `splatsearch datagen check {folder}` to list the "
+                  f"bad shards, then `splatsearch datagen check --repair {folder}` (or the `datagen harvest` "
+                  "command that wrote them) to redo them, or train without them with --bad_shards skip")
+        err.problem = f"{shard}: {problem}"
+        return err
+
+
+def shard_samples(path: str | os.PathLike) -> int:
+    """Samples in a shard, counted from its tar headers (nothing decoded); BadShardError if the tar is
+    truncated or corrupt."""
+    try:
+        with tarfile.open(path) as tf:
+            return len({m.name.split(".", 1)[0] for m in tf.getmembers() if m.isfile()})
+    except (tarfile.TarError, OSError) as e:
+        raise BadShardError.of(path, f"{type(e).__name__}: {e}") from None
 
 
 def _png(img: np.ndarray) -> bytes:

@@ -8,8 +8,8 @@ Per observation (RGB-D, pose):
 3. NVSM renders N_R views around its centroid from the map (main thread: the map is consistent),
    VCICN completes them beside the main loop (a worker thread, as in the paper), FEM scores them
    (s_max, Eq. in IV.E); if NVSM or VCICN fails, FEM falls back to the robot's own view.
-4. EP: after a match, FMM to the matched centroid and STOP within tau_succ; otherwise the frontier
-   maximising Eq. 9 (d_t, E_t from Eq. 10, V(f)).
+4. EP: after a match, FMM to the free cells within tau_succ of the matched object's points, then STOP;
+   otherwise the frontier maximising Eq. 9 (d_t, E_t from Eq. 10, V(f)).
 
 Ablations of Table III are switches (``use_nvsm``, ``use_vcicn``, ``use_scs``, ``use_vcs``; N_R and
 r_v are ``nvsm.n_views`` / ``nvsm.radius_m``). ``frontier_greedy`` (Mod-IIN-like) is
@@ -351,8 +351,8 @@ class SplatSearchAgent:
             return Action.TURN_LEFT
         occ = self.occupancy
         if self.matched is not None:
-            goal = self._disk_cells(self.matched.centroid[[0, 2]], self.cfg.tau_succ - 0.1)
-            action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=0.0)
+            goal = self._stop_cells(self.matched, xz)  # within a cell is there: a blocked step may not get closer
+            action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=occ.grid.resolution)
             if action is None:
                 self.stop_reason = "matched"
                 return Action.STOP
@@ -397,6 +397,28 @@ class SplatSearchAgent:
         rr, cc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
         keep = rr ** 2 + cc ** 2 <= rad ** 2
         return np.stack([rr[keep] + c[0], cc[keep] + c[1]], axis=1)
+
+    def _stop_cells(self, entry: ObjectEntry, xz: np.ndarray) -> np.ndarray:
+        """Where to STOP after a match: the known-free cells within ``tau_succ`` - 0.1 m of the object's
+        points (x, z) that the planner reaches from here; if there are none, the reachable cell nearest
+        the object, so the agent always stops. (Success is STOP within 0.1 m of a view point, and view
+        points lie within ``tau_succ`` of the object's box: the margin keeps the stop inside that band.)
+        A disk around the centroid alone can lie inside a large object, never reached."""
+        import cv2
+
+        occ, g = self.occupancy, self.occupancy.grid
+        here = tuple(int(v) for v in g.to_cells(xz))
+        cells = g.to_cells(np.asarray(entry.points)[:, [0, 2]])
+        away = np.ones(occ.occupied.shape, np.uint8)
+        away[tuple(cells[g.inside(cells)].T)] = 0
+        dist = cv2.distanceTransform(away, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * g.resolution
+        for scale in (1.0, 0.6):  # as the planner does: a thinner obstacle dilation when boxed in
+            trav = self.planner.traversible(occ.occupied, here, scale)
+            reach = np.isfinite(self.planner.distance_field(trav, np.array([here]), here))
+            target = reach & occ.free & (dist <= self.cfg.tau_succ - 0.1)
+            if target.any():
+                return np.argwhere(target)
+        return np.argwhere(reach & (dist == dist[reach].min()))[:1]
 
     def _best_frontier(self, xz: np.ndarray) -> np.ndarray | None:
         occ = self.occupancy

@@ -1,14 +1,16 @@
-"""Summary statistics shared by every report: a rate or a mean with its 95% confidence interval.
+"""Summary statistics shared by every report: a rate or a mean with its 95% confidence interval, and
+the paired difference of two agents over the same episodes.
 
 Rates (success over episodes) get the Wilson score interval, which stays inside [0, 1] and keeps its
 coverage for few episodes, where the normal approximation p +- 1.96 sqrt(p (1 - p) / n) reaches below
-0. Means of other per-item values (SPL, PSNR, ...) get scipy's BCa bootstrap interval (seeded, so a
-report is reproducible). Both return (estimate, low, high); nan where undefined.
+0. Means of other per-item values (SPL, PSNR, ...) and paired differences get scipy's BCa bootstrap
+interval (seeded, so a report is reproducible). All return (estimate, low, high); nan where undefined.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy import stats
@@ -16,10 +18,6 @@ from scipy import stats
 Z95 = 1.959963984540054  #: the 97.5% quantile of the standard normal
 BOOTSTRAP_RESAMPLES = 9999
 BOOTSTRAP_SEED = 0
-
-
-def _finite(values) -> np.ndarray:
-    return np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)
 
 
 def rate_ci95(values) -> tuple[float, float, float]:
@@ -39,9 +37,34 @@ def rate_ci95(values) -> tuple[float, float, float]:
 
 
 def mean_ci95(values) -> tuple[float, float, float]:
-    """Mean of the finite values and its 95% BCa bootstrap interval (Efron 1987; scipy.stats.bootstrap,
-    9999 resamples, seed 0). The interval is (mean, mean) when all values are equal, nan for fewer than 2."""
-    v = _finite(values)
+    """Mean of the finite values and its 95% BCa bootstrap interval (:func:`bootstrap_mean_ci95`)."""
+    return bootstrap_mean_ci95(_finite(values))
+
+
+class PairedDifference(NamedTuple):
+    """Mean of the per-pair differences a - b, its 95% interval (low, high) and the pairs used."""
+
+    mean: float
+    low: float
+    high: float
+    n: int
+
+
+def paired_difference_ci95(a, b, seed: int = BOOTSTRAP_SEED, n_resamples: int = BOOTSTRAP_RESAMPLES
+                           ) -> PairedDifference:
+    """Mean of ``a - b`` over pairs (the same episodes) with a paired-bootstrap 95% interval: the
+    bootstrap of the differences, so pairs are resampled together (:func:`bootstrap_mean_ci95`)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.ndim != 1 or a.shape != b.shape:
+        raise ValueError(f"a and b must be 1-D and of one length (pairs), got shapes {a.shape} and {b.shape}")
+    return PairedDifference(*bootstrap_mean_ci95(a - b, seed, n_resamples), len(a))
+
+
+def bootstrap_mean_ci95(v: np.ndarray, seed: int = BOOTSTRAP_SEED, n_resamples: int = BOOTSTRAP_RESAMPLES
+                        ) -> tuple[float, float, float]:
+    """Mean of ``v`` (1-D) and its 95% BCa bootstrap interval (Efron 1987; ``scipy.stats.bootstrap``,
+    deterministic for a fixed ``seed``). Degenerate cases: no values, nan throughout; one value, the mean
+    and a nan interval; all values equal, the exact zero-width interval (every resample agrees)."""
     if len(v) == 0:
         return math.nan, math.nan, math.nan
     mean = float(v.mean())
@@ -49,8 +72,8 @@ def mean_ci95(values) -> tuple[float, float, float]:
         return mean, math.nan, math.nan
     if np.all(v == v[0]):
         return mean, mean, mean
-    ci = stats.bootstrap((v,), np.mean, n_resamples=BOOTSTRAP_RESAMPLES, rng=np.random.default_rng(BOOTSTRAP_SEED),
-                         method="BCa").confidence_interval
+    ci = stats.bootstrap((v,), np.mean, n_resamples=n_resamples, vectorized=True, method="BCa",
+                         rng=np.random.default_rng(seed)).confidence_interval
     return mean, float(ci.low), float(ci.high)
 
 
@@ -58,3 +81,7 @@ def format_ci(value: float, interval) -> str:
     """``0.280 [0.175, 0.417]``: an estimate and its 95% interval (low, high)."""
     low, high = interval
     return f"{value:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def _finite(values) -> np.ndarray:
+    return np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)

@@ -32,6 +32,8 @@ class TrainConfig:
     # Loader
     dataloader_num_workers: int = _f(2, "loader worker processes per training process")
     shuffle_buffer: int = _f(64, "samples held for shuffling")
+    bad_shards: str = _f("fail", "a shard or sample that cannot be read: fail (one error naming it) or skip (warn, "
+                                 "count and train on the rest)", choices=("fail", "skip"))
     mask_dilation: int = _f(0, "dilate the harvested masks by this many pixels")
     random_mask_prob: float = _f(0.0, "probability of adding random rectangles to a view's mask (views 1..)")
     target_masked_prob: float = _f(0.0, "probability of conditioning on the target masked with the harvested mask "
@@ -84,10 +86,13 @@ def _bool(text: str) -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from splatsearch.cli import override_example
+
     parser = argparse.ArgumentParser(description="Fine-tune VCICN (paper V.B). Launch with `accelerate launch`.")
     parser.add_argument("--config", default=None, help="preset in configs/train/ (tiny, paper) or a YAML path")
+    key, value = override_example(TrainConfig)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field (repeatable)")
+                        help=f"override a config field, e.g. --set {key}={value}; repeatable (a --flag wins)")
     hints = typing.get_type_hints(TrainConfig)
     for f in dataclasses.fields(TrainConfig):
         tp = hints[f.name]
