@@ -10,7 +10,7 @@ import sys
 import tarfile
 from pathlib import Path
 
-from .shards import decode_sample, iter_records
+from .shards import BadShardError, decode_sample, iter_records, shard_samples
 
 _HOME_SHARD = re.compile(r"^shard-(\d+)\.tar$")
 
@@ -24,8 +24,7 @@ def check_dataset(root: Path, repair: bool = False, num_workers: int = 1) -> int
     n, classes, missing, size, bad = 0, {}, [], None, {}
     for shard in shards:
         try:
-            with tarfile.open(shard) as tf:  # a truncated or corrupt tar fails here
-                tf.getmembers()
+            shard_samples(shard)  # a truncated or corrupt tar fails here
             for record in iter_records([str(shard)]):
                 s = decode_sample(record)
                 if "sha256" not in record:
@@ -38,6 +37,8 @@ def check_dataset(root: Path, repair: bool = False, num_workers: int = 1) -> int
                 n += 1
                 classes[s.meta.object_class] = classes.get(s.meta.object_class, 0) + 1
                 missing.append(float(s.masks[1:].mean()))
+        except BadShardError as e:
+            bad[shard.name] = e.problem
         except (ValueError, tarfile.TarError, OSError, KeyError) as e:
             bad[shard.name] = str(e)
     homes = _bad_homes(root, bad) if (root / "homes").is_dir() else {}

@@ -262,10 +262,15 @@ class BadShardError(ValueError):
 
 def shard_samples(path: str | os.PathLike) -> int:
     """Samples in a shard, counted from its tar headers (nothing decoded); BadShardError if the tar is
-    truncated or corrupt."""
+    truncated or corrupt. A tar cut at a member boundary reads as a shorter archive, so the
+    end-of-archive marker (two zero blocks after the last member) must be there too."""
     try:
         with tarfile.open(path) as tf:
-            return len({m.name.split(".", 1)[0] for m in tf.getmembers() if m.isfile()})
+            names = {m.name.split(".", 1)[0] for m in tf.getmembers() if m.isfile()}
+            tf.fileobj.seek(tf.offset)
+            if tf.fileobj.read(2 * tarfile.BLOCKSIZE) != bytes(2 * tarfile.BLOCKSIZE):
+                raise tarfile.ReadError("truncated: no end-of-archive marker after the last member")
+        return len(names)
     except (tarfile.TarError, OSError) as e:
         raise BadShardError.of(path, f"{type(e).__name__}: {e}") from None
 

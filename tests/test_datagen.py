@@ -4,6 +4,7 @@ trainer's loader on harvested data."""
 from __future__ import annotations
 
 import io
+import shutil
 import signal
 import subprocess
 import sys

@@ -94,7 +94,7 @@ def test_oracle_reaches_every_goal(dataset, tmp_path):
 
 def test_crashing_agent_is_recorded_and_run_goes_on(dataset, tmp_path):
     class Broken:
-        def reset(self, goal_image, category):
+        def reset(self, goal_image, category, goal_observation=None):
             raise RuntimeError("boom")
 
     eps = load_episodes(dataset, "val")[:2]
