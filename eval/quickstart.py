@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from splatsearch.cli import add_config_args
+from splatsearch.stats import format_ci
 
 REPO = Path(__file__).resolve().parents[1]
 #: navigated on the same episodes: the Mod-IIN-like baseline, then SplatSearch with the fine-tuned VCICN
@@ -139,8 +140,9 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         episodes = [json.loads(x) for x in (folder / "episodes.jsonl").read_text().splitlines() if x.strip()]
         pictures = sorted((folder / "pictures").glob("*.png"))
         navigation += [f"### {agent}{' (with the checkpoint)' if agent == 'splatsearch' else ''}", "",
-                       f"SR {nav['success_rate']:.3f} {_interval(nav, 'success_rate')}, SPL {nav['spl']:.3f} "
-                       f"{_interval(nav, 'spl')} ({nav['errors']} errors)", "", *navigation_note(episodes, cfg), "",
+                       f"SR {format_ci(nav['success_rate'], nav['success_rate_ci95'])}, SPL "
+                       f"{format_ci(nav['spl'], nav['spl_ci95'])} ({nav['errors']} errors; 95% intervals)", "",
+                       *navigation_note(episodes, cfg), "",
                        "Trajectories: " + ", ".join(str(p) for p in pictures), ""]
     lines = [
         "# SplatSearch quickstart", "",
@@ -158,10 +160,6 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
     text = "\n".join(lines) + "\n"
     (out / "summary.md").write_text(text)
     return text
-
-
-def _interval(summary: dict, key: str) -> str:
-    return f"± {summary[key + '_ci95']:.3f}"
 
 
 def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:

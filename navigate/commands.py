@@ -175,6 +175,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     paired-bootstrap 95% intervals (``paired`` in table.json)."""
     import json
 
+    from splatsearch.stats import format_ci
+
     from .runner import paired_differences, read_results
 
     cells = {}
@@ -186,8 +188,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     def sr_spl(c: dict | None) -> str:
         if c is None:
             return "- | -"
-        return (f"{c['success_rate']:.3f} ± {c['success_rate_ci95']:.3f} ({c['episodes']}) | "
-                f"{c['spl']:.3f} ± {c['spl_ci95']:.3f}")
+        return (f"{format_ci(c['success_rate'], c['success_rate_ci95'])} ({c['episodes']}) | "
+                f"{format_ci(c['spl'], c['spl_ci95'])}")
 
     for a in cells:
         for s in cells[a]:
@@ -198,7 +200,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
     lines += [f"| {a} | " + " | ".join(sr_spl(cells[a].get(s)) for s in splits) + " |" for a in agents]
-    lines += ["", "± is the half-width of a 95% confidence interval; (n) episodes.", "",
+    lines += ["", "[low, high]: 95% confidence intervals (SR: Wilson; SPL: BCa bootstrap over episodes); "
+              "(n) episodes.", "",
               "How FEM decided, per agent and split: the share of episodes whose goal instance entered D_O, whose "
               "goal entry got s_max > 0, and whose match was the goal or another instance of its class (judged with "
               "the simulator's ground truth, for this report only); NVSM calls per episode and the seconds of NVSM + "

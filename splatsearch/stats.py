@@ -1,4 +1,11 @@
-"""Summary statistics shared by every report: the mean and its 95% confidence interval."""
+"""Summary statistics shared by every report: a rate or a mean with its 95% confidence interval, and
+the paired difference of two agents over the same episodes.
+
+Rates (success over episodes) get the Wilson score interval, which stays inside [0, 1] and keeps its
+coverage for few episodes, where the normal approximation p +- 1.96 sqrt(p (1 - p) / n) reaches below
+0. Means of other per-item values (SPL, PSNR, ...) and paired differences get scipy's BCa bootstrap
+interval (seeded, so a report is reproducible). All return (estimate, low, high); nan where undefined.
+"""
 
 from __future__ import annotations
 
@@ -6,15 +13,32 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from scipy import stats
+
+Z95 = 1.959963984540054  #: the 97.5% quantile of the standard normal
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
 
 
-def mean_ci95(values) -> tuple[float, float]:
-    """Mean of the finite values and the half-width of its normal-approximation 95% interval
-    (nan when undefined: no values, or a single one)."""
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)
-    if len(v) == 0:
-        return math.nan, math.nan
-    return float(v.mean()), float(1.96 * v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
+def rate_ci95(values) -> tuple[float, float, float]:
+    """Share of successes among 0/1 values and its Wilson score interval (Wilson 1927):
+    (p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n), z = 1.96. nan for no values."""
+    v = _finite(values)
+    if not np.isin(v, (0.0, 1.0)).all():
+        raise ValueError(f"rate_ci95 takes 0/1 outcomes, got {sorted(set(v.tolist()) - {0.0, 1.0})[:5]}; "
+                         "use mean_ci95 for other values")
+    n = len(v)
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    p, z2 = float(v.mean()), Z95 ** 2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return p, max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_ci95(values) -> tuple[float, float, float]:
+    """Mean of the finite values and its 95% BCa bootstrap interval (:func:`bootstrap_mean_ci95`)."""
+    return bootstrap_mean_ci95(_finite(values))
 
 
 class PairedDifference(NamedTuple):
@@ -26,26 +50,38 @@ class PairedDifference(NamedTuple):
     n: int
 
 
-def paired_difference_ci95(a, b, seed: int = 0, n_resamples: int = 9999) -> PairedDifference:
-    """Mean of ``a - b`` over pairs (the same episodes) with a paired-bootstrap 95% interval
-    (``scipy.stats.bootstrap``, BCa, resampling pairs; deterministic for a fixed ``seed``).
-
-    Degenerate cases: no pairs gives nan throughout; a single pair, the mean and a nan interval
-    (undefined); all differences equal, the exact zero-width interval [d, d] (every resample agrees).
-    """
-    from scipy.stats import bootstrap
-
+def paired_difference_ci95(a, b, seed: int = BOOTSTRAP_SEED, n_resamples: int = BOOTSTRAP_RESAMPLES
+                           ) -> PairedDifference:
+    """Mean of ``a - b`` over pairs (the same episodes) with a paired-bootstrap 95% interval: the
+    bootstrap of the differences, so pairs are resampled together (:func:`bootstrap_mean_ci95`)."""
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if a.ndim != 1 or a.shape != b.shape:
         raise ValueError(f"a and b must be 1-D and of one length (pairs), got shapes {a.shape} and {b.shape}")
-    d = a - b
-    if len(d) == 0:
-        return PairedDifference(math.nan, math.nan, math.nan, 0)
-    mean = float(d.mean())
-    if len(d) == 1:
-        return PairedDifference(mean, math.nan, math.nan, 1)
-    if np.all(d == d[0]):
-        return PairedDifference(mean, mean, mean, len(d))
-    ci = bootstrap((d,), np.mean, n_resamples=n_resamples, vectorized=True, confidence_level=0.95,
-                   method="BCa", random_state=seed).confidence_interval
-    return PairedDifference(mean, float(ci.low), float(ci.high), len(d))
+    return PairedDifference(*bootstrap_mean_ci95(a - b, seed, n_resamples), len(a))
+
+
+def bootstrap_mean_ci95(v: np.ndarray, seed: int = BOOTSTRAP_SEED, n_resamples: int = BOOTSTRAP_RESAMPLES
+                        ) -> tuple[float, float, float]:
+    """Mean of ``v`` (1-D) and its 95% BCa bootstrap interval (Efron 1987; ``scipy.stats.bootstrap``,
+    deterministic for a fixed ``seed``). Degenerate cases: no values, nan throughout; one value, the mean
+    and a nan interval; all values equal, the exact zero-width interval (every resample agrees)."""
+    if len(v) == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(v.mean())
+    if len(v) == 1:
+        return mean, math.nan, math.nan
+    if np.all(v == v[0]):
+        return mean, mean, mean
+    ci = stats.bootstrap((v,), np.mean, n_resamples=n_resamples, vectorized=True, method="BCa",
+                         rng=np.random.default_rng(seed)).confidence_interval
+    return mean, float(ci.low), float(ci.high)
+
+
+def format_ci(value: float, interval) -> str:
+    """``0.280 [0.175, 0.417]``: an estimate and its 95% interval (low, high)."""
+    low, high = interval
+    return f"{value:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def _finite(values) -> np.ndarray:
+    return np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)

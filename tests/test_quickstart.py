@@ -48,7 +48,8 @@ def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_m
         (tmp_path / "navigate" / agent).mkdir(parents=True)
         (tmp_path / "navigate" / agent / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         (tmp_path / "navigate" / agent / "summary.json").write_text(json.dumps(
-            {"episodes": 2, "success_rate": sr, "success_rate_ci95": 0.69, "spl": 0.3, "spl_ci95": 0.4, "errors": 0}))
+            {"episodes": 2, "success_rate": sr, "success_rate_ci95": [0.09, 0.91], "spl": 0.3, "spl_ci95": [0.0, 0.6],
+             "errors": 0}))
     text = write_summary(tmp_path, QuickstartConfig(navigate_steps=250), {"navigate": 1.0}, 60.0, [])
     assert "Step budget 250 per episode" in text and "1 of 2 episodes used it up" in text
     assert "embedded/val/0 episode 0: out of steps after 250 steps, 2.31 m from the goal" in text
