@@ -171,17 +171,18 @@ def _signed_ci(d: dict) -> str:
 def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str = "frontier_greedy") -> str:
     """table.md / table.json over every finished cell under ``out`` (``<agent>/<split>/summary.json``),
     so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -.
+    Each cell is summarised again from its ``episodes.jsonl``, so the intervals are always today's.
     Every agent's cell also gets its SR and SPL minus ``baseline``'s over the episodes both ran, with
     paired-bootstrap 95% intervals (``paired`` in table.json)."""
     import json
 
     from splatsearch.stats import format_ci
 
-    from .runner import paired_differences, read_results
+    from .runner import paired_differences, read_results, summarize
 
     cells = {}
     for f in sorted(out.glob("*/*/summary.json")):
-        cells.setdefault(f.parent.parent.name, {})[f.parent.name] = json.loads(f.read_text())
+        cells.setdefault(f.parent.parent.name, {})[f.parent.name] = summarize(read_results(f.parent / "episodes.jsonl"))
     agents = [a for a in agents if a in cells] + sorted(set(cells) - set(agents))
     splits = sorted(set(splits) | {s for c in cells.values() for s in c})
 
