@@ -215,14 +215,15 @@ def test_ctrl_c_during_a_harvest_is_one_line_exit_130_and_no_partial_file(tmp_pa
     import time
 
     out = tmp_path / "h"
-    cmd = [sys.executable, "-m", "splatsearch.cli", "datagen", "harvest", "--scenes", "0:4", "--out", str(out),
+    # 16 homes: on an idle machine 4 homes finish in about 6 s, before the signal would come
+    cmd = [sys.executable, "-m", "splatsearch.cli", "datagen", "harvest", "--scenes", "0:16", "--out", str(out),
            "--config", "tiny", "--num-workers", "2"]
     for o in TINY:
         cmd += ["--set", o]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
     line = proc.stderr.readline()
     assert "to go" in line, line
-    time.sleep(8)  # the workers are exploring (and writing shards) by now
+    time.sleep(5)  # the workers are exploring (and writing shards) by now
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
