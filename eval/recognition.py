@@ -196,6 +196,14 @@ def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0
     return true, same
 
 
+def _object_views(o: LabObject, views: dict, source: str) -> tuple[list, list]:
+    """The images FEM scores for ``o`` under ``source``, with the object's mask in each."""
+    if source == "frames":
+        return [f[0] for f in o.frames], [f[1] for f in o.frames]
+    imgs, masks, _ = views[o.index][source]
+    return list(imgs), list(masks)
+
+
 def score_home(explore_path: Path, views_path: Path, matchers: list[str]) -> list[dict]:
     """Step 3 for one home: one row per (goal, source, matcher) with the true and best-rival s_max. s_max is
     FEM's (max over an object's views of E); each view's features are computed once per home."""
@@ -208,10 +216,7 @@ def score_home(explore_path: Path, views_path: Path, matchers: list[str]) -> lis
     def view_features(matcher, on_object: bool, o: LabObject, source: str):
         key = (matcher.root, on_object, o.index, source)  # view features do not depend on the goal side
         if key not in features:
-            if source == "frames":
-                imgs, masks = [f[0] for f in o.frames], [f[1] for f in o.frames]
-            else:
-                imgs, masks, _ = views[o.index][source]
+            imgs, masks = _object_views(o, views, source)
             features[key] = [matcher.features(v, "view", m if on_object else None) for v, m in zip(imgs, masks)]
         return features[key]
 
@@ -333,10 +338,7 @@ def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, v
         fg = goal_features(goal.image, matcher, goal.mask if on_object else None)
 
         def scored(o):
-            if source == "frames":
-                imgs, masks = [f[0] for f in o.frames], [f[1] for f in o.frames]
-            else:
-                imgs, masks, _ = views[o.index][source]
+            imgs, masks = _object_views(o, views, source)
             e = [matcher.correspondences_of(fg, matcher.features(v, "view", m if on_object else None))
                  for v, m in zip(imgs, masks)]
             return imgs, e
