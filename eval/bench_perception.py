@@ -84,21 +84,26 @@ def bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def goal_pairs(scene_ids, split: str, seed: int, matcher, on_object: bool = False) -> tuple[list[int], list[int]]:
+def goal_pairs(scene_ids, split: str, seed: int, matcher, fem=None) -> tuple[list[int], list[int]]:
     """E between two goal images of one instance (positives) and between a goal image and one of every
     other instance of its class in the same home (negatives), from the episode generator's goal views.
-    E is FEM's (``fem.object_score``: ASIFT on the first image where the matcher has it); ``on_object``
-    counts only keypoints on each image's instance (its ground-truth mask)."""
+    E is FEM's (``fem.object_score`` under ``fem``, a FEMConfig: ASIFT on the first image where the matcher
+    has it); each image's instance mask (ground truth) is its object mask, for ``fem.on_object`` and the
+    appearance gate."""
     import numpy as np
 
-    from splatsearch.fem import goal_features, object_score
+    from splatsearch.fem import goal_features, object_appearance, object_score
+    from splatsearch.perception.config import FEMConfig
     from splatsearch.sim import GOAL_CLASSES, EmbeddedSimulator
     from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
+    fem = fem or FEMConfig()
+
     def score(a, b) -> int:
         (ia, ma), (ib, mb) = a, b
-        fg = goal_features(ia, matcher, ma if on_object else None)
-        return object_score(ia, ib[None], matcher, None, mb[None] if on_object else None, fg).s_max
+        fg = goal_features(ia, matcher, ma if fem.on_object else None)
+        ga = object_appearance(ia, ma) if fem.appearance_min > 0 else None
+        return object_score(ia, ib[None], matcher, fem, mb[None], fg, ga).s_max
 
     pos, neg = [], []
     for i, scene_id in enumerate(scene_ids):
@@ -130,7 +135,7 @@ def calibrate(args: argparse.Namespace) -> int:
     cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)
     matcher = make_matcher(cfg.backends.matcher, cfg.backends.matcher_path, cfg.backends)
     pos, neg = goal_pairs([f"embedded/{args.split}/{i}" for i in args.scenes], args.split, args.seed, matcher,
-                          cfg.fem.on_object)
+                          cfg.fem)
     c = calibrate_tau_m(pos, neg)
     print(f"tau_m = {c.tau_m} ({cfg.backends.matcher}): precision {c.precision:.3f}, recall {c.recall:.3f}, "
           f"F1 {c.f1:.3f} on {len(pos)} positive / {len(neg)} negative pairs; set fem.tau_m={c.tau_m}")

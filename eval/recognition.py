@@ -36,13 +36,25 @@ import numpy as np
 SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
 RENDERED = ("map", "reprojection", "hybrid")
 
-#: matcher variants: SiftMatcher options, and whether only keypoints on the object count (fem.on_object)
-MATCHERS = {"sift": ({}, False), "rootsift": ({"root": True}, False), "asift": ({"affine_goal": True}, False),
-            "sift_obj": ({}, True), "asift_obj": ({"affine_goal": True}, True),
-            "asift_ransac1": ({"affine_goal": True, "ransac_px": 1.0}, False),
-            "asift_ransac1.5": ({"affine_goal": True, "ransac_px": 1.5}, False),
-            "asift_ratio0.7": ({"affine_goal": True, "ratio": 0.7}, False),
-            "asift_ransac1_obj": ({"affine_goal": True, "ransac_px": 1.0}, True)}
+@dataclass(frozen=True)
+class Variant:
+    """A FEM matcher variant: SiftMatcher options, whether only keypoints on the object count
+    (``fem.on_object``), and the appearance gate (``fem.appearance_min``, 0 = off)."""
+
+    sift: dict
+    on_object: bool = False
+    appearance_min: float = 0.0
+
+
+MATCHERS = {"sift": Variant({}), "rootsift": Variant({"root": True}), "asift": Variant({"affine_goal": True}),
+            "sift_obj": Variant({}, True), "asift_obj": Variant({"affine_goal": True}, True),
+            "asift_ransac1": Variant({"affine_goal": True, "ransac_px": 1.0}),
+            "asift_ransac1.5": Variant({"affine_goal": True, "ransac_px": 1.5}),
+            "asift_ratio0.7": Variant({"affine_goal": True, "ratio": 0.7}),
+            "asift_ransac1_obj": Variant({"affine_goal": True, "ransac_px": 1.0}, True),
+            "sift_colour": Variant({}, appearance_min=0.9),
+            "asift_colour": Variant({"affine_goal": True}, appearance_min=0.9),
+            "asift_colour0.85": Variant({"affine_goal": True}, appearance_min=0.85)}
 FRAMES_PER_OBJECT = 12
 CACHE_VERSION = 2
 
@@ -182,7 +194,7 @@ def render_home(job) -> Path:
 def _matcher(variant: str):
     from splatsearch.perception.sift import SiftMatcher
 
-    return SiftMatcher(**MATCHERS[variant][0])
+    return SiftMatcher(**MATCHERS[variant].sift)
 
 
 def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0.75):
@@ -197,40 +209,67 @@ def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0
 
 
 def _object_views(o: LabObject, views: dict, source: str) -> tuple[list, list]:
-    """The images FEM scores for ``o`` under ``source``, with the object's mask in each."""
+    """The images FEM scores for ``o`` under ``source``, with the object's mask in each (in frames,
+    SOIM's mask grown as the agent grows it)."""
     if source == "frames":
-        return [f[0] for f in o.frames], [f[1] for f in o.frames]
+        from splatsearch.perception.base import dilate_mask
+        from splatsearch.perception.config import NVSMConfig
+
+        px = NVSMConfig().object_mask_dilate_px
+        return [f[0] for f in o.frames], [dilate_mask(f[1], px) for f in o.frames]
     imgs, masks, _ = views[o.index][source]
     return list(imgs), list(masks)
 
 
+class _HomeScorer:
+    """FEM's E of every view of one home's objects against a goal, per matcher variant; each view's
+    features and appearance are computed once per home (they do not depend on the goal side)."""
+
+    def __init__(self, views: dict):
+        self.views, self._features, self._appearance = views, {}, {}
+
+    def goal(self, variant: str, matcher, goal: LabGoal):
+        """The goal side: its features and (gated variants) its appearance."""
+        from splatsearch.fem import goal_features, object_appearance
+
+        v = MATCHERS[variant]
+        return (goal_features(goal.image, matcher, goal.mask if v.on_object else None),
+                object_appearance(goal.image, goal.mask) if v.appearance_min > 0 else None)
+
+    def counts(self, variant: str, matcher, goal_side, o: LabObject, source: str) -> tuple[list, list[int]]:
+        """``o``'s images under ``source`` and E of each against the goal, 0 where the gate rejects it."""
+        from splatsearch.fem import object_appearance
+
+        v, (fg, ga) = MATCHERS[variant], goal_side
+        imgs, masks = _object_views(o, self.views, source)
+        key = (matcher.root, v.on_object, o.index, source)
+        if key not in self._features:
+            self._features[key] = [matcher.features(im, "view", m if v.on_object else None)
+                                   for im, m in zip(imgs, masks)]
+        e = [matcher.correspondences_of(fg, f) for f in self._features[key]]
+        if v.appearance_min > 0:
+            if (o.index, source) not in self._appearance:
+                self._appearance[o.index, source] = [object_appearance(im, m) for im, m in zip(imgs, masks)]
+            e = [c if float(ga @ a) >= v.appearance_min else 0 for c, a in zip(e, self._appearance[o.index, source])]
+        return imgs, e
+
+
 def score_home(explore_path: Path, views_path: Path, matchers: list[str]) -> list[dict]:
     """Step 3 for one home: one row per (goal, source, matcher) with the true and best-rival s_max. s_max is
-    FEM's (max over an object's views of E); each view's features are computed once per home."""
-    from splatsearch.fem import goal_features
-
+    FEM's (max over an object's views of E)."""
     state = pickle.loads(Path(explore_path).read_bytes())
     views = pickle.loads(Path(views_path).read_bytes())
-    features: dict = {}
-
-    def view_features(matcher, on_object: bool, o: LabObject, source: str):
-        key = (matcher.root, on_object, o.index, source)  # view features do not depend on the goal side
-        if key not in features:
-            imgs, masks = _object_views(o, views, source)
-            features[key] = [matcher.features(v, "view", m if on_object else None) for v, m in zip(imgs, masks)]
-        return features[key]
-
+    scorer = _HomeScorer(views)
     rows = []
     for variant in matchers:
-        matcher, on_object = _matcher(variant), MATCHERS[variant][1]
+        matcher = _matcher(variant)
         for goal in state["goals"]:
             true, same = _true_entry(goal, state["objects"])
             if true is None:
                 continue
-            fg = goal_features(goal.image, matcher, goal.mask if on_object else None)
+            side = scorer.goal(variant, matcher, goal)
             for source in SOURCES:
-                scores = {o.index: max(matcher.correspondences_of(fg, f)
-                                       for f in view_features(matcher, on_object, o, source))
+                scores = {o.index: max(scorer.counts(variant, matcher, side, o, source)[1])
                           for o in same if source == "frames" or o.index in views}
                 if true.index not in scores:
                     continue
@@ -315,14 +354,12 @@ def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, v
     then four views of the true object and four of the best-scoring rival, each tile with its E."""
     import cv2
 
-    from splatsearch.fem import goal_features
-
     fails = [r for r in rows if r["source"] == source and r["matcher"] == variant and r["rivals"]
              and not (r["true"] > 0 and r["true"] > r["rival"])][:limit]
     if not fails:
         return None
     by_scene = {Path(p).stem: (p, v) for p, v in zip(explore_paths, views_paths)}
-    matcher, on_object = _matcher(variant), MATCHERS[variant][1]
+    matcher = _matcher(variant)
     size, lines = 96, []
 
     def tile(image, text):
@@ -335,13 +372,11 @@ def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, v
         state, views = pickle.loads(Path(ep).read_bytes()), pickle.loads(Path(vp).read_bytes())
         goal = next(g for g in state["goals"] if g.episode == r["episode"])
         true, same = _true_entry(goal, state["objects"])
-        fg = goal_features(goal.image, matcher, goal.mask if on_object else None)
+        scorer = _HomeScorer(views)
+        side = scorer.goal(variant, matcher, goal)
 
         def scored(o):
-            imgs, masks = _object_views(o, views, source)
-            e = [matcher.correspondences_of(fg, matcher.features(v, "view", m if on_object else None))
-                 for v, m in zip(imgs, masks)]
-            return imgs, e
+            return scorer.counts(variant, matcher, side, o, source)
 
         tiles = [tile(goal.image, f"goal {r['category']}")]
         rivals = [o for o in same if o.index != true.index and (source == "frames" or o.index in views)]
@@ -395,7 +430,9 @@ def recognition(args: argparse.Namespace) -> int:
     title = (f"Recognition lab: {len({r['episode'] for r in rows})} val_hard goals in {len(homes)} homes, "
              f"{args.steps} exploration steps, NVSM {tag}")
     text = markdown(summarize(rows, taus), fidelity, title)
-    text += "\n" + markdown(summarize(rows, {m: 7 for m in matchers}), {}, "the same at tau_m = 7 (today's SIFT)")
+    preset = _agent_config().fem.tau_m
+    text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
+                            f"the same at the splatsearch preset's tau_m = {preset}")
     pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png")
             for s in SOURCES for m in matchers]
     (out / "table.md").write_text(text)

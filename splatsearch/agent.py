@@ -31,10 +31,11 @@ import cv2
 import numpy as np
 
 from . import geometry
-from .fem import goal_features, object_score
+from .fem import goal_features, object_appearance, object_score
 from .gaussians.online_map import MapConfig, OnlineGaussianMap
 from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
 from .nvsm import NovelViews, camera_in_free_space, synthesize_views
+from .perception.base import dilate_mask
 from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
 from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
@@ -136,7 +137,8 @@ class SplatSearchAgent:
         """A new episode: the goal image I^g and its class (IIN's task input). ``goal_image`` None
         means explore only (the harvester's mode), looking for every goal class. ``goal_observation``:
         the goal camera's observation, for SOIM's detector to find the goal object in I^g when
-        ``fem.on_object`` (the oracle detector reads its ground truth, as it does for frames)."""
+        ``fem.on_object`` or ``fem.appearance_min`` (the oracle detector reads its ground truth, as it
+        does for frames)."""
         self.goal_image, self.category = goal_image, category
         self.classes = [category] if category else list(GOAL_CLASSES)
         cfg = self.cfg
@@ -144,9 +146,13 @@ class SplatSearchAgent:
         self.gmap = OnlineGaussianMap(cfg.gaussians) if cfg.use_gaussian_map else None
         self.db = ObjectDatabase(cfg.soim)
         self.keyframes = KeyframeStore(cfg.reprojection) if cfg.nvsm_views in ("reprojection", "hybrid") else None
-        self.goal_mask = self._goal_mask(goal_observation) if goal_image is not None and cfg.fem.on_object else None
-        self.goal_features = (goal_features(goal_image, self.backends.matcher, self.goal_mask)
+        masks = cfg.fem.on_object or cfg.fem.appearance_min > 0
+        self.goal_mask = self._goal_mask(goal_observation) if goal_image is not None and masks else None
+        self.goal_features = (goal_features(goal_image, self.backends.matcher,
+                                            self.goal_mask if cfg.fem.on_object else None)
                               if goal_image is not None else None)
+        self.goal_appearance = (object_appearance(goal_image, self.goal_mask)
+                                if goal_image is not None and cfg.fem.appearance_min > 0 else None)
         self.goal_embedding = (self.backends.encoder.encode(goal_image[None])[0]
                                if goal_image is not None and cfg.use_scs else None)
         self.scores: dict[int, int] = {}
@@ -240,9 +246,7 @@ class SplatSearchAgent:
         dets = self.backends.segmenter.segment(goal_obs, dets) if dets else []
         if not dets:
             return None
-        mask = max(dets, key=lambda d: int(d.mask.sum())).mask.astype(np.uint8)
-        k = 2 * self.cfg.fem.goal_mask_dilate_px + 1
-        return cv2.dilate(mask, np.ones((k, k), np.uint8)).astype(bool)
+        return dilate_mask(max(dets, key=lambda d: int(d.mask.sum())).mask, self.cfg.fem.goal_mask_dilate_px)
 
     def _nvsm_source(self, entry: ObjectEntry):
         """What NVSM renders for ``entry`` (``nvsm_views``); None when there is nothing to render."""
@@ -261,7 +265,9 @@ class SplatSearchAgent:
         for entry, due, mask in entries:
             if self.matched is not None:
                 break
-            frame = obs.rgb[None], mask[None]
+            # the object in the frame: SOIM's mask grown as NVSM's projected masks are, so that FEM's
+            # appearance gate reads frames and NVSM views alike
+            frame = obs.rgb[None], dilate_mask(mask, self.cfg.nvsm.object_mask_dilate_px)[None]
             if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
                     (self.cfg.nvsm_views == "map" and self.gmap is None):
                 if self.goal_image is not None:
@@ -340,11 +346,11 @@ class SplatSearchAgent:
         self.pending = still
 
     def _score(self, entry: ObjectEntry, images: np.ndarray, masks: np.ndarray, source: str) -> None:
-        """FEM on ``images`` (N, H, W, 3); ``masks`` (N, H, W) where they show the object, used when
-        ``fem.on_object``."""
+        """FEM on ``images`` (N, H, W, 3); ``masks`` (N, H, W) where they show the object (for
+        ``fem.on_object`` and the appearance gate)."""
         with self._timer("fem"):
-            s = object_score(self.goal_image, images, self.backends.matcher, self.cfg.fem,
-                             masks if self.cfg.fem.on_object else None, self.goal_features)
+            s = object_score(self.goal_image, images, self.backends.matcher, self.cfg.fem, masks,
+                             self.goal_features, self.goal_appearance)
         self.scores[entry.index] = max(self.scores.get(entry.index, 0), s.s_max)
         self.recognitions.append(Recognition(entry.index, s.s_max, s.match, source, self.steps))
         if s.match and self.matched is None:
@@ -409,8 +415,6 @@ class SplatSearchAgent:
         the object, so the agent always stops. (Success is STOP within 0.1 m of a view point, and view
         points lie within ``tau_succ`` of the object's box: the margin keeps the stop inside that band.)
         A disk around the centroid alone can lie inside a large object, never reached."""
-        import cv2
-
         occ, g = self.occupancy, self.occupancy.grid
         here = tuple(int(v) for v in g.to_cells(xz))
         cells = g.to_cells(np.asarray(entry.points)[:, [0, 2]])

@@ -3,15 +3,21 @@
 i* = argmax_i E(I^g, I_i) over an object's (completed) views, s_max = E(I^g, I_i*), and the object
 matches the goal when s_max >= tau_m. E is any :class:`~splatsearch.perception.Matcher`.
 
-Ours, beside the paper (``fem.on_object``): with a feature matcher, E may count only keypoints on the
-object, inside its mask in each view and inside the goal object's mask in I^g, so that background
-shared by the goal image and a rival's views is no evidence.
+Ours, beside the paper:
+- ``fem.on_object``: with a feature matcher, E may count only keypoints on the object, inside its mask
+  in each view and inside the goal object's mask in I^g, so that background shared by the goal image and
+  a rival's views is no evidence;
+- ``fem.appearance_min``: a view's E counts only if the object's colour in it looks like the goal
+  object's: the Bhattacharyya coefficient of their hue-saturation histograms (:func:`object_appearance`,
+  inside the object's mask in the view and the goal object's mask in I^g) is at least ``appearance_min``.
+  E stays the number of correspondences; the gate sets it to 0 for a view of another-looking object.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from .perception.base import Matcher
@@ -24,25 +30,59 @@ class ObjectScore:
 
     s_max: int
     best_view: int
-    counts: list[int]
+    counts: list[int]  # E of each view, 0 where the appearance gate rejected it
     match: bool
+    appearance: list[float] | None = None  # each view's appearance similarity to the goal object, if gated
+
+
+#: hue x saturation bins of :func:`object_appearance` (value is left out: it changes with shading)
+APPEARANCE_BINS = (18, 8)
+
+
+def object_appearance(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """The object's colour inside ``mask`` (H, W) bool (the whole image when None): the square root of its
+    normalised hue-saturation histogram, a unit vector, so that the dot product of two is their
+    Bhattacharyya coefficient (1 = the same colour distribution, 0 = disjoint)."""
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ValueError(f"object_appearance: expected an RGB uint8 image (H, W, 3), got {image.dtype} {image.shape}")
+    m = None
+    if mask is not None:
+        if np.shape(mask) != image.shape[:2]:
+            raise ValueError(f"object_appearance: mask {np.shape(mask)} does not match the image {image.shape[:2]}")
+        m = np.asarray(mask, bool).astype(np.uint8)
+    hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
+    h = cv2.calcHist([hsv], [0, 1], m, list(APPEARANCE_BINS), [0, 180, 0, 256]).ravel()
+    total = h.sum()
+    return np.sqrt(h / total) if total > 0 else h
 
 
 def object_score(goal: np.ndarray, views: np.ndarray, matcher: Matcher, config: FEMConfig | None = None,
-                 view_masks: np.ndarray | None = None, goal_features=None) -> ObjectScore:
+                 view_masks: np.ndarray | None = None, goal_features=None,
+                 goal_appearance: np.ndarray | None = None) -> ObjectScore:
     """Score the views (N, H, W, 3) uint8 of one object against the goal image (H', W', 3) uint8.
 
-    ``view_masks`` (N, H, W) bool: where each view shows the object (keypoints elsewhere are ignored);
-    ``goal_features``: the goal's precomputed features (:func:`goal_features`), reused across objects."""
+    ``view_masks`` (N, H, W) bool: where each view shows the object; keypoints elsewhere are ignored when
+    ``fem.on_object``, and the appearance gate (``fem.appearance_min`` > 0) reads the object's colour
+    there. ``goal_features``: the goal's precomputed features (:func:`goal_features`), reused across
+    objects; ``goal_appearance``: :func:`object_appearance` of the goal object (default: all of I^g)."""
     cfg = config or FEMConfig()
     views = np.asarray(views)
     if views.ndim != 4 or len(views) == 0:
         raise ValueError(f"views must be (N >= 1, H, W, 3), got shape {views.shape}")
     if view_masks is not None and np.shape(view_masks) != views.shape[:3]:
         raise ValueError(f"view_masks {np.shape(view_masks)} must be (N, H, W) = {views.shape[:3]}")
-    counts = _counts(goal, views, matcher, view_masks, goal_features)
+    gated = cfg.appearance_min > 0
+    if (cfg.on_object or gated) and view_masks is None:
+        raise ValueError("fem.on_object and fem.appearance_min need view_masks: where each view shows the object")
+    counts = _counts(goal, views, matcher, view_masks if cfg.on_object else None, goal_features)
+    similarity = None
+    if gated:
+        ga = object_appearance(goal) if goal_appearance is None else goal_appearance
+        similarity = [float(ga @ object_appearance(v, m)) for v, m in zip(views, view_masks)]
+        counts = [c if a >= cfg.appearance_min else 0 for c, a in zip(counts, similarity)]
     i_star = int(np.argmax(counts))
-    return ObjectScore(counts[i_star], i_star, counts, counts[i_star] >= cfg.tau_m)
+    return ObjectScore(counts[i_star], i_star, counts, counts[i_star] >= cfg.tau_m, similarity)
 
 
 def goal_features(goal: np.ndarray, matcher: Matcher, mask: np.ndarray | None = None):

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import geometry
-from .perception.base import Matcher, box_of_mask
+from .perception.base import Matcher, box_of_mask, dilate_mask
 from .gaussians.online_map import MapRender
 from .perception.config import NVSMConfig
 from .soim import ObjectEntry, ReferenceView
@@ -107,7 +107,6 @@ def object_masks(points: np.ndarray, poses_c2w: np.ndarray, K: np.ndarray, size:
     its points (P, 3) projected into the cameras and kept where they are not behind the rendered
     surface, dilated by ``dilate_px``."""
     out = np.zeros((len(poses_c2w), size, size), bool)
-    kernel = np.ones((2 * dilate_px + 1, 2 * dilate_px + 1), np.uint8)
     for k, pose in enumerate(poses_c2w):
         uv, z = geometry.project(np.asarray(points, np.float64), pose, K)
         u, v = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
@@ -116,8 +115,7 @@ def object_masks(points: np.ndarray, poses_c2w: np.ndarray, K: np.ndarray, size:
         d = depth[k][v, u]
         front = (d <= 0) | (z <= 1.05 * d + 0.05)
         out[k][v[front], u[front]] = True
-        if dilate_px > 0:
-            out[k] = cv2.dilate(out[k].astype(np.uint8), kernel).astype(bool)
+        out[k] = dilate_mask(out[k], dilate_px)
     return out
 
 

@@ -102,14 +102,66 @@ def test_on_object_masks_drop_correspondences_off_the_object():
     goal, views = frames[0].rgb, np.stack([frames[0].rgb])
     m = SiftMatcher()
     full = object_score(goal, views, m).s_max
-    none_on = object_score(goal, views, m, view_masks=np.zeros(views.shape[:3], bool)).s_max
+    on = FEMConfig(on_object=True)
+    none_on = object_score(goal, views, m, on, view_masks=np.zeros(views.shape[:3], bool)).s_max
     chair = frames[0].gt.instance == 1
-    on_chair = object_score(goal, views, m, view_masks=chair[None]).s_max
+    on_chair = object_score(goal, views, m, on, view_masks=chair[None]).s_max
     assert full > on_chair > 0 and none_on == 0
+    assert object_score(goal, views, m, view_masks=chair[None]).s_max == full  # masks alone restrict nothing
     with pytest.raises(ValueError, match="view_masks"):
-        object_score(goal, views, m, view_masks=chair[None, :10])
+        object_score(goal, views, m, on, view_masks=chair[None, :10])
+    with pytest.raises(ValueError, match="view_masks"):
+        object_score(goal, views, m, on)
     with pytest.raises(ValueError, match="feature matcher"):
-        object_score(goal, views, TableMatcher(), view_masks=chair[None])
+        object_score(goal, views, TableMatcher(), on, view_masks=chair[None])
+
+
+def _object_image(colours, size=20):
+    """A grey image with a (size/2)^2 object in its centre, striped in ``colours`` (RGB), and its mask."""
+    image = np.full((size, size, 3), 128, np.uint8)
+    mask = np.zeros((size, size), bool)
+    q = size // 4
+    mask[q:3 * q, q:3 * q] = True
+    rows = np.array_split(np.arange(q, 3 * q), len(colours))
+    for c, r in zip(colours, rows):
+        image[r, q:3 * q] = c
+    return image, mask
+
+
+def test_object_appearance_is_the_bhattacharyya_coefficient_of_hue_saturation_histograms():
+    from splatsearch.fem import object_appearance
+
+    red, blue = (220, 30, 30), (30, 30, 220)
+    (a, ma), (b, mb), (ab, mab) = _object_image([red]), _object_image([blue]), _object_image([red, blue])
+    assert object_appearance(a, ma) @ object_appearance(a, ma) == pytest.approx(1.0)
+    assert object_appearance(a, ma) @ object_appearance(b, mb) == pytest.approx(0.0)
+    # half red, half blue against red: sum sqrt(p q) = sqrt(0.5 * 1)
+    assert object_appearance(ab, mab) @ object_appearance(a, ma) == pytest.approx(np.sqrt(0.5))
+    other_background = a.copy()
+    other_background[~ma] = (20, 200, 20)
+    assert object_appearance(other_background, ma) @ object_appearance(a, ma) == pytest.approx(1.0)  # mask only
+    assert object_appearance(other_background) @ object_appearance(a) < 0.9  # without it the background counts
+    assert not object_appearance(a, np.zeros_like(ma)).any()  # nothing to compare: similarity 0
+    with pytest.raises(ValueError, match="mask"):
+        object_appearance(a, ma[:5])
+
+
+def test_the_appearance_gate_zeroes_views_of_another_looking_object():
+    from splatsearch.fem import object_appearance
+
+    red, blue = (220, 30, 30), (30, 30, 220)
+    goal, goal_mask = _object_image([red])
+    (vb, mb), (vr, mr) = _object_image([blue]), _object_image([red])
+    views = np.stack([vb, vr])
+    views[:, 0, 0, 0] = [30, 20]  # TableMatcher's E, on a background pixel
+    masks = np.stack([mb, mr])
+    gate = FEMConfig(tau_m=20, appearance_min=0.9)
+    s = object_score(goal, views, TableMatcher(), gate, masks, goal_appearance=object_appearance(goal, goal_mask))
+    assert (s.s_max, s.best_view, s.counts, s.match) == (20, 1, [0, 20], True)
+    assert s.appearance == pytest.approx([0.0, 1.0])
+    assert object_score(goal, views, TableMatcher(), FEMConfig(tau_m=20), masks).counts == [30, 20]  # gate off
+    with pytest.raises(ValueError, match="view_masks"):
+        object_score(goal, views, TableMatcher(), gate)
 
 
 def test_goal_pairs_pair_one_instance_as_positives_and_its_rivals_as_negatives(monkeypatch):

@@ -43,3 +43,37 @@ def test_the_true_entry_is_the_nearest_same_class_object_within_0_75_m():
     assert true.index == 1 and [o.index for o in same] == [0, 1]
     far = LabGoal("e", "chair", np.array([1.0, 0.0, 0.0]), goal.image, None)
     assert _true_entry(far, objects)[0] is None  # 1 m from either chair: never mapped
+
+
+def test_the_lab_gates_each_view_by_appearance_as_fem_does():
+    """A gated variant zeroes E of the frame whose object is another colour, and the frames' masks are
+    SOIM's grown by NVSM's dilation (3 px): a mask on the red chair's one blue stripe reads red (6 of 7
+    rows), as the goal's does."""
+    from eval.recognition import _HomeScorer
+
+    class PixelMatcher:  # E = the view's first pixel's red value; features are the image itself
+        root = False
+
+        def features(self, image, name, mask=None):
+            return image
+
+        def correspondences_of(self, fg, fv):
+            return int(fv[0, 0, 0])
+
+    def frame(colour, e, stripe=None):
+        image = np.full((20, 20, 3), 128, np.uint8)
+        image[4:16, 4:16] = colour
+        if stripe is not None:
+            image[10, 4:16] = stripe
+        image[0, 0] = (e, 128, 128)
+        mask = np.zeros((20, 20), bool)
+        mask[10, 7:13] = True  # a strip of the object: grown 3 px it is rows 7-13, columns 4-15, still inside it
+        return image, mask
+
+    red, blue = (220, 30, 30), (30, 30, 220)
+    goal_image, goal_mask = frame(red, 0)
+    goal = LabGoal("e", "chair", np.zeros(3), goal_image, goal_mask)
+    o = LabObject(0, "chair", np.zeros(3), np.zeros((1, 3)), None, [frame(blue, 40), frame(red, 25, stripe=blue)])
+    scorer, m = _HomeScorer({}), PixelMatcher()
+    assert scorer.counts("asift", m, scorer.goal("asift", m, goal), o, "frames")[1] == [40, 25]
+    assert scorer.counts("asift_colour", m, scorer.goal("asift_colour", m, goal), o, "frames")[1] == [0, 25]

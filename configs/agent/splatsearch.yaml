@@ -26,8 +26,12 @@ backends:
   # per episode, ranked the goal first most often in the recognition lab (docs/recognition.md)
   sift_affine_goal: true
 fem:
-  tau_m: 15              # ours, for ASIFT: the lab's smallest tau_m whose false-positive rate (0.08 on hybrid
-                         # views) is below SIFT's at tau_m = 7 on frames (0.11); docs/recognition.md
+  # ours: a view's E counts only where the object's colour matches the goal object's (hue-saturation
+  # histograms in the object's masks, Bhattacharyya coefficient >= appearance_min). In the recognition lab it
+  # lifted the goal's true-positive rate on hybrid views from 0.15 to 0.46 at a false-positive rate no
+  # higher than SIFT's at tau_m = 7 on frames (docs/recognition.md). 0 turns it off (the paper's FEM).
+  appearance_min: 0.9
+  tau_m: 10              # ours, for ASIFT with the gate: chosen in the recognition lab (docs/recognition.md)
 vcicn:
   num_inference_steps: 20  # ours on CPU; MVInpainter uses 50
   guidance_scale: 1.0

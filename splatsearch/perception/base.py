@@ -51,6 +51,16 @@ def box_of_mask(mask: np.ndarray) -> tuple[int, int, int, int]:
     return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
 
 
+def dilate_mask(mask: np.ndarray, px: int) -> np.ndarray:
+    """A bool mask (H, W) grown by ``px`` pixels (a square (2 px + 1) kernel); ``px`` 0 returns it as bool."""
+    import cv2
+
+    mask = np.asarray(mask, bool)
+    if px <= 0:
+        return mask
+    return cv2.dilate(mask.astype(np.uint8), np.ones((2 * px + 1, 2 * px + 1), np.uint8)).astype(bool)
+
+
 def as_image_batch(images) -> np.ndarray:
     """(H, W, 3) or (N, H, W, 3) RGB uint8 -> (N, H, W, 3), or a ValueError naming what came instead."""
     images = np.asarray(images)
