@@ -60,7 +60,7 @@ def measure(cfg, scene_id: str, seed: int, forward: int = 4) -> dict:
         renders.append(views.renders)
         goal = sim.render(views.poses_c2w[1], views.Ks[1], (cfg.nvsm.image_size,) * 2).rgb  # any goal-sized image
         t = time.perf_counter()
-        object_score(goal, views.images, backends.matcher, cfg.fem)
+        object_score(goal, views.images, backends.matcher, cfg.fem, views.object_masks)
         fem_s.append(time.perf_counter() - t)
     sim.close()
     if db.entries:

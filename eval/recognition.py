@@ -455,8 +455,9 @@ def add_parser(s) -> None:
     r.add_argument("--seed", type=int, default=0, help="seed of the starts and of the episodes")
     r.add_argument("--nvsm", action="append", default=[], metavar="KEY=VALUE",
                    help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
-    r.add_argument("--matchers", default="sift,rootsift,asift,sift_obj,asift_obj",
-                   help=f"comma list of {', '.join(MATCHERS)} (default: the first five)")
+    r.add_argument("--matchers", default="sift,asift,asift_colour",
+                   help=f"comma list of {', '.join(MATCHERS)} (default: sift,asift,asift_colour: the FEM before "
+                        "issue 12, ASIFT, and ASIFT with the appearance gate)")
     r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
     r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
     r.add_argument("--num-workers", type=int, default=2, help="processes for exploring and rendering")

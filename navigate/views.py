@@ -38,7 +38,7 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
     from datagen.grids import masked_view
     from splatsearch.fem import object_score
     from splatsearch.perception.oracle import OracleViews
-    from splatsearch.sim.episodes import render_goal_image
+    from splatsearch.sim.episodes import render_goal_image, render_goal_observation
 
     from .runner import matched_instance
 
@@ -54,12 +54,13 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
         if agent.pipeline is not None:
             rows["vcicn"] = agent.complete_views(entry, views)[0]
         rows["simulator"] = np.concatenate([views.images[:1], truth])
-        counts = {k: object_score(goal, v, agent.backends.matcher, agent.cfg.fem).counts for k, v in rows.items()}
+        counts = {k: object_score(goal, v, agent.backends.matcher, agent.cfg.fem, views.object_masks[:len(v)],
+                                  agent.goal_features, agent.goal_appearance).counts for k, v in rows.items()}
         calls.append({"step": agent.steps, "rows": rows, "counts": counts, "goal": goal})
 
     agent.on_nvsm.append(on_nvsm)
     obs = sim.reset(episode)
-    agent.reset(goal, episode.object_category)
+    agent.reset(goal, episode.object_category, render_goal_observation(sim, episode))
     try:
         while not sim.episode_over and len(calls) < max_calls:
             obs = sim.step(agent.act(obs))

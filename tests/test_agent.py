@@ -179,7 +179,8 @@ def test_oracle_views_render_nvsm_cameras_with_the_simulator(home):
 
 def test_navigate_views_pictures_the_goal_through_nvsm(home):
     """navigate views with the oracle_nvsm diagnostic: the goal chair's NVSM call is pictured, and as
-    its "map" views come from the simulator too, both rows score the same against the goal image."""
+    its "map" views come from the simulator too, both rows score the same against the goal image
+    (through the preset's appearance gate, which needs the views' object masks)."""
     from navigate.views import goal_views, views_grid
     from splatsearch.perception.oracle import OracleViews
 
@@ -188,6 +189,7 @@ def test_navigate_views_pictures_the_goal_through_nvsm(home):
     cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False)
     cfg.soim.f_O = 1
     cfg.nvsm.image_size = 48
+    cfg.fem.appearance_min = 0.9  # the preset's gate: the picture scores with the object masks
     calls = goal_views(lambda s, e: SplatSearchAgent(cfg, view_source=OracleViews(s)), sim, ep, max_calls=1)
     assert len(calls) == 1 and set(calls[0]["rows"]) == {"map", "simulator"}
     c = calls[0]
