@@ -208,25 +208,29 @@ def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0
     return true, same
 
 
-def _object_views(o: LabObject, views: dict, source: str) -> tuple[list, list]:
+def _object_views(o: LabObject, views: dict, source: str, view0: str = "frame") -> tuple[list, list]:
     """The images FEM scores for ``o`` under ``source``, with the object's mask in each (in frames,
-    SOIM's mask grown as the agent grows it)."""
-    if source == "frames":
-        from splatsearch.perception.base import dilate_mask
-        from splatsearch.perception.config import NVSMConfig
+    SOIM's mask grown as the agent grows it). Rendered sources share view 0: the whole reference frame
+    (``view0="frame"``, as the agent's ``fem.view0``) or NVSM's crop of it ("crop")."""
+    from splatsearch.perception.base import dilate_mask
+    from splatsearch.perception.config import NVSMConfig
 
-        px = NVSMConfig().object_mask_dilate_px
+    px = NVSMConfig().object_mask_dilate_px
+    if source == "frames":
         return [f[0] for f in o.frames], [dilate_mask(f[1], px) for f in o.frames]
     imgs, masks, _ = views[o.index][source]
-    return list(imgs), list(masks)
+    imgs, masks = list(imgs), list(masks)
+    if view0 == "frame":
+        imgs[0], masks[0] = o.reference.rgb, dilate_mask(o.reference.mask, px)
+    return imgs, masks
 
 
 class _HomeScorer:
     """FEM's E of every view of one home's objects against a goal, per matcher variant; each view's
     features and appearance are computed once per home (they do not depend on the goal side)."""
 
-    def __init__(self, views: dict):
-        self.views, self._features, self._appearance = views, {}, {}
+    def __init__(self, views: dict, view0: str = "frame"):
+        self.views, self.view0, self._features, self._appearance = views, view0, {}, {}
 
     def goal(self, variant: str, matcher, goal: LabGoal):
         """The goal side: its features and (gated variants) its appearance."""
@@ -241,7 +245,7 @@ class _HomeScorer:
         from splatsearch.fem import object_appearance
 
         v, (fg, ga) = MATCHERS[variant], goal_side
-        imgs, masks = _object_views(o, self.views, source)
+        imgs, masks = _object_views(o, self.views, source, self.view0)
         key = (matcher.root, v.on_object, o.index, source)
         if key not in self._features:
             self._features[key] = [matcher.features(im, "view", m if v.on_object else None)
@@ -254,12 +258,12 @@ class _HomeScorer:
         return imgs, e
 
 
-def score_home(explore_path: Path, views_path: Path, matchers: list[str]) -> list[dict]:
+def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0: str = "frame") -> list[dict]:
     """Step 3 for one home: one row per (goal, source, matcher) with the true and best-rival s_max. s_max is
     FEM's (max over an object's views of E)."""
     state = pickle.loads(Path(explore_path).read_bytes())
     views = pickle.loads(Path(views_path).read_bytes())
-    scorer = _HomeScorer(views)
+    scorer = _HomeScorer(views, view0)
     rows = []
     for variant in matchers:
         matcher = _matcher(variant)
@@ -299,8 +303,8 @@ def fidelity_home(explore_path: Path, views_path: Path) -> dict:
 
 
 def _score_job(job) -> tuple[list[dict], dict]:
-    explore_path, views_path, matchers = job
-    return score_home(explore_path, views_path, matchers), dict(fidelity_home(explore_path, views_path))
+    explore_path, views_path, matchers, view0 = job
+    return score_home(explore_path, views_path, matchers, view0), dict(fidelity_home(explore_path, views_path))
 
 
 def summarize(rows: list[dict], taus: dict[str, int]) -> list[dict]:
@@ -349,7 +353,7 @@ def markdown(table: list[dict], fidelity: dict, title: str) -> str:
 
 
 def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, variant: str, path: Path,
-                    limit: int = 6) -> Path | None:
+                    limit: int = 6, view0: str = "frame") -> Path | None:
     """Goals whose true instance is not ranked first under (source, matcher), a row each: the goal image,
     then four views of the true object and four of the best-scoring rival, each tile with its E."""
     import cv2
@@ -372,7 +376,7 @@ def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, v
         state, views = pickle.loads(Path(ep).read_bytes()), pickle.loads(Path(vp).read_bytes())
         goal = next(g for g in state["goals"] if g.episode == r["episode"])
         true, same = _true_entry(goal, state["objects"])
-        scorer = _HomeScorer(views)
+        scorer = _HomeScorer(views, view0)
         side = scorer.goal(variant, matcher, goal)
 
         def scored(o):
@@ -418,7 +422,7 @@ def recognition(args: argparse.Namespace) -> int:
             print(f"explored {i + 1}/{len(jobs)}: {p.name}", flush=True)
         rendered = list(pool.map(render_home, [(p, tuple(args.nvsm), tag) for p in explored]))
         print(f"views rendered ({tag})", flush=True)
-        scored = list(pool.map(_score_job, [(e, v, matchers) for e, v in zip(explored, rendered)]))
+        scored = list(pool.map(_score_job, [(e, v, matchers, args.view0) for e, v in zip(explored, rendered)]))
     rows, fidelity = [], defaultdict(list)
     for home_rows, home_fidelity in scored:
         rows += home_rows
@@ -428,12 +432,12 @@ def recognition(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     title = (f"Recognition lab: {len({r['episode'] for r in rows})} val_hard goals in {len(homes)} homes, "
-             f"{args.steps} exploration steps, NVSM {tag}")
+             f"{args.steps} exploration steps, NVSM {tag}, FEM's view 0: {args.view0}")
     text = markdown(summarize(rows, taus), fidelity, title)
     preset = _agent_config().fem.tau_m
     text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
                             f"the same at the splatsearch preset's tau_m = {preset}")
-    pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png")
+    pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png", view0=args.view0)
             for s in SOURCES for m in matchers]
     (out / "table.md").write_text(text)
     (out / "rows.json").write_text(json.dumps({"taus": taus, "rows": rows}, indent=1))
@@ -458,6 +462,9 @@ def add_parser(s) -> None:
     r.add_argument("--matchers", default="sift,asift,asift_colour",
                    help=f"comma list of {', '.join(MATCHERS)} (default: sift,asift,asift_colour: the FEM before "
                         "issue 12, ASIFT, and ASIFT with the appearance gate)")
+    r.add_argument("--view0", choices=("frame", "crop"), default="frame",
+                   help="FEM's view 0 of the rendered sources: the whole robot frame (default, as fem.view0) or "
+                        "NVSM's square crop of it")
     r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
     r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
     r.add_argument("--num-workers", type=int, default=2, help="processes for exploring and rendering")

@@ -54,8 +54,11 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
         if agent.pipeline is not None:
             rows["vcicn"] = agent.complete_views(entry, views)[0]
         rows["simulator"] = np.concatenate([views.images[:1], truth])
-        counts = {k: object_score(goal, v, agent.backends.matcher, agent.cfg.fem, views.object_masks[:len(v)],
-                                  agent.goal_features, agent.goal_appearance).counts for k, v in rows.items()}
+        counts = {}
+        for k, v in rows.items():  # as the agent scores them: view 0 is the robot frame (fem.view0)
+            images, masks = agent.fem_views(views, v)
+            counts[k] = object_score(goal, images, agent.backends.matcher, agent.cfg.fem, masks, agent.goal_features,
+                                     agent.goal_appearance).counts
         calls.append({"step": agent.steps, "rows": rows, "counts": counts, "goal": goal})
 
     agent.on_nvsm.append(on_nvsm)

@@ -288,7 +288,7 @@ class SplatSearchAgent:
             if self.goal_image is None:
                 continue
             if self.pipeline is None:
-                self._score(entry, views.images, views.object_masks, "nvsm")
+                self._score(entry, *self.fem_views(views, views.images), "nvsm")
             elif self._pool is not None and self.cfg.vcicn.asynchronous:
                 self.pending.append((entry.index, views, self._pool.submit(self.complete_views, entry, views)))
             else:
@@ -334,7 +334,19 @@ class SplatSearchAgent:
 
     def _finish(self, index: int, views: NovelViews, images: np.ndarray, source: str, seconds: float) -> None:
         self.module_seconds["vcicn"] += seconds
-        self._score(self.db.entries[index], images, views.object_masks[:len(images)], source)
+        self._score(self.db.entries[index], *self.fem_views(views, images), source)
+
+    def fem_views(self, views: NovelViews, images: np.ndarray) -> tuple[list, list]:
+        """What FEM scores for one NVSM call: ``images`` (its renders, or VCICN's completions; the first
+        ``len(images)`` views) with each view's object mask. View 0 is the whole robot frame, its SOIM mask
+        grown as frames' are (``fem.view0="frame"``, the paper's I_0), or NVSM's square crop ("crop")."""
+        images, masks = list(images), list(views.object_masks[:len(images)])
+        if self.cfg.fem.view0 == "frame":
+            ref = views.reference
+            images[0], masks[0] = ref.rgb, dilate_mask(ref.mask, self.cfg.nvsm.object_mask_dilate_px)
+        elif self.cfg.fem.view0 != "crop":
+            raise ValueError(f"fem.view0 must be 'frame' or 'crop', got {self.cfg.fem.view0!r}")
+        return images, masks
 
     def _collect(self, block: bool) -> None:
         still = []
@@ -345,8 +357,8 @@ class SplatSearchAgent:
                 still.append((index, views, fut))
         self.pending = still
 
-    def _score(self, entry: ObjectEntry, images: np.ndarray, masks: np.ndarray, source: str) -> None:
-        """FEM on ``images`` (N, H, W, 3); ``masks`` (N, H, W) where they show the object (for
+    def _score(self, entry: ObjectEntry, images, masks, source: str) -> None:
+        """FEM on ``images`` (N images (H, W, 3)); ``masks`` (N (H, W)) where they show the object (for
         ``fem.on_object`` and the appearance gate)."""
         with self._timer("fem"):
             s = object_score(self.goal_image, images, self.backends.matcher, self.cfg.fem, masks,

@@ -57,21 +57,23 @@ def object_appearance(image: np.ndarray, mask: np.ndarray | None = None) -> np.n
     return np.sqrt(h / total) if total > 0 else h
 
 
-def object_score(goal: np.ndarray, views: np.ndarray, matcher: Matcher, config: FEMConfig | None = None,
-                 view_masks: np.ndarray | None = None, goal_features=None,
-                 goal_appearance: np.ndarray | None = None) -> ObjectScore:
-    """Score the views (N, H, W, 3) uint8 of one object against the goal image (H', W', 3) uint8.
+def object_score(goal: np.ndarray, views, matcher: Matcher, config: FEMConfig | None = None,
+                 view_masks=None, goal_features=None, goal_appearance: np.ndarray | None = None) -> ObjectScore:
+    """Score the views of one object, (N, H, W, 3) uint8 or a list of N (H_i, W_i, 3) uint8 (NVSM's renders
+    beside the whole robot frame, ``fem.view0``), against the goal image (H', W', 3) uint8.
 
-    ``view_masks`` (N, H, W) bool: where each view shows the object; keypoints elsewhere are ignored when
+    ``view_masks`` (N, H, W) bool, or a list: where each view shows the object; keypoints elsewhere are ignored when
     ``fem.on_object``, and the appearance gate (``fem.appearance_min`` > 0) reads the object's colour
     there. ``goal_features``: the goal's precomputed features (:func:`goal_features`), reused across
     objects; ``goal_appearance``: :func:`object_appearance` of the goal object (default: all of I^g)."""
     cfg = config or FEMConfig()
-    views = np.asarray(views)
-    if views.ndim != 4 or len(views) == 0:
-        raise ValueError(f"views must be (N >= 1, H, W, 3), got shape {views.shape}")
-    if view_masks is not None and np.shape(view_masks) != views.shape[:3]:
-        raise ValueError(f"view_masks {np.shape(view_masks)} must be (N, H, W) = {views.shape[:3]}")
+    views = [np.asarray(v) for v in views]
+    if not views or any(v.ndim != 3 or v.shape[2] != 3 for v in views):
+        raise ValueError(f"views must be N >= 1 images (H, W, 3), got shapes {[v.shape for v in views]}")
+    if view_masks is not None and (len(view_masks) != len(views) or
+                                   any(np.shape(m) != v.shape[:2] for m, v in zip(view_masks, views))):
+        raise ValueError(f"view_masks {[np.shape(m) for m in view_masks]} must be one (H, W) per view: "
+                         f"{[v.shape[:2] for v in views]}")
     gated = cfg.appearance_min > 0
     if (cfg.on_object or gated) and view_masks is None:
         raise ValueError("fem.on_object and fem.appearance_min need view_masks: where each view shows the object")
@@ -95,7 +97,7 @@ def goal_features(goal: np.ndarray, matcher: Matcher, mask: np.ndarray | None = 
     return matcher.features(goal, "goal", mask)
 
 
-def _counts(goal: np.ndarray, views: np.ndarray, matcher: Matcher, view_masks, fg) -> list[int]:
+def _counts(goal: np.ndarray, views: list, matcher: Matcher, view_masks, fg) -> list[int]:
     """E(I^g, I_i) for every view; a matcher with ``features`` reuses the goal's features."""
     if not hasattr(matcher, "features"):
         if view_masks is not None:

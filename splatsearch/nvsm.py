@@ -43,6 +43,7 @@ class NovelViews:
     elevation_deg: float  # after the floor constraint
     renders: int  # map renders made, the occlusion check's replacements included
     object_masks: np.ndarray  # (N_R, H, W) bool, where each view shows the object (FEM's fem.on_object)
+    reference: ReferenceView  # the whole robot frame that view 0 crops (FEM's fem.view0="frame")
 
 
 def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float, elevation_deg: float) -> np.ndarray:
@@ -176,7 +177,7 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
     on_object = object_masks(entry.points, kept_poses[1:], K, size, np.stack(depths[1:]), cfg.object_mask_dilate_px)
     return NovelViews(np.stack(images), masks, kept_poses, np.stack([K0] + [K] * (cfg.n_views - 1)),
                       opacity, (np.asarray(kept_az) + 180.0) % 360.0 - 180.0, np.asarray(occluded), c,
-                      radius, elevation, renders, np.concatenate([mask0[None], on_object]))
+                      radius, elevation, renders, np.concatenate([mask0[None], on_object]), entry.reference)
 
 
 def camera_in_free_space(occupancy, pose: np.ndarray, object_points: np.ndarray, wall_clearance_m: float = 0.0,

@@ -164,17 +164,52 @@ def test_oracle_views_render_nvsm_cameras_with_the_simulator(home):
     cfg.nvsm.image_size = 32
     with pytest.raises(ValueError, match="needs view_source"):
         SplatSearchAgent(cfg)
-    agent = SplatSearchAgent(cfg, view_source=OracleViews(sim))
-    events = []
-    agent.on_nvsm.append(lambda entry, views, obs: events.append(views))
-    obs = sim.reset(eps[0])
-    agent.reset(None, None)
-    for _ in range(12):
-        obs = sim.step(agent.act(obs))
+    agent, events = _oracle_nvsm_calls(sim, eps[0], cfg)
     assert events and agent.gmap is None
     v = events[0]
     assert not v.masks.any() and v.images.shape == (8, 32, 32, 3)
     np.testing.assert_array_equal(v.images[3], sim.render(v.poses_c2w[3], v.Ks[3], (32, 32)).rgb)
+
+
+def _oracle_nvsm_calls(sim, episode, cfg, steps: int = 12):
+    """An explore-only agent with oracle NVSM views, run ``steps`` steps; it and its NovelViews."""
+    from splatsearch.perception.oracle import OracleViews
+
+    agent = SplatSearchAgent(cfg, view_source=OracleViews(sim))
+    events = []
+    agent.on_nvsm.append(lambda entry, views, obs: events.append(views))
+    obs = sim.reset(episode)
+    agent.reset(None, None)
+    for _ in range(steps):
+        obs = sim.step(agent.act(obs))
+    return agent, events
+
+
+def test_fem_scores_the_whole_robot_frame_as_view_0(home):
+    """fem.view0="frame" (the paper's I_0): FEM's view 0 of an NVSM call is the whole frame that NVSM's
+    view 0 crops, with SOIM's mask grown by NVSM's 3 px; views 1.. are NVSM's own. "crop" keeps the crop."""
+    from splatsearch.perception.base import dilate_mask
+
+    sim, eps = home
+    cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False, use_scs=False)
+    cfg.soim.f_O = 1
+    cfg.nvsm.image_size = 32
+    agent, events = _oracle_nvsm_calls(sim, eps[0], cfg)
+    v = events[0]
+    images, masks = agent.fem_views(v, v.images)
+    assert images[0].shape == (sim.camera.height, sim.camera.width, 3)
+    np.testing.assert_array_equal(images[0], v.reference.rgb)
+    np.testing.assert_array_equal(masks[0], dilate_mask(v.reference.mask, 3))
+    assert masks[0].sum() > v.reference.mask.sum()
+    np.testing.assert_array_equal(np.stack(images[1:]), v.images[1:])
+    np.testing.assert_array_equal(np.stack(masks[1:]), v.object_masks[1:])
+    agent.cfg.fem.view0 = "crop"
+    images, masks = agent.fem_views(v, v.images[:1])  # VCICN's fallback: view 0 alone
+    assert len(images) == 1
+    np.testing.assert_array_equal(images[0], v.images[0])
+    agent.cfg.fem.view0 = "whole"
+    with pytest.raises(ValueError, match="fem.view0"):
+        agent.fem_views(v, v.images)
 
 
 def test_navigate_views_pictures_the_goal_through_nvsm(home):

@@ -41,6 +41,18 @@ def test_sift_scores_the_same_object_above_an_unrelated_one():
     assert same.best_view == 1 and same.s_max > 50 and other.s_max < 10
 
 
+def test_views_of_different_sizes_are_scored_each_with_its_mask():
+    """NVSM's renders beside the whole robot frame (fem.view0): one list, one mask per view."""
+    frame, view = np.zeros((6, 10, 3), np.uint8), np.zeros((8, 8, 3), np.uint8)
+    frame[0, 0, 0], view[0, 0, 0] = 9, 4
+    s = object_score(frame, [frame, view], TableMatcher(), FEMConfig(tau_m=9))
+    assert (s.counts, s.best_view, s.match) == ([9, 4], 0, True)
+    masks = [np.ones((6, 10), bool), np.ones((8, 8), bool)]
+    assert object_score(frame, [frame, view], TableMatcher(), None, masks).counts == [9, 4]
+    with pytest.raises(ValueError, match="one \\(H, W\\) per view"):
+        object_score(frame, [frame, view], TableMatcher(), None, masks[::-1])
+
+
 def test_bad_views_are_an_error():
     with pytest.raises(ValueError, match="views must be"):
         object_score(np.zeros((8, 8, 3), np.uint8), np.zeros((0, 8, 8, 3), np.uint8), TableMatcher())

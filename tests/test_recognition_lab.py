@@ -77,3 +77,23 @@ def test_the_lab_gates_each_view_by_appearance_as_fem_does():
     scorer, m = _HomeScorer({}), PixelMatcher()
     assert scorer.counts("asift", m, scorer.goal("asift", m, goal), o, "frames")[1] == [40, 25]
     assert scorer.counts("asift_colour", m, scorer.goal("asift_colour", m, goal), o, "frames")[1] == [0, 25]
+
+
+def test_rendered_sources_share_the_whole_reference_frame_as_view_0():
+    """--view0 frame (the agent's fem.view0): view 0 of every rendered source is the object's whole
+    reference frame with its mask grown 3 px; --view0 crop keeps NVSM's crop; frames are unchanged."""
+    from eval.recognition import _object_views
+    from splatsearch.soim import ReferenceView
+
+    frame = np.full((12, 16, 3), 7, np.uint8)
+    mask = np.zeros((12, 16), bool)
+    mask[6, 8] = True
+    ref = ReferenceView(frame, mask, np.eye(4), np.eye(3))
+    crops, masks = np.zeros((3, 8, 8, 3), np.uint8), np.zeros((3, 8, 8), bool)
+    views = {0: {"hybrid": (crops, masks, masks)}}
+    o = LabObject(0, "chair", np.zeros(3), np.zeros((1, 3)), ref, [(frame, mask)])
+    imgs, ms = _object_views(o, views, "hybrid", "frame")
+    assert imgs[0] is frame and ms[0].sum() == 49 and len(imgs) == 3 and imgs[1].shape == (8, 8, 3)
+    imgs, ms = _object_views(o, views, "hybrid", "crop")
+    assert imgs[0].shape == (8, 8, 3) and not ms[0].any()
+    assert _object_views(o, views, "frames", "frame")[0] == [frame]
