@@ -143,7 +143,8 @@ def report(args: argparse.Namespace) -> int:
     if not any(Path(args.out).glob("*/*/summary.json")):
         raise SystemExit(f"{args.out}: no <agent>/<split>/summary.json (run navigate bench --out {args.out})")
     md = write_bench_tables(Path(args.out), [a for a in args.agents.split(",") if a],
-                            [s for s in args.splits.split(",") if s], args.baseline)
+                            [s for s in args.splits.split(",") if s], args.baseline,
+                            [Path(d) for d in getattr(args, "pool", [])])
     print(md)
     if args.doc:
         update_doc(Path(args.doc), md)
@@ -168,21 +169,33 @@ def _signed_ci(d: dict) -> str:
     return "-" if math.isnan(d["mean"]) else f"{d['mean']:+.3f} [{ci}]"
 
 
-def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str = "frontier_greedy") -> str:
+def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str = "frontier_greedy",
+                       pool: list[Path] = ()) -> str:
     """table.md / table.json over every finished cell under ``out`` (``<agent>/<split>/summary.json``),
     so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -.
     Each cell is summarised again from its ``episodes.jsonl``, so the intervals are always today's.
     Every agent's cell also gets its SR and SPL minus ``baseline``'s over the episodes both ran, with
-    paired-bootstrap 95% intervals (``paired`` in table.json)."""
+    paired-bootstrap 95% intervals (``paired`` in table.json).
+
+    ``pool``: more run folders (another episode set) whose cells join ``out``'s of the same agent and
+    split; an episode is paired with the baseline's in its own folder, as the same ids in two folders are
+    different episodes. The pooled tables are returned only: nothing is written under ``out``."""
     import json
 
     from splatsearch.stats import format_ci
 
     from .runner import paired_differences, read_results, summarize
 
+    def rows(agent: str, split: str) -> list[dict]:
+        found = read_results(out / agent / split / "episodes.jsonl")
+        for i, folder in enumerate(pool):
+            f = folder / agent / split / "episodes.jsonl"
+            found += [{**r, "scene_id": f"pool{i}:{r['scene_id']}"} for r in (read_results(f) if f.exists() else [])]
+        return found
+
     cells = {}
     for f in sorted(out.glob("*/*/summary.json")):
-        cells.setdefault(f.parent.parent.name, {})[f.parent.name] = summarize(read_results(f.parent / "episodes.jsonl"))
+        cells.setdefault(f.parent.parent.name, {})[f.parent.name] = summarize(rows(f.parent.parent.name, f.parent.name))
     agents = [a for a in agents if a in cells] + sorted(set(cells) - set(agents))
     splits = sorted(set(splits) | {s for c in cells.values() for s in c})
 
@@ -195,8 +208,7 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     for a in cells:
         for s in cells[a]:
             if a != baseline and s in cells.get(baseline, {}):
-                cells[a][s]["paired"] = {"baseline": baseline, **paired_differences(
-                    read_results(out / a / s / "episodes.jsonl"), read_results(out / baseline / s / "episodes.jsonl"))}
+                cells[a][s]["paired"] = {"baseline": baseline, **paired_differences(rows(a, s), rows(baseline, s))}
 
     lines = ["| agent | " + " | ".join(f"{s} SR (n) | {s} SPL" for s in splits) + " |",
              "|---|" + "---|---|" * len(splits)]
@@ -239,8 +251,9 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
                 lines.append(f"| {a} | {s} | {c['episodes']} | {num(c.get('matched_no_stop'), '{}')} | "
                              f"{num(c.get('near_goal_no_success'), '{}')} |")
     md = "\n".join(lines) + "\n"
-    (out / "table.md").write_text(md)
-    (out / "table.json").write_text(json.dumps(cells, indent=2))
+    if not pool:
+        (out / "table.md").write_text(md)
+        (out / "table.json").write_text(json.dumps(cells, indent=2))
     return md
 
 
@@ -286,6 +299,9 @@ def register(sub) -> None:
     t.add_argument("--out", required=True, help="a navigate bench --out folder")
     t.add_argument("--agents", default="", help="row order (default: every agent found)")
     t.add_argument("--splits", default="", help="column order (default: every split found)")
+    t.add_argument("--pool", action="append", default=[], metavar="DIR",
+                   help="another bench --out folder (another episode set) whose cells are pooled with --out's, "
+                        "each episode paired within its own folder; repeatable; writes no table files")
     _report_args(t)
     t.set_defaults(func=report)
 

@@ -91,3 +91,22 @@ def test_report_tables_and_doc_region(tmp_path):
     doc.write_text("no markers here\n")
     with pytest.raises(SystemExit, match="bench:begin"):
         main(args)
+
+
+def test_report_pools_a_second_episode_set_pairing_within_each(tmp_path, capsys):
+    """--pool: a second folder with the same episode ids (another episode set) joins the cells; each
+    episode is paired with the baseline's in its own folder, and nothing is written under --out."""
+    sets = {"a": ([1, 0], [1, 1]), "b": ([0, 0], [1, 0])}  # (frontier_greedy, splatsearch) successes
+    for folder, (base, mine) in sets.items():
+        for name, succ in (("frontier_greedy", base), ("splatsearch", mine)):
+            rows = [_row("s/0", i, s, 0.5 * s) for i, s in enumerate(succ)]
+            cell = tmp_path / folder / name / "val_hard"
+            cell.mkdir(parents=True)
+            (cell / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+            write_summary(rows, cell, name)
+    assert main(["navigate", "report", "--out", str(tmp_path / "a"), "--pool", str(tmp_path / "b")]) == 0
+    out = capsys.readouterr().out
+    # 4 pairs: differences 0, 1 (set a) and 1, 0 (set b): mean +0.5; SR 3/4 against 1/4
+    assert "| splatsearch | val_hard | 4 | +0.500 [" in out
+    assert "| splatsearch | 0.750 [" in out and "| frontier_greedy | 0.250 [" in out
+    assert not (tmp_path / "a" / "table.md").exists()
