@@ -250,12 +250,12 @@ class _HomeScorer:
         if key not in self._features:
             self._features[key] = [matcher.features(im, "view", m if v.on_object else None)
                                    for im, m in zip(imgs, masks)]
-        e = [matcher.correspondences_of(fg, f) for f in self._features[key]]
-        if v.appearance_min > 0:
+        passes = [True] * len(imgs)
+        if v.appearance_min > 0:  # as FEM does: only views that pass the colour test are matched
             if (o.index, source) not in self._appearance:
                 self._appearance[o.index, source] = [object_appearance(im, m) for im, m in zip(imgs, masks)]
-            e = [c if float(ga @ a) >= v.appearance_min else 0 for c, a in zip(e, self._appearance[o.index, source])]
-        return imgs, e
+            passes = [float(ga @ a) >= v.appearance_min for a in self._appearance[o.index, source]]
+        return imgs, [matcher.correspondences_of(fg, f) if ok else 0 for f, ok in zip(self._features[key], passes)]
 
 
 def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0: str = "frame") -> list[dict]:

@@ -144,7 +144,7 @@ def report(args: argparse.Namespace) -> int:
         raise SystemExit(f"{args.out}: no <agent>/<split>/summary.json (run navigate bench --out {args.out})")
     md = write_bench_tables(Path(args.out), [a for a in args.agents.split(",") if a],
                             [s for s in args.splits.split(",") if s], args.baseline,
-                            [Path(d) for d in getattr(args, "pool", [])])
+                            [Path(d) for d in args.pool])
     print(md)
     if args.doc:
         update_doc(Path(args.doc), md)
@@ -293,7 +293,7 @@ def register(sub) -> None:
     b.add_argument("--splits", default="val,val_hard", help="comma list of splits (default: %(default)s)")
     _report_args(b)
     _common(b)
-    b.set_defaults(func=bench)
+    b.set_defaults(func=bench, pool=[])
     t = s.add_parser("report", help="the bench's tables from the finished cells under --out, without running; "
                                     "--doc rewrites them in a page (docs/bench.md)")
     t.add_argument("--out", required=True, help="a navigate bench --out folder")

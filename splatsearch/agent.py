@@ -146,8 +146,8 @@ class SplatSearchAgent:
         self.gmap = OnlineGaussianMap(cfg.gaussians) if cfg.use_gaussian_map else None
         self.db = ObjectDatabase(cfg.soim)
         self.keyframes = KeyframeStore(cfg.reprojection) if cfg.nvsm_views in ("reprojection", "hybrid") else None
-        masks = cfg.fem.on_object or cfg.fem.appearance_min > 0
-        self.goal_mask = self._goal_mask(goal_observation) if goal_image is not None and masks else None
+        needs_goal_mask = cfg.fem.on_object or cfg.fem.appearance_min > 0
+        self.goal_mask = self._goal_mask(goal_observation) if goal_image is not None and needs_goal_mask else None
         self.goal_features = (goal_features(goal_image, self.backends.matcher,
                                             self.goal_mask if cfg.fem.on_object else None)
                               if goal_image is not None else None)
@@ -265,13 +265,10 @@ class SplatSearchAgent:
         for entry, due, mask in entries:
             if self.matched is not None:
                 break
-            # the object in the frame: SOIM's mask grown as NVSM's projected masks are, so that FEM's
-            # appearance gate reads frames and NVSM views alike
-            frame = obs.rgb[None], dilate_mask(mask, self.cfg.nvsm.object_mask_dilate_px)[None]
             if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
                     (self.cfg.nvsm_views == "map" and self.gmap is None):
                 if self.goal_image is not None:
-                    self._score(entry, *frame, "frame")
+                    self._score_frame(entry, obs, mask, "frame")
                 continue
             if not due:
                 continue
@@ -281,7 +278,7 @@ class SplatSearchAgent:
                                              lambda pose: self._camera_free(pose, entry))
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:
-                    self._score(entry, *frame, f"fallback:nvsm:{e}")
+                    self._score_frame(entry, obs, mask, f"fallback:nvsm:{e}")
                 continue
             for hook in self.on_nvsm:
                 hook(entry, views, obs)
@@ -356,6 +353,11 @@ class SplatSearchAgent:
             else:
                 still.append((index, views, fut))
         self.pending = still
+
+    def _score_frame(self, entry: ObjectEntry, obs: Observation, mask: np.ndarray, source: str) -> None:
+        """FEM on the robot's frame, the object's SOIM mask grown as NVSM's projected masks are, so that
+        the appearance gate reads frames and NVSM views alike."""
+        self._score(entry, obs.rgb[None], dilate_mask(mask, self.cfg.nvsm.object_mask_dilate_px)[None], source)
 
     def _score(self, entry: ObjectEntry, images, masks, source: str) -> None:
         """FEM on ``images`` (N images (H, W, 3)); ``masks`` (N (H, W)) where they show the object (for

@@ -77,12 +77,16 @@ def object_score(goal: np.ndarray, views, matcher: Matcher, config: FEMConfig | 
     gated = cfg.appearance_min > 0
     if (cfg.on_object or gated) and view_masks is None:
         raise ValueError("fem.on_object and fem.appearance_min need view_masks: where each view shows the object")
-    counts = _counts(goal, views, matcher, view_masks if cfg.on_object else None, goal_features)
-    similarity = None
-    if gated:
+    similarity, keep = None, list(range(len(views)))
+    if gated:  # the colour test is cheap: match only the views that pass it
         ga = object_appearance(goal) if goal_appearance is None else goal_appearance
         similarity = [float(ga @ object_appearance(v, m)) for v, m in zip(views, view_masks)]
-        counts = [c if a >= cfg.appearance_min else 0 for c, a in zip(counts, similarity)]
+        keep = [i for i, a in enumerate(similarity) if a >= cfg.appearance_min]
+    counts = [0] * len(views)
+    kept = _counts(goal, [views[i] for i in keep], matcher,
+                   [view_masks[i] for i in keep] if cfg.on_object else None, goal_features)
+    for i, c in zip(keep, kept):
+        counts[i] = c
     i_star = int(np.argmax(counts))
     return ObjectScore(counts[i_star], i_star, counts, counts[i_star] >= cfg.tau_m, similarity)
 
