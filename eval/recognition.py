@@ -39,11 +39,19 @@ RENDERED = ("map", "reprojection", "hybrid")
 @dataclass(frozen=True)
 class Variant:
     """A FEM matcher variant: SiftMatcher options, whether only keypoints on the object count
-    (``fem.on_object``), and the appearance gate (``fem.appearance_min``, 0 = off)."""
+    (``fem.on_object``), and the appearance gate (``fem.appearance_min``, 0 = off; ``fem.appearance_view0``)."""
 
     sift: dict
     on_object: bool = False
     appearance_min: float = 0.0
+    appearance_view0: bool = False
+
+    def fem(self, nvsm_call: bool = True):
+        """Its FEMConfig; a robot frame is scored alone (``nvsm_call=False``), so it has no view 0."""
+        from splatsearch.perception.config import FEMConfig
+
+        return FEMConfig(on_object=self.on_object, appearance_min=self.appearance_min,
+                         appearance_view0=self.appearance_view0 and nvsm_call)
 
 
 MATCHERS = {"sift": Variant({}), "rootsift": Variant({"root": True}), "asift": Variant({"affine_goal": True}),
@@ -54,7 +62,8 @@ MATCHERS = {"sift": Variant({}), "rootsift": Variant({"root": True}), "asift": V
             "asift_ransac1_obj": Variant({"affine_goal": True, "ransac_px": 1.0}, True),
             "sift_colour": Variant({}, appearance_min=0.9),
             "asift_colour": Variant({"affine_goal": True}, appearance_min=0.9),
-            "asift_colour0.85": Variant({"affine_goal": True}, appearance_min=0.85)}
+            "asift_colour0.85": Variant({"affine_goal": True}, appearance_min=0.85),
+            "asift_colour_v0": Variant({"affine_goal": True}, appearance_min=0.9, appearance_view0=True)}
 FRAMES_PER_OBJECT = 12
 CACHE_VERSION = 2
 
@@ -242,7 +251,7 @@ class _HomeScorer:
 
     def counts(self, variant: str, matcher, goal_side, o: LabObject, source: str) -> tuple[list, list[int]]:
         """``o``'s images under ``source`` and E of each against the goal, 0 where the gate rejects it."""
-        from splatsearch.fem import object_appearance
+        from splatsearch.fem import gated_views, object_appearance
 
         v, (fg, ga) = MATCHERS[variant], goal_side
         imgs, masks = _object_views(o, self.views, source, self.view0)
@@ -250,12 +259,12 @@ class _HomeScorer:
         if key not in self._features:
             self._features[key] = [matcher.features(im, "view", m if v.on_object else None)
                                    for im, m in zip(imgs, masks)]
-        passes = [True] * len(imgs)
+        keep = range(len(imgs))
         if v.appearance_min > 0:  # as FEM does: only views that pass the colour test are matched
             if (o.index, source) not in self._appearance:
                 self._appearance[o.index, source] = [object_appearance(im, m) for im, m in zip(imgs, masks)]
-            passes = [float(ga @ a) >= v.appearance_min for a in self._appearance[o.index, source]]
-        return imgs, [matcher.correspondences_of(fg, f) if ok else 0 for f, ok in zip(self._features[key], passes)]
+            keep = gated_views([float(ga @ a) for a in self._appearance[o.index, source]], v.fem(source != "frames"))
+        return imgs, [matcher.correspondences_of(fg, f) if i in keep else 0 for i, f in enumerate(self._features[key])]
 
 
 def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0: str = "frame") -> list[dict]:

@@ -73,6 +73,9 @@ class AgentConfig:
     # warped into the cameras, "hybrid" reprojection with the map filling its holes; "simulator": the
     # oracle_nvsm diagnostic
     nvsm_views: str = "map"
+    # ours: FEM also scores the robot's frame at every sighting of a candidate, beside the NVSM views it
+    # scores when NVSM is due (the paper matches NVSM's views, view 0 among them, only then)
+    score_frames: bool = False
     reprojection: ReprojectionConfig = field(default_factory=ReprojectionConfig)
     backends: BackendsConfig = field(default_factory=BackendsConfig)
     gaussians: MapConfig = field(default_factory=MapConfig)
@@ -265,12 +268,11 @@ class SplatSearchAgent:
         for entry, due, mask in entries:
             if self.matched is not None:
                 break
-            if self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
-                    (self.cfg.nvsm_views == "map" and self.gmap is None):
-                if self.goal_image is not None:
-                    self._score_frame(entry, obs, mask, "frame")
-                continue
-            if not due:
+            frames_only = self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
+                (self.cfg.nvsm_views == "map" and self.gmap is None)
+            if (frames_only or self.cfg.score_frames) and self.goal_image is not None:
+                self._score_frame(entry, obs, mask, "frame")
+            if frames_only or not due or self.matched is not None:
                 continue
             try:
                 with self._timer("nvsm"):

@@ -10,7 +10,10 @@ Ours, beside the paper:
 - ``fem.appearance_min``: a view's E counts only if the object's colour in it looks like the goal
   object's: the Bhattacharyya coefficient of their hue-saturation histograms (:func:`object_appearance`,
   inside the object's mask in the view and the goal object's mask in I^g) is at least ``appearance_min``.
-  E stays the number of correspondences; the gate sets it to 0 for a view of another-looking object.
+  E stays the number of correspondences; the gate sets it to 0 for a view of another-looking object;
+- ``fem.appearance_view0``: renders shift an object's colour (the map's fill, blended keyframes), the
+  robot's frame does not; when view 0, the robot's frame of the object, passes the gate, every view is
+  matched.
 """
 
 from __future__ import annotations
@@ -81,7 +84,7 @@ def object_score(goal: np.ndarray, views, matcher: Matcher, config: FEMConfig | 
     if gated:  # the colour test is cheap: match only the views that pass it
         ga = object_appearance(goal) if goal_appearance is None else goal_appearance
         similarity = [float(ga @ object_appearance(v, m)) for v, m in zip(views, view_masks)]
-        keep = [i for i, a in enumerate(similarity) if a >= cfg.appearance_min]
+        keep = gated_views(similarity, cfg)
     counts = [0] * len(views)
     kept = _counts(goal, [views[i] for i in keep], matcher,
                    [view_masks[i] for i in keep] if cfg.on_object else None, goal_features)
@@ -89,6 +92,14 @@ def object_score(goal: np.ndarray, views, matcher: Matcher, config: FEMConfig | 
         counts[i] = c
     i_star = int(np.argmax(counts))
     return ObjectScore(counts[i_star], i_star, counts, counts[i_star] >= cfg.tau_m, similarity)
+
+
+def gated_views(similarity: list[float], config: FEMConfig) -> list[int]:
+    """The views that pass the appearance gate, given each view's similarity to the goal object: those at
+    ``appearance_min`` or above, or all of them when view 0 passes and ``appearance_view0``."""
+    if config.appearance_view0 and similarity and similarity[0] >= config.appearance_min:
+        return list(range(len(similarity)))
+    return [i for i, a in enumerate(similarity) if a >= config.appearance_min]
 
 
 def goal_features(goal: np.ndarray, matcher: Matcher, mask: np.ndarray | None = None):

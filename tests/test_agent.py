@@ -212,6 +212,43 @@ def test_fem_scores_the_whole_robot_frame_as_view_0(home):
         agent.fem_views(v, v.images)
 
 
+def test_score_frames_adds_the_robot_frame_of_every_sighting_beside_nvsm(home):
+    """score_frames: FEM also scores the robot's frame at each sighting, NVSM calls included; without it
+    only NVSM calls are scored. f_O = 2 leaves sightings where NVSM is not due."""
+    from splatsearch.perception.oracle import OracleViews
+    from splatsearch.sim.episodes import render_goal_observation
+
+    sim, eps = home
+    ep = next(e for e in eps if e.object_category == "chair")
+
+    def recognitions(score_frames):
+        cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False, score_frames=score_frames)
+        cfg.soim.f_O, cfg.nvsm.image_size, cfg.fem.tau_m = 2, 32, 10 ** 6  # never a match: every sighting scored
+        agent = SplatSearchAgent(cfg, view_source=OracleViews(sim))
+        seen, soim = [], agent._soim
+
+        def sightings(obs):
+            out = soim(obs)
+            seen.extend((agent.steps, e.index) for e, _, _ in out)
+            return out
+
+        agent._soim = sightings
+        goal = render_goal_observation(sim, ep)
+        obs = sim.reset(ep)
+        agent.reset(goal.rgb, ep.object_category, goal)
+        while not sim.stopped and sim.steps < 40:
+            obs = sim.step(agent.act(obs))
+        return agent.recognitions, seen
+
+    plain, seen = recognitions(False)
+    assert plain and {r.source for r in plain} == {"nvsm"}
+    both, seen = recognitions(True)
+    frames = [(r.step, r.entry) for r in both if r.source == "frame"]
+    assert frames == seen  # one frame score per sighting, in order
+    nvsm = [(r.step, r.entry) for r in both if r.source == "nvsm"]
+    assert nvsm and set(nvsm) <= set(frames) and len(nvsm) < len(frames)
+
+
 def test_navigate_views_pictures_the_goal_through_nvsm(home):
     """navigate views with the oracle_nvsm diagnostic: the goal chair's NVSM call is pictured, and as
     its "map" views come from the simulator too, both rows score the same against the goal image

@@ -176,6 +176,28 @@ def test_the_appearance_gate_zeroes_views_of_another_looking_object():
         object_score(goal, views, TableMatcher(), gate)
 
 
+def test_a_view0_that_passes_the_gate_lets_every_view_be_matched():
+    """``fem.appearance_view0``: view 0 (the robot's frame) passing the colour test admits renders whose
+    colour shifted; when it fails, each view is gated on its own."""
+    from splatsearch.fem import object_appearance
+
+    red, blue = (220, 30, 30), (30, 30, 220)
+    goal, goal_mask = _object_image([red])
+    (vr, mr), (vb, mb) = _object_image([red]), _object_image([blue])
+    ga = object_appearance(goal, goal_mask)
+    gate = FEMConfig(tau_m=20, appearance_min=0.9, appearance_view0=True)
+    views = np.stack([vr, vb, vb])  # view 0 red as the goal, two renders turned blue
+    views[:, 0, 0, 0] = [5, 25, 30]
+    masks = np.stack([mr, mb, mb])
+    assert object_score(goal, views, TableMatcher(), gate, masks, goal_appearance=ga).counts == [5, 25, 30]
+    per_view = FEMConfig(tau_m=20, appearance_min=0.9)
+    assert object_score(goal, views, TableMatcher(), per_view, masks, goal_appearance=ga).counts == [5, 0, 0]
+    views = np.stack([vb, vr, vb])  # view 0 fails: the red render alone passes
+    views[:, 0, 0, 0] = [5, 25, 30]
+    masks = np.stack([mb, mr, mb])
+    assert object_score(goal, views, TableMatcher(), gate, masks, goal_appearance=ga).counts == [0, 25, 0]
+
+
 def test_goal_pairs_pair_one_instance_as_positives_and_its_rivals_as_negatives(monkeypatch):
     """``perception calibrate``'s pairs (tau_m = 7 comes from them), checked against the object whose
     goal camera rendered each image: a positive is two images of one instance, a negative an image

@@ -77,6 +77,14 @@ def test_the_lab_gates_each_view_by_appearance_as_fem_does():
     scorer, m = _HomeScorer({}), PixelMatcher()
     assert scorer.counts("asift", m, scorer.goal("asift", m, goal), o, "frames")[1] == [40, 25]
     assert scorer.counts("asift_colour", m, scorer.goal("asift_colour", m, goal), o, "frames")[1] == [0, 25]
+    # asift_colour_v0: a rendered source's view 0 passing admits its blue render; frames are scored alone
+    (r0, m0), (b1, m1) = frame(red, 25), frame(blue, 40)
+    o = LabObject(0, "chair", np.zeros(3), np.zeros((1, 3)), None, [(r0, m0), (b1, m1)])
+    scorer = _HomeScorer({0: {"hybrid": (np.stack([r0, b1]), np.stack([m0, m1]), None)}}, view0="crop")
+    side = scorer.goal("asift_colour_v0", m, goal)
+    assert scorer.counts("asift_colour_v0", m, side, o, "hybrid")[1] == [25, 40]
+    assert scorer.counts("asift_colour", m, scorer.goal("asift_colour", m, goal), o, "hybrid")[1] == [25, 0]
+    assert scorer.counts("asift_colour_v0", m, side, o, "frames")[1] == [25, 0]
 
 
 def test_rendered_sources_share_the_whole_reference_frame_as_view_0():

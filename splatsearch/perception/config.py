@@ -85,6 +85,9 @@ class FEMConfig:
     # ours: a view's E counts only if the object's hue-saturation histogram there and the goal object's have
     # a Bhattacharyya coefficient >= this (fem.object_appearance); 0 = off, the paper's FEM
     appearance_min: float = 0.0
+    # ours: when view 0 (the robot's own frame of the object) passes the gate, every view of the NVSM call
+    # is matched, whatever the colour of its render; the others are gated one by one
+    appearance_view0: bool = False
 
 
 @dataclass
