@@ -346,6 +346,21 @@ def calibrated_taus(rows: list[dict], source: str = "simulator") -> dict[str, in
     return out
 
 
+def sweep_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames", "hybrid", "simulator")) -> str:
+    """TPR / FPR of every matcher on ``sources`` at each tau_m of ``thresholds`` (:func:`summarize`'s), to
+    read off the smallest tau_m whose false-positive rate stays under a bound and what it keeps."""
+    matchers = list(dict.fromkeys(r["matcher"] for r in rows))
+    at = {t: {(x["source"], x["matcher"]): x for x in summarize(rows, dict.fromkeys(matchers, t))} for t in thresholds}
+    lines = ["## TPR / FPR by tau_m", "", "| source | matcher | " + " | ".join(str(t) for t in thresholds) + " |",
+             "|---|---|" + "---|" * len(thresholds)]
+    for m in matchers:
+        for source in sources:
+            if (source, m) in at[thresholds[0]]:
+                cells = [f"{at[t][source, m]['tpr']:.3f} / {at[t][source, m]['fpr']:.3f}" for t in thresholds]
+                lines.append(f"| {source} | {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown(table: list[dict], fidelity: dict, title: str) -> str:
     lines = [f"## {title}", "", "| source | matcher | tau_m | goals (with rivals) | ranked first | TPR | FPR |",
              "|---|---|---|---|---|---|---|"]
@@ -446,6 +461,7 @@ def recognition(args: argparse.Namespace) -> int:
     preset = _agent_config().fem.tau_m
     text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
                             f"the same at the splatsearch preset's tau_m = {preset}")
+    text += "\n" + sweep_markdown(rows)
     pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png", view0=args.view0)
             for s in SOURCES for m in matchers]
     (out / "table.md").write_text(text)

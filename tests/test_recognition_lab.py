@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from eval.recognition import LabGoal, LabObject, _true_entry, summarize
+from eval.recognition import LabGoal, LabObject, _true_entry, summarize, sweep_markdown
 
 
 def _row(true, rival, rivals=1, source="hybrid", matcher="asift"):
@@ -23,6 +23,14 @@ def test_ranked_first_tpr_and_fpr_by_hand():
     assert t["fpr"] == 1 / 4  # the rival at 30, over goals with rivals
     (t7,) = summarize(rows, {"asift": 7})
     assert (t7["tpr"], t7["fpr"]) == (4 / 5, 2 / 4)
+
+
+def test_the_threshold_sweep_is_tpr_and_fpr_at_each_tau_m():
+    rows = [_row(20, 3), _row(9, 9), _row(0, 0), _row(16, 30), _row(12, None, rivals=0), _row(9, 1, source="frames")]
+    lines = sweep_markdown(rows, thresholds=[7, 15], sources=("hybrid", "frames")).splitlines()
+    assert lines[2] == "| source | matcher | 7 | 15 |"
+    assert lines[4] == "| hybrid | asift | 0.800 / 0.500 | 0.400 / 0.250 |"
+    assert lines[5] == "| frames | asift | 1.000 / 0.000 | 0.000 / 0.000 |"
 
 
 def test_summaries_are_per_source_and_matcher():

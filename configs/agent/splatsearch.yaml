@@ -13,6 +13,10 @@ map_every: 1
 # into NVSM's cameras, the 3DGS map only filling their holes. The recognition lab picked it
 # (docs/recognition.md: goal ranked first 0.47 vs 0.32 for map renders with ASIFT, 0.12 vs 0.06 with SIFT).
 nvsm_views: hybrid
+# ours: FEM also scores the robot's frame at every sighting of a candidate, beside NVSM's views when NVSM is
+# due (every f_O new viewpoints). The paper scores NVSM's views only; on the bench's val_hard set A this lifted
+# SR from 0.64 to 0.70 (docs/bench.md, round 3)
+score_frames: true
 utility:                 # Eq. 9-10 weights: the paper gives no numbers (ours)
   alpha: 1.0
   beta: 1.0
@@ -31,6 +35,10 @@ fem:
   # lifted the goal's true-positive rate on hybrid views from 0.15 to 0.46 at a false-positive rate no
   # higher than SIFT's at tau_m = 7 on frames (docs/recognition.md). 0 turns it off (the paper's FEM).
   appearance_min: 0.9
+  # ours: when view 0 (the robot's frame of the object) passes the gate, every view of the NVSM call is
+  # matched, whatever colour its render shifted to; in the lab: goal ranked first 0.588 -> 0.624 on hybrid
+  # views, FPR unchanged (docs/recognition.md, round 4)
+  appearance_view0: true
   tau_m: 10              # ours, for ASIFT with the gate: chosen in the recognition lab (docs/recognition.md)
 vcicn:
   num_inference_steps: 20  # ours on CPU; MVInpainter uses 50
