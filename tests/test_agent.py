@@ -47,10 +47,12 @@ def test_agent_finds_the_goal_in_a_small_home(home):
 
 def test_agent_finds_the_goal_through_reprojected_nvsm_views_matching_on_the_object(home):
     """NVSM from reprojected keyframes (no 3DGS map), ASIFT on the goal, keypoints on the object only: the
-    goal chair is matched through NVSM views, with the goal's mask found by the detector in I^g."""
+    goal chair is matched through NVSM views (the preset's score_frames off), with the goal's mask found by
+    the detector in I^g."""
     sim, eps = home
     ep = next(e for e in eps if e.object_category == "chair")
     cfg = load_agent_config("splatsearch", ["use_vcicn=false", "use_gaussian_map=false", "nvsm_views=reprojection",
+                                            "score_frames=false",
                                             "fem.on_object=true", "backends.sift_affine_goal=true",
                                             "nvsm.image_size=96", "fem.tau_m=12"])
     agent = SplatSearchAgent(cfg)
