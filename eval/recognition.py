@@ -367,6 +367,8 @@ def markdown(table: list[dict], fidelity: dict, title: str) -> str:
     for t in table:
         lines.append(f"| {t['source']} | {t['matcher']} | {t['tau_m']} | {t['goals']} ({t['with_rivals']}) | "
                      f"{t['rank1']:.3f} | {t['tpr']:.3f} | {t['fpr']:.3f} |")
+    if not fidelity:
+        return "\n".join(lines) + "\n"
     lines += ["", "| render source | views | PSNR on observed pixels (dB) | SSIM on observed pixels | missing share |",
               "|---|---|---|---|---|"]
     for source, vals in fidelity.items():
@@ -484,9 +486,10 @@ def add_parser(s) -> None:
     r.add_argument("--seed", type=int, default=0, help="seed of the starts and of the episodes")
     r.add_argument("--nvsm", action="append", default=[], metavar="KEY=VALUE",
                    help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
-    r.add_argument("--matchers", default="sift,asift,asift_colour",
-                   help=f"comma list of {', '.join(MATCHERS)} (default: sift,asift,asift_colour: the FEM before "
-                        "issue 12, ASIFT, and ASIFT with the appearance gate)")
+    r.add_argument("--matchers", default="sift,asift,asift_colour_v0",
+                   help=f"comma list of {', '.join(MATCHERS)} (default: sift,asift,asift_colour_v0: the FEM before "
+                        "issue 12, ASIFT, and the splatsearch preset's FEM, ASIFT with the appearance gate that "
+                        "view 0 passing opens for the whole call)")
     r.add_argument("--view0", choices=("frame", "crop"), default="frame",
                    help="FEM's view 0 of the rendered sources: the whole robot frame (default, as fem.view0) or "
                         "NVSM's square crop of it")
