@@ -152,6 +152,7 @@ def report(args: argparse.Namespace) -> int:
     return 0
 
 
+BASELINE = "frontier_greedy"  # the agent every other is paired against by default (the paper's Mod-IIN)
 DOC_BEGIN, DOC_END = "<!-- bench:begin -->", "<!-- bench:end -->"
 
 
@@ -169,7 +170,7 @@ def _signed_ci(d: dict) -> str:
     return "-" if math.isnan(d["mean"]) else f"{d['mean']:+.3f} [{ci}]"
 
 
-def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str = "frontier_greedy",
+def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str = BASELINE,
                        pool: list[Path] = ()) -> str:
     """table.md / table.json over every finished cell under ``out`` (``<agent>/<split>/summary.json``),
     so benches run in parts (say the ablations on val_hard only) share one table; a missing cell is -.
@@ -179,7 +180,9 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
 
     ``pool``: more run folders (another episode set) whose cells join ``out``'s of the same agent and
     split; an episode is paired with the baseline's in its own folder, as the same ids in two folders are
-    different episodes. The pooled tables are returned only: nothing is written under ``out``."""
+    different episodes. The pooled tables are returned only: nothing is written under ``out``. Against
+    another baseline than frontier_greedy the files are ``table_vs_<baseline>.md`` / ``.json``, so that
+    the default table is never overwritten."""
     import json
 
     from splatsearch.stats import format_ci
@@ -252,8 +255,9 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
                              f"{num(c.get('near_goal_no_success'), '{}')} |")
     md = "\n".join(lines) + "\n"
     if not pool:
-        (out / "table.md").write_text(md)
-        (out / "table.json").write_text(json.dumps(cells, indent=2))
+        name = "table" if baseline == BASELINE else f"table_vs_{baseline}"
+        (out / f"{name}.md").write_text(md)
+        (out / f"{name}.json").write_text(json.dumps(cells, indent=2))
     return md
 
 
@@ -270,7 +274,7 @@ def _common(p) -> None:
 
 
 def _report_args(p) -> None:
-    p.add_argument("--baseline", default="frontier_greedy",
+    p.add_argument("--baseline", default=BASELINE,
                    help="every agent's SR and SPL minus this agent's over the same episodes, with paired 95%% intervals")
     p.add_argument("--doc", default=None, help=f"also write the tables into this page between {DOC_BEGIN} and "
                                                f"{DOC_END} (e.g. docs/bench.md)")

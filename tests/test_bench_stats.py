@@ -88,6 +88,9 @@ def test_report_tables_and_doc_region(tmp_path):
     assert "| frontier_greedy | val | 4 | 0 | 0 |" in table
     assert json.loads((tmp_path / "nav" / "table.json").read_text())["splatsearch"]["val"]["paired"]["n"] == 4
     assert main(args) == 0 and doc.read_text() == text  # regenerating changes nothing
+    assert main(["navigate", "report", "--out", str(tmp_path / "nav"), "--baseline", "splatsearch"]) == 0
+    assert (tmp_path / "nav" / "table.md").read_text() == table  # another baseline never overwrites it
+    assert "| frontier_greedy | val | 4 | +0.000 [" in (tmp_path / "nav" / "table_vs_splatsearch.md").read_text()
     doc.write_text("no markers here\n")
     with pytest.raises(SystemExit, match="bench:begin"):
         main(args)
