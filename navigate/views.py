@@ -85,7 +85,9 @@ def views(args: argparse.Namespace) -> int:
     if not 0 <= args.index < len(episodes):
         raise ValueError(f"--index {args.index} is outside the {len(episodes)} episodes of {args.episodes}")
     ep = episodes[args.index]
-    factory = AgentFactory(args.agent, cfg, args.checkpoint, args.agent_overrides)
+    # a frame match would end the episode before NVSM pictures the goal: FEM scores NVSM's calls only
+    # (--agent-set score_frames=true puts the frames back)
+    factory = AgentFactory(args.agent, cfg, args.checkpoint, ["score_frames=false", *args.agent_overrides])
     if factory.agent_cfg is None or factory.agent_cfg.recognition != "nvsm":
         raise ValueError(f"agent {args.agent!r} makes no novel views; use splatsearch or one of its ablations")
     sim = EmbeddedSimulator(ep.scene_id, cfg.sim)
