@@ -263,7 +263,7 @@ class _HomeScorer:
         if v.appearance_min > 0:  # as FEM does: only views that pass the colour test are matched
             if (o.index, source) not in self._appearance:
                 self._appearance[o.index, source] = [object_appearance(im, m) for im, m in zip(imgs, masks)]
-            keep = gated_views([float(ga @ a) for a in self._appearance[o.index, source]], v.fem(source != "frames"))
+            keep = set(gated_views([float(ga @ a) for a in self._appearance[o.index, source]], v.fem(source != "frames")))
         return imgs, [matcher.correspondences_of(fg, f) if i in keep else 0 for i, f in enumerate(self._features[key])]
 
 

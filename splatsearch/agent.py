@@ -265,11 +265,11 @@ class SplatSearchAgent:
     # ---- NVSM + VCICN + FEM ------------------------------------------------------------------------
     def _recognise(self, obs: Observation, entries: list[tuple[ObjectEntry, bool, np.ndarray]]) -> None:
         self._collect(block=False)
+        frames_only = self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
+            (self.cfg.nvsm_views == "map" and self.gmap is None)
         for entry, due, mask in entries:
             if self.matched is not None:
                 break
-            frames_only = self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
-                (self.cfg.nvsm_views == "map" and self.gmap is None)
             if (frames_only or self.cfg.score_frames) and self.goal_image is not None:
                 self._score_frame(entry, obs, mask, "frame")
             if frames_only or not due or self.matched is not None:
