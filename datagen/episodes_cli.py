@@ -51,7 +51,7 @@ def generate(args: argparse.Namespace) -> int:
 
 def show(args: argparse.Namespace) -> int:
     from navigate.visualize import episode_picture, episode_title, save_rgb
-    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import load_episodes, render_goal_image
 
     eps = load_episodes(args.episodes, args.split)
@@ -60,7 +60,7 @@ def show(args: argparse.Namespace) -> int:
     ep = eps[args.index]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    sim = EmbeddedSimulator(ep.scene_id)
+    sim = make_simulator(ep.scene_id)
     goal = render_goal_image(sim, ep)
     stem = f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
     save_rgb(out / f"{stem}_goal.png", goal)

@@ -22,8 +22,9 @@ import numpy as np
 
 from splatsearch import __version__
 from splatsearch.agent import AgentConfig, SplatSearchAgent
-from splatsearch.sim import EmbeddedSimulator, SimConfig
-from splatsearch.sim.objects import prompt_for
+from splatsearch.perception import make_backends
+from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
+from splatsearch.task import prompt_for
 
 from .shards import HarvestedSample, SampleMeta, ShardWriter
 
@@ -45,7 +46,8 @@ def _gt_object(sim: EmbeddedSimulator, category: str, centroid: np.ndarray):
     return min(same, key=lambda o: float(np.linalg.norm(np.asarray(o.center) - centroid)), default=None)
 
 
-def make_sample(sim: EmbeddedSimulator, key: str, entry, views, cfg: HarvestConfig) -> tuple[HarvestedSample | None, str | None, dict]:
+def make_sample(sim: EmbeddedSimulator, key: str, entry, views,
+                cfg: HarvestConfig) -> tuple[HarvestedSample | None, str | None, dict]:
     """Targets at the NVSM cameras, degeneracy checks; returns (sample or None, skip reason, stats)."""
     size = views.images.shape[1:3]
     targets, inst = [], []
@@ -82,8 +84,8 @@ def make_sample(sim: EmbeddedSimulator, key: str, entry, views, cfg: HarvestConf
 
 def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, home_index: int) -> dict:
     """Explore one home and write its shard; returns this home's record for the manifest."""
-    sim = EmbeddedSimulator(scene_id, cfg.sim)
-    agent = SplatSearchAgent(cfg.agent)
+    sim = make_simulator(scene_id, cfg.sim)
+    agent = SplatSearchAgent(cfg.agent, make_backends(cfg.agent.backends, ground_truth=sim.ground_truth))
     rng = np.random.default_rng([seed, home_index])
     record = {"scene_id": scene_id, "home_index": home_index, "seed": seed, "samples": 0, "skipped": [],
               "classes": {}, "missing": [], "psnr_observed": []}

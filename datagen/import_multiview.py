@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from splatsearch.sim.objects import prompt_for
+from splatsearch.task import prompt_for
 
 from .shards import HarvestedSample, SampleMeta
 
@@ -29,7 +29,8 @@ def free_form_mask(rng: np.random.Generator, size: int, coverage: tuple[float, f
     mask = np.zeros((size, size), np.uint8)
     while mask.mean() < target:
         if rng.random() < 0.5:
-            pts = np.cumsum(rng.normal(0, size / 6, size=(int(rng.integers(3, 7)), 2)), axis=0) + rng.uniform(0, size, 2)
+            steps = rng.normal(0, size / 6, size=(int(rng.integers(3, 7)), 2))
+            pts = np.cumsum(steps, axis=0) + rng.uniform(0, size, 2)
             cv2.polylines(mask, [pts.astype(np.int32)], False, 1, int(rng.integers(size // 20 + 1, size // 6 + 2)))
         else:
             c = tuple(int(v) for v in rng.uniform(0, size, 2))

@@ -19,9 +19,10 @@ import hashlib
 import json
 import os
 import tarfile
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 import cv2
 import numpy as np
@@ -54,7 +55,7 @@ class SampleMeta:
                            "generator_version": self.generator_version, **self.extra})
 
     @classmethod
-    def from_json(cls, text: str | bytes, key: str = "?") -> "SampleMeta":
+    def from_json(cls, text: str | bytes, key: str = "?") -> SampleMeta:
         d = json.loads(text)
         required = ("class", "prompt", "scene_id", "object_id", "poses", "K", "centroid", "r_v",
                     "opacity_threshold", "generator_version")
@@ -148,7 +149,7 @@ class ShardWriter:
         self._tar = wds.TarWriter(self._file, encoder=False, mtime=0)
         self.index, self._count, self._bytes = self.index + 1, 0, 0
 
-    def __enter__(self) -> "ShardWriter":
+    def __enter__(self) -> ShardWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -251,7 +252,7 @@ class BadShardError(ValueError):
         self.problem = message
 
     @classmethod
-    def of(cls, shard: str | os.PathLike, problem: str) -> "BadShardError":
+    def of(cls, shard: str | os.PathLike, problem: str) -> BadShardError:
         folder = Path(shard).parent
         err = cls(f"shard {shard} is unreadable: {problem}. Run `splatsearch datagen check {folder}` to list the "
                   f"bad shards, then `splatsearch datagen check --repair {folder}` (or the `datagen harvest` "

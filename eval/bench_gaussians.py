@@ -123,7 +123,8 @@ def map_quality(m, sim, poses, K, width: int, height: int) -> dict:
         psnrs.append(10 * math.log10(1.0 / max(mse, 1e-10)))
         d = sel & (gt.depth > 0)
         errors.append(np.abs(gt.depth[d] - r.depth[d]))
-    return {"heldout_psnr_db": float(np.mean(psnrs)), "heldout_depth_median_err_m": float(np.median(np.concatenate(errors))),
+    return {"heldout_psnr_db": float(np.mean(psnrs)),
+            "heldout_depth_median_err_m": float(np.median(np.concatenate(errors))),
             "heldout_coverage": float(np.mean(cover)), "heldout_views": len(poses)}
 
 
@@ -133,10 +134,10 @@ def bench_map(cfg, scene_id: str, n_frames: int, seed: int, repeats: int) -> dic
 
     from splatsearch import geometry
     from splatsearch.gaussians.online_map import OnlineGaussianMap
-    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim import make_simulator
 
     rng = np.random.default_rng(seed)
-    sim = EmbeddedSimulator(scene_id)
+    sim = make_simulator(scene_id)
     obs = trajectory(sim, rng, n_frames)
     ms = np.full(len(obs), np.inf)
     for _ in range(repeats):
@@ -170,8 +171,10 @@ def bench(args: argparse.Namespace) -> int:
     cfg = load_config(MapConfig, "gaussians", args.config, args.overrides)
     fast = CPURasterizer()
     res = {"load_avg_1min_at_start": os.getloadavg()[0]}  # the CPU is shared: > 1 means contended timings
-    res["fwd_ms_100k_320x240"], res["fwdbwd_ms_100k_320x240"] = rasterizer_timings(fast, wall_scene(100_000), 320, 240, args.repeats)
-    res["fwd_ms_20k_160x120"], res["fwdbwd_ms_20k_160x120"] = rasterizer_timings(fast, wall_scene(20_000), 160, 120, args.repeats)
+    res["fwd_ms_100k_320x240"], res["fwdbwd_ms_100k_320x240"] = rasterizer_timings(fast, wall_scene(100_000), 320, 240,
+                                                                                    args.repeats)
+    res["fwd_ms_20k_160x120"], res["fwdbwd_ms_20k_160x120"] = rasterizer_timings(fast, wall_scene(20_000), 160, 120,
+                                                                                  args.repeats)
     small = wall_scene(2_000)
     _, fast_ms = rasterizer_timings(fast, small, 160, 120, args.repeats)
     _, ref_ms = rasterizer_timings(reference_rasterize, small, 160, 120, 1)

@@ -34,11 +34,11 @@ def measure(cfg, scene_id: str, seed: int, forward: int = 4) -> dict:
     from splatsearch.gaussians.online_map import OnlineGaussianMap
     from splatsearch.nvsm import synthesize_views
     from splatsearch.perception import make_backends
-    from splatsearch.sim import GOAL_CLASSES, EmbeddedSimulator
+    from splatsearch.sim import GOAL_CLASSES, make_simulator
     from splatsearch.soim import ObjectDatabase
 
-    backends = make_backends(cfg.backends)
-    sim = EmbeddedSimulator(scene_id)
+    sim = make_simulator(scene_id)
+    backends = make_backends(cfg.backends, ground_truth=sim.ground_truth)
     gmap, db = OnlineGaussianMap(), ObjectDatabase(cfg.soim, seed)
     soim_s, map_s = [], []
     for obs in _explore(sim, np.random.default_rng(seed), forward):
@@ -94,7 +94,7 @@ def goal_pairs(scene_ids, split: str, seed: int, matcher, fem=None) -> tuple[lis
 
     from splatsearch.fem import goal_features, object_appearance, object_score
     from splatsearch.perception.config import FEMConfig
-    from splatsearch.sim import GOAL_CLASSES, EmbeddedSimulator
+    from splatsearch.sim import GOAL_CLASSES, make_simulator
     from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
     fem = fem or FEMConfig()
@@ -107,7 +107,7 @@ def goal_pairs(scene_ids, split: str, seed: int, matcher, fem=None) -> tuple[lis
 
     pos, neg = [], []
     for i, scene_id in enumerate(scene_ids):
-        sim = EmbeddedSimulator(scene_id)
+        sim = make_simulator(scene_id)
         gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=2), split, np.random.default_rng([seed, i]))
         images = {}
         for o in sim.objects():

@@ -28,13 +28,13 @@ def instance_discrimination(n_scenes: int = 4, seed: int = 0) -> dict:
     import numpy as np
 
     from splatsearch.perception.sift import SiftMatcher
-    from splatsearch.sim import GOAL_CLASSES, EmbeddedSimulator
+    from splatsearch.sim import GOAL_CLASSES, make_simulator
     from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
     sift = SiftMatcher()
     same, other, wins = [], [], []
     for i in range(n_scenes):
-        sim = EmbeddedSimulator(f"embedded/val/{i}")
+        sim = make_simulator(f"embedded/val/{i}")
         gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=2), "val", np.random.default_rng([seed, i]))
         images = {}
         for o in sim.objects():
@@ -65,7 +65,7 @@ def bench(args: argparse.Namespace) -> int:
     import numpy as np
 
     from splatsearch import geometry
-    from splatsearch.sim import Action, EmbeddedSimulator
+    from splatsearch.sim import Action, make_simulator
     from splatsearch.sim.episode_generation import generate_scene_episodes
     from splatsearch.sim.scene import build_scene
 
@@ -75,7 +75,7 @@ def bench(args: argparse.Namespace) -> int:
     for i in range(3):
         build_scene(f"embedded/train/{i}")
     scene_build_s = (time.perf_counter() - t) / 3
-    sim = EmbeddedSimulator("embedded/train/0")
+    sim = make_simulator("embedded/train/0")
     res = {"scene_build_s": scene_build_s}
     for w, h in ((320, 240), (640, 480)):
         res[f"render_fps_{w}x{h}"] = _fps(sim, geometry.intrinsics_from_hfov(w, h, 79.0), (w, h))

@@ -38,7 +38,8 @@ def register(subparsers) -> None:
     convert.add_argument("--lora_alpha", type=float, default=None, help="LoRA alpha (default: = rank, scale 1)")
     add_config_args(convert, "model", "sd15", "splatsearch.vcicn.config:VCICNModelConfig")
     convert.add_argument("--base", default=None,
-                         help="a VCICN folder to take VAE/text encoder/tokenizer from (default: --config's local paths)")
+                         help="a VCICN folder to take VAE/text encoder/tokenizer from "
+                              "(default: --config's local paths)")
     convert.set_defaults(func=_convert)
 
 
@@ -90,7 +91,7 @@ def bare_step_seconds(steps: int, seed: int) -> float:
              "masks": (torch.rand(TRAIN_BATCH, VIEWS, 1, TRAIN_RES, TRAIN_RES, generator=g) > 0.5).float()}
     opt = torch.optim.AdamW(c["unet"].parameters(), lr=1e-4)
     times = []
-    for i in range(steps + 3):
+    for _ in range(steps + 3):
         t0 = time.perf_counter()
         loss = diffusion_loss(c["unet"], c["vae"], c["text_encoder"], c["tokenizer"], c["scheduler"], batch, g, 0.15)
         loss.backward()
@@ -180,8 +181,9 @@ def _convert(args: argparse.Namespace) -> int:
 
         cfg = load_model_config(args.config, args.overrides)
         if cfg.sd_inpaint_path is None:
-            raise ValueError("convert needs the frozen parts (VAE, text encoder, tokenizer): pass --base <VCICN folder> "
-                             "or --set sd_inpaint_path=<SD1.5-inpainting folder> --set motion_adapter_path=<folder>")
+            raise ValueError("convert needs the frozen parts (VAE, text encoder, tokenizer): pass "
+                             "--base <VCICN folder> or --set sd_inpaint_path=<SD1.5-inpainting folder> "
+                             "--set motion_adapter_path=<folder>")
         base = VCICNPipeline(**build_components(cfg))
     report = convert_mvinpainter(args.checkpoint, base, args.output_dir, args.lora_alpha)
     print(report.summary())

@@ -67,11 +67,13 @@ class SceneOracle:
         self.cfg, self._sims, self._goals = cfg, {}, {}
 
     def _sim(self, sample):
-        from splatsearch.sim import EmbeddedSimulator
+        from splatsearch.sim import make_simulator
 
         if not str(sample.meta.scene_id).startswith("embedded/"):
             return None
-        return self._sims.setdefault(sample.meta.scene_id, EmbeddedSimulator(sample.meta.scene_id))
+        if sample.meta.scene_id not in self._sims:  # one simulator per home, built once
+            self._sims[sample.meta.scene_id] = make_simulator(sample.meta.scene_id)
+        return self._sims[sample.meta.scene_id]
 
     def goal_images(self, sample) -> list[np.ndarray]:
         from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator

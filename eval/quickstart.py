@@ -2,8 +2,9 @@
 
 generate episodes -> harvest a small training set -> fine-tune the tiny VCICN with
 ``accelerate launch train/finetune.py`` -> evaluate it offline -> run a handful of val_hard episodes
-with it and with the frontier_greedy baseline on the same episodes -> one summary (``summary.md``). Each step is the command a user would run (printed before
-it runs), so the quickstart doubles as a worked example; a rerun resumes where it stopped.
+with it and with the frontier_greedy baseline on the same episodes -> one summary (``summary.md``).
+Each step is the command a user would run (printed before it runs), so the quickstart doubles as a
+worked example; a rerun resumes where it stopped.
 """
 
 from __future__ import annotations

@@ -111,7 +111,8 @@ def explore_home(job) -> Path:
     import cv2
 
     from splatsearch.agent import SplatSearchAgent
-    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.perception import make_backends
+    from splatsearch.sim import make_simulator
     from splatsearch.sim.episode_generation import generate_scene_episodes
 
     path = Path(cache) / "explore" / f"{scene_id.replace('/', '_')}.pkl"
@@ -119,8 +120,8 @@ def explore_home(job) -> Path:
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     cfg = _agent_config()
-    sim = EmbeddedSimulator(scene_id, replace(sim_cfg, max_steps=steps))
-    agent = SplatSearchAgent(cfg)
+    sim = make_simulator(scene_id, replace(sim_cfg, max_steps=steps))
+    agent = SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=sim.ground_truth))
     frames = defaultdict(list)
     agent.on_sighting.append(lambda e, m, o: frames[e.index].append((o.rgb, m)))
     rng = np.random.default_rng([seed, 7])
@@ -157,7 +158,7 @@ def render_home(job) -> Path:
     from splatsearch.nvsm import camera_in_free_space, object_masks, synthesize_views
     from splatsearch.perception.oracle import OracleViews
     from splatsearch.reprojection import HybridViews
-    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim import make_simulator
     from splatsearch.soim import ObjectEntry
 
     explore_path = Path(explore_path)
@@ -167,18 +168,19 @@ def render_home(job) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     state = pickle.loads(explore_path.read_bytes())
     if state.get("version") != CACHE_VERSION:
-        raise ValueError(f"{explore_path} was cached by another version of the lab: delete {explore_path.parent.parent}")
+        raise ValueError(f"{explore_path} was cached by another version of the lab: "
+                         f"delete {explore_path.parent.parent}")
     cfg = _agent_config([f"nvsm.{o}" for o in nvsm_overrides])
     nv_cfg = replace(cfg.nvsm, occlusion_check=False)
     gmap = OnlineGaussianMap.load(explore_path.with_suffix(".map.pt"))
-    sim = EmbeddedSimulator(state["scene_id"])
+    sim = make_simulator(state["scene_id"])
     oracle = OracleViews(sim)
     views = {}
     for o in state["objects"]:
         entry = ObjectEntry(o.index, o.category, o.points, np.zeros(0, np.int64), o.centroid, True, [], o.reference)
         try:
             nv = synthesize_views(entry, gmap, None, nv_cfg, lambda p: camera_in_free_space(
-                state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m))
+                state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m))  # noqa: B023 (called here)
         except ValueError:
             continue  # no camera stays above the floor: the agent falls back to its frame too
         reproj = state["keyframes"].views(o.index, o.centroid)
@@ -263,7 +265,8 @@ class _HomeScorer:
         if v.appearance_min > 0:  # as FEM does: only views that pass the colour test are matched
             if (o.index, source) not in self._appearance:
                 self._appearance[o.index, source] = [object_appearance(im, m) for im, m in zip(imgs, masks)]
-            keep = set(gated_views([float(ga @ a) for a in self._appearance[o.index, source]], v.fem(source != "frames")))
+            similarity = [float(ga @ a) for a in self._appearance[o.index, source]]
+            keep = set(gated_views(similarity, v.fem(source != "frames")))
         return imgs, [matcher.correspondences_of(fg, f) if i in keep else 0 for i, f in enumerate(self._features[key])]
 
 
@@ -361,6 +364,48 @@ def sweep_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames",
     return "\n".join(lines) + "\n"
 
 
+#: The false-positive rate the done-when of issue 12 compares with: SIFT on the robot's frames at
+#: tau_m = 7, FEM's decision before that issue (source, matcher, tau_m).
+FPR_REFERENCE = ("frames", "sift", 7)
+
+
+def fpr_against_reference(rows: list[dict], taus: dict[str, int], reference=FPR_REFERENCE,
+                          sources=("frames", "hybrid")) -> list[dict]:
+    """Per (source, matcher) at ``taus``: its FPR minus the ``reference``'s, paired over the goals with
+    rivals that both scored (``stats.paired_difference_ci95``), with the goals each alone calls false."""
+    from splatsearch.stats import paired_difference_ci95
+
+    ref_source, ref_matcher, ref_tau = reference
+    ref = {r["episode"]: r["rival"] >= ref_tau for r in rows
+           if r["source"] == ref_source and r["matcher"] == ref_matcher and r["rivals"]}
+    out = []
+    for matcher in dict.fromkeys(r["matcher"] for r in rows):
+        for source in sources:
+            own = {r["episode"]: r["rival"] >= taus[matcher] for r in rows
+                   if r["source"] == source and r["matcher"] == matcher and r["rivals"]}
+            keys = sorted(own.keys() & ref.keys())
+            if not keys or (source, matcher) == (ref_source, ref_matcher):
+                continue
+            a, b = np.array([own[k] for k in keys], float), np.array([ref[k] for k in keys], float)
+            out.append({"source": source, "matcher": matcher, "tau_m": taus[matcher],
+                        "difference": paired_difference_ci95(a, b), "fpr": a.mean(), "reference_fpr": b.mean(),
+                        "only_this": int((a > b).sum()), "only_reference": int((b > a).sum())})
+    return out
+
+
+def fpr_markdown(comparisons: list[dict], reference=FPR_REFERENCE) -> str:
+    source, matcher, tau = reference
+    lines = [f"## FPR against {matcher} on {source} at tau_m = {tau}, paired over goals with rivals", "",
+             "| source | matcher | tau_m | goals | FPR | reference FPR | difference [95% CI] | false here only | "
+             "false in the reference only |", "|---|---|---|---|---|---|---|---|---|"]
+    for c in comparisons:
+        d = c["difference"]
+        lines.append(f"| {c['source']} | {c['matcher']} | {c['tau_m']} | {d.n} | {c['fpr']:.3f} | "
+                     f"{c['reference_fpr']:.3f} | {d.mean:+.3f} [{d.low:+.3f}, {d.high:+.3f}] | {c['only_this']} | "
+                     f"{c['only_reference']} |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown(table: list[dict], fidelity: dict, title: str) -> str:
     lines = [f"## {title}", "", "| source | matcher | tau_m | goals (with rivals) | ranked first | TPR | FPR |",
              "|---|---|---|---|---|---|---|"]
@@ -406,7 +451,7 @@ def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, v
         side = scorer.goal(variant, matcher, goal)
 
         def scored(o):
-            return scorer.counts(variant, matcher, side, o, source)
+            return scorer.counts(variant, matcher, side, o, source)  # noqa: B023 (called in this iteration)
 
         tiles = [tile(goal.image, f"goal {r['category']}")]
         rivals = [o for o in same if o.index != true.index and (source == "frames" or o.index in views)]
@@ -428,9 +473,8 @@ def recognition(args: argparse.Namespace) -> int:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from splatsearch.config import load_config
-
     from navigate.commands import NavigateConfig
+    from splatsearch.config import load_config
 
     matchers = args.matchers.split(",")
     unknown = set(matchers) - set(MATCHERS)
@@ -464,6 +508,9 @@ def recognition(args: argparse.Namespace) -> int:
     text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
                             f"the same at the splatsearch preset's tau_m = {preset}")
     text += "\n" + sweep_markdown(rows)
+    comparisons = fpr_against_reference(rows, {m: preset for m in matchers})
+    if comparisons:
+        text += "\n" + fpr_markdown(comparisons)
     pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png", view0=args.view0)
             for s in SOURCES for m in matchers]
     (out / "table.md").write_text(text)

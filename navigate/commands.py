@@ -53,10 +53,14 @@ class AgentFactory:
             from splatsearch.vcicn.pipeline import check_vcicn_folder
 
             check_vcicn_folder(checkpoint)  # fail now, not in every episode
-        self._loaded = None
+        self._loaded, self._sim = None, None
 
     def __getstate__(self):
-        return {**self.__dict__, "_loaded": None}
+        return {**self.__dict__, "_loaded": None, "_sim": None}
+
+    def _ground_truth(self, obs):
+        """The oracle backends' source: the simulator of the agent built last (backends outlive scenes)."""
+        return self._sim.ground_truth(obs)
 
     def __call__(self, sim, episode):
         if self.name == "oracle":
@@ -74,7 +78,8 @@ class AgentFactory:
 
                 pipeline = VCICNPipeline.from_pretrained(self.checkpoint)
                 pipeline.set_progress_bar_config(disable=True)
-            self._loaded = (make_backends(self.agent_cfg.backends), pipeline)
+            self._loaded = (make_backends(self.agent_cfg.backends, ground_truth=self._ground_truth), pipeline)
+        self._sim = sim
         views = None
         if self.agent_cfg.nvsm_views == "simulator":
             from splatsearch.perception.oracle import OracleViews
@@ -234,7 +239,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
                 c = cells[a][s]
                 lines.append(f"| {a} | {s} | {num(c.get('goal_in_db'))} | {num(c.get('goal_scored'))} | "
                              f"{num(c['matched_goal'])} | {num(c['matched_other'])} | "
-                             f"{num(c['nvsm_calls_per_episode'], '{:.1f}')} | {num(c['nvsm_vcicn_s_per_call'], '{:.2f}')} | "
+                             f"{num(c['nvsm_calls_per_episode'], '{:.1f}')} | "
+                             f"{num(c['nvsm_vcicn_s_per_call'], '{:.2f}')} | "
                              f"{num(c['main_loop_s_per_step'])} |")
     paired = [f"| {a} | {s} | {p['n']} | {_signed_ci(p['success'])} | {_signed_ci(p['spl'])} |"
               for a in agents for s in splits if (p := cells[a].get(s, {}).get("paired"))]
@@ -275,7 +281,8 @@ def _common(p) -> None:
 
 def _report_args(p) -> None:
     p.add_argument("--baseline", default=BASELINE,
-                   help="every agent's SR and SPL minus this agent's over the same episodes, with paired 95%% intervals")
+                   help="every agent's SR and SPL minus this agent's over the same episodes, "
+                        "with paired 95%% intervals")
     p.add_argument("--doc", default=None, help=f"also write the tables into this page between {DOC_BEGIN} and "
                                                f"{DOC_END} (e.g. docs/bench.md)")
 

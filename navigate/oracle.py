@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from splatsearch import geometry
-from splatsearch.sim.base import Action
+from splatsearch.task import Action
 
 from .metrics import SUCCESS_DISTANCE
 

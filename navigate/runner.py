@@ -9,16 +9,14 @@ import json
 import os
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from splatsearch.sim import EmbeddedSimulator, SimConfig
+from splatsearch.sim import SimConfig, make_simulator
 from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95, rate_ci95
-from splatsearch.sim.base import Action
-from splatsearch.sim.episodes import render_goal_observation
 
 from . import metrics
 
@@ -41,7 +39,7 @@ def row_key(row: dict) -> str:
 def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
     """Run one episode to STOP or the step budget; return its habitat-style measures."""
     obs = sim.reset(episode)
-    goal = render_goal_observation(sim, episode)  # its ground truth reaches only the oracle detector
+    goal = sim.goal_observation(episode)  # its ground truth reaches only the oracle detector (sim.ground_truth)
     d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
     metrics.spl(0.0, d0, 0.0)  # fails now, not after the agent's run, for an episode that starts at the goal
     t0 = time.perf_counter()
@@ -125,7 +123,7 @@ def _run_scene(job) -> list[dict]:
         for ep in episodes:
             try:
                 if sim is None:
-                    sim = EmbeddedSimulator(ep.scene_id, cfg.sim)
+                    sim = make_simulator(ep.scene_id, cfg.sim)
                 agent = make_agent(sim, ep)
                 try:
                     rec = run_episode(sim, agent, ep, cfg)

@@ -38,12 +38,12 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
     from datagen.grids import masked_view
     from splatsearch.fem import object_score
     from splatsearch.perception.oracle import OracleViews
-    from splatsearch.sim.episodes import render_goal_image, render_goal_observation
 
     from .runner import matched_instance
 
     agent = factory(sim, episode)
-    goal, calls = render_goal_image(sim, episode), []
+    goal_obs, calls = sim.goal_observation(episode), []
+    goal = goal_obs.rgb
 
     def on_nvsm(entry, views, obs):
         if len(calls) >= max_calls or matched_instance(sim, episode, entry) != "goal":
@@ -63,7 +63,7 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
 
     agent.on_nvsm.append(on_nvsm)
     obs = sim.reset(episode)
-    agent.reset(goal, episode.object_category, render_goal_observation(sim, episode))
+    agent.reset(goal, episode.object_category, goal_obs)
     try:
         while not sim.episode_over and len(calls) < max_calls:
             obs = sim.step(agent.act(obs))
@@ -74,7 +74,7 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
 
 def views(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config
-    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import load_episodes
 
     from .commands import AgentFactory, NavigateConfig
@@ -90,7 +90,7 @@ def views(args: argparse.Namespace) -> int:
     factory = AgentFactory(args.agent, cfg, args.checkpoint, ["score_frames=false", *args.agent_overrides])
     if factory.agent_cfg is None or factory.agent_cfg.recognition != "nvsm":
         raise ValueError(f"agent {args.agent!r} makes no novel views; use splatsearch or one of its ablations")
-    sim = EmbeddedSimulator(ep.scene_id, cfg.sim)
+    sim = make_simulator(ep.scene_id, cfg.sim)
     try:
         calls = goal_views(factory, sim, ep, args.max_calls)
     finally:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from splatsearch.sim.objects import CLASS_ID, CLASSES
+from splatsearch.task import CLASS_ID, CLASSES
 
 _PALETTE = np.array([[200, 200, 200]] + [[int(c) for c in cv2.applyColorMap(np.uint8([[i * 255 // len(CLASSES)]]),
                                                                           cv2.COLORMAP_TURBO)[0, 0, ::-1]]
@@ -29,7 +29,8 @@ def _value_overlay(img: np.ndarray, nav, value_map: dict) -> None:
     if len(vals) == 0:
         return
     span = max(vals.max() - vals.min(), 1e-6)
-    heat = cv2.applyColorMap(((vals - vals.min()) / span * 255).astype(np.uint8)[None], cv2.COLORMAP_INFERNO)[0, :, ::-1]
+    levels = ((vals - vals.min()) / span * 255).astype(np.uint8)[None]
+    heat = cv2.applyColorMap(levels, cv2.COLORMAP_INFERNO)[0, :, ::-1]
     img[rc[:, 0], rc[:, 1]] = (0.45 * heat + 0.55 * img[rc[:, 0], rc[:, 1]]).astype(np.uint8)
 
 
@@ -115,7 +116,7 @@ def topdown(sim, episode=None, trajectory=None, scale: int = 3, agent_map: dict 
     if agent_map:
         for x, z in agent_map.get("frontiers", []):
             cv2.circle(img, px((x, z)), 5, FRONTIER, 2)
-        for x, z, category, score in agent_map.get("objects", []):
+        for x, z, _category, score in agent_map.get("objects", []):
             c = px((x, z))
             cv2.rectangle(img, (c[0] - 3, c[1] - 3), (c[0] + 3, c[1] + 3), AGENT_OBJECT, 1)
             labels.block(c[0] - 3, c[1] - 3, c[0] + 3, c[1] + 3)
@@ -171,7 +172,8 @@ def _legend(sim, episode, trajectory, agent_map, px_per_m: float, width: int = 2
         row("   with its FEM score s_max", lambda c: None)
         if "value_map" in agent_map:
             def ramp(c):
-                bar = cv2.applyColorMap(np.linspace(0, 255, 14).astype(np.uint8)[None], cv2.COLORMAP_INFERNO)[0, :, ::-1]
+                levels = np.linspace(0, 255, 14).astype(np.uint8)[None]
+                bar = cv2.applyColorMap(levels, cv2.COLORMAP_INFERNO)[0, :, ::-1]
                 out[c[1] - 5:c[1] + 6, c[0] - 7:c[0] + 7] = (0.45 * bar + 0.55 * np.array(FLOOR)).astype(np.uint8)
             row("value map: low .. high", ramp)
     row("floor", square(FLOOR))
@@ -225,7 +227,7 @@ def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: b
     """One labelled top-down picture per finished episode, with its trajectory (and a GIF with ``animation``)."""
     from pathlib import Path
 
-    from splatsearch.sim import EmbeddedSimulator
+    from splatsearch.sim import make_simulator
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -235,7 +237,9 @@ def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: b
         ep = by_key.get(f"{r['scene_id']}#{r['episode_id']}")
         if ep is None or "trajectory" not in r:
             continue
-        sim = sims.setdefault(ep.scene_id, EmbeddedSimulator(ep.scene_id))
+        if ep.scene_id not in sims:  # one simulator per home, built once
+            sims[ep.scene_id] = make_simulator(ep.scene_id)
+        sim = sims[ep.scene_id]
         traj = [[x, 0.0, z] for x, z in r["trajectory"]]
         stem = folder / f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"
         save_rgb(stem.with_suffix(".png"), episode_picture(sim, ep, traj, r.get("agent_map"),

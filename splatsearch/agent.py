@@ -13,8 +13,8 @@ Per observation (RGB-D, pose):
 
 Ablations of Table III are switches (``use_nvsm``, ``use_vcicn``, ``use_scs``, ``use_vcs``; N_R and
 r_v are ``nvsm.n_views`` / ``nvsm.radius_m``). ``frontier_greedy`` (Mod-IIN-like) is
-``recognition="frame"`` with beta = delta = 0 and no 3DGS map. The agent never reads ``obs.gt``:
-only the oracle perception backends do, and ``perception`` is the one place it is passed to.
+``recognition="frame"`` with beta = delta = 0 and no 3DGS map. Its Observation carries no ground
+truth: the oracle perception backends get the simulator's (``make_backends(..., ground_truth=...)``).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ import contextlib
 import math
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -41,9 +41,8 @@ from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
 from .planner.fmm import yaw_towards
 from .reprojection import HybridViews, KeyframeStore, ReprojectionConfig
-from .sim.base import Action, Observation
-from .sim.objects import GOAL_CLASSES
 from .soim import ObjectDatabase, ObjectEntry
+from .task import GOAL_CLASSES, Action, Observation, prompt_for
 
 
 @dataclass
@@ -277,7 +276,7 @@ class SplatSearchAgent:
             try:
                 with self._timer("nvsm"):
                     views = synthesize_views(entry, self._nvsm_source(entry), self.backends.matcher, self.cfg.nvsm,
-                                             lambda pose: self._camera_free(pose, entry))
+                                             lambda pose: self._camera_free(pose, entry))  # noqa: B023 (called here)
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:
                     self._score_frame(entry, obs, mask, f"fallback:nvsm:{e}")
@@ -323,7 +322,7 @@ class SplatSearchAgent:
 
         t = time.perf_counter()
         try:
-            out = self.pipeline(views.images[None], views.masks[None], f"a photo of a {entry.category}",
+            out = self.pipeline(views.images[None], views.masks[None], prompt_for(entry.category),
                                 num_inference_steps=self.cfg.vcicn.num_inference_steps,
                                 guidance_scale=self.cfg.vcicn.guidance_scale,
                                 generator=torch.Generator().manual_seed(self.cfg.vcicn.seed))

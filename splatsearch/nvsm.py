@@ -13,16 +13,16 @@ reprojected keyframes) whose masks mark opacity < threshold (1 = missing, to inp
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from . import geometry
-from .perception.base import Matcher, box_of_mask, dilate_mask
 from .gaussians.online_map import MapRender
+from .perception.base import Matcher, box_of_mask, dilate_mask
 from .perception.config import NVSMConfig
 from .soim import ObjectEntry, ReferenceView
 
@@ -46,7 +46,8 @@ class NovelViews:
     reference: ReferenceView  # the whole robot frame that view 0 crops (FEM's fem.view0="frame")
 
 
-def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float, elevation_deg: float) -> np.ndarray:
+def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float,
+                     elevation_deg: float) -> np.ndarray:
     """(M, 4, 4) c2w poses at ``radius_m`` from the centroid, at the given azimuths (degrees, 0 = +Z,
     counter-clockwise seen from above) and elevation, each looking at the centroid."""
     c = np.asarray(centroid, np.float64)

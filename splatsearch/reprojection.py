@@ -6,7 +6,8 @@ forward-warped into it: every valid pixel is back-projected (the mapping P,
 :func:`splatsearch.geometry.backproject`) and projected into the camera, and a z-buffer keeps the
 nearest point per pixel; each point is splatted as a square of its source pixel's size in the view. A
 3x3 depth test then replaces see-through pixels (a far point showing through the cracks of a near
-surface) by their nearest neighbour. Pixels that no keyframe reaches stay holes (opacity 0): what VCICN exists to complete.
+surface) by their nearest neighbour. Pixels that no keyframe reaches stay holes (opacity 0): what VCICN
+exists to complete.
 
 :class:`HybridViews` combines two sources: reprojection where frames reach, the 3DGS map only to
 fill its holes, and the mask where neither has data. Both expose the map's ``render_views`` /
@@ -82,7 +83,7 @@ class KeyframeStore:
             del self.frames[i]
         return True
 
-    def views(self, entry_index: int, centroid: np.ndarray) -> "ReprojectionViews":
+    def views(self, entry_index: int, centroid: np.ndarray) -> ReprojectionViews:
         """The view source of one object (a ValueError if it has no keyframe)."""
         ids = self.by_entry.get(entry_index, [])
         if not ids:

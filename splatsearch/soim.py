@@ -120,7 +120,7 @@ class ObjectDatabase:
             points = points[np.sort(self._rng.choice(len(points), self.config.max_points, replace=False))]
         return points
 
-    def _centroid(self, points: np.ndarray, index: "_MapIndex") -> tuple[np.ndarray, np.ndarray, bool]:
+    def _centroid(self, points: np.ndarray, index: _MapIndex) -> tuple[np.ndarray, np.ndarray, bool]:
         """Each point -> its nearest Gaussian within ``gaussian_radius_m`` (the pixel's Gaussian under P);
         G^(i) = those Gaussians; mu = the mean of the points' Gaussians' means, so every surface patch
         counts once whatever the map's density there. With no Gaussian near, mu = the points' mean."""
@@ -130,7 +130,7 @@ class ObjectDatabase:
             return np.unique(idx[hit]), index.means[idx[hit]].mean(axis=0), True
         return np.zeros(0, np.int64), points.mean(axis=0), False
 
-    def _add(self, n: int, category: str, points: np.ndarray, ref: ReferenceView, index: "_MapIndex") -> Sighting:
+    def _add(self, n: int, category: str, points: np.ndarray, ref: ReferenceView, index: _MapIndex) -> Sighting:
         ids, centroid, from_g = self._centroid(points, index)
         entry = self._match(category, centroid)
         position = ref.pose_c2w[:3, 3].copy()

@@ -45,6 +45,17 @@ def small_home(objects=OBJECTS, size=(5.0, 4.0), make_parts=None) -> Scene:
                  np.array(size, float), object_parts)
 
 
-def small_sim(width: int = 160, height: int = 120, max_steps: int = 150, scene: Scene | None = None) -> EmbeddedSimulator:
+def small_sim(width: int = 160, height: int = 120, max_steps: int = 150,
+              scene: Scene | None = None) -> EmbeddedSimulator:
     cfg = SimConfig(camera=CameraSpec(width=width, height=height), max_steps=max_steps)
     return EmbeddedSimulator("embedded/test/0", cfg, scene=scene or small_home())
+
+
+def oracle_agent(cfg, sim=None, **kw):
+    """The agent with oracle perception fed by ``sim``'s ground truth (None: an agent that never perceives)."""
+    from splatsearch.agent import SplatSearchAgent
+    from splatsearch.perception import make_backends
+    from splatsearch.sim.base import GroundTruthLog
+
+    truth = GroundTruthLog() if sim is None else sim.ground_truth
+    return SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=truth), **kw)

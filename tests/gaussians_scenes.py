@@ -44,7 +44,8 @@ def box_room_frame(pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int,
         t_lo = np.where(rays_w < 0, (lo - o) / rays_w, np.inf)
     t = np.minimum(t_hi, t_lo).min(-1)  # distance along the ray (z-depth since rays_c.z = 1)
     p = o + t[..., None] * rays_w
-    rgb = 0.5 + 0.35 * np.sin(np.stack([2.1 * p[..., 0] + p[..., 1], 1.7 * p[..., 2] - p[..., 1], 1.3 * (p[..., 0] + p[..., 2])], -1))
+    rgb = 0.5 + 0.35 * np.sin(np.stack([2.1 * p[..., 0] + p[..., 1], 1.7 * p[..., 2] - p[..., 1],
+                                        1.3 * (p[..., 0] + p[..., 2])], -1))
     depth = t.astype(np.float32)
     if hole is not None:
         u0, v0, u1, v1 = hole

@@ -8,7 +8,7 @@ import numpy as np
 
 from splatsearch import geometry
 from splatsearch.sim import EmbeddedSimulator
-from splatsearch.sim.base import GroundTruth, ObjectInfo, Observation
+from splatsearch.sim.base import GroundTruth, GroundTruthLog, ObjectInfo, Observation
 from splatsearch.sim.objects import Part
 from splatsearch.sim.scene import Scene
 
@@ -17,6 +17,8 @@ BOXES = {1: ("chair", (1.5, 0.0, 1.5), (0.5, 0.8, 0.5)),
          2: ("chair", (4.5, 0.0, 1.5), (0.5, 0.8, 0.5)),
          3: ("table", (3.0, 0.0, 4.0), (1.0, 0.7, 0.6))}
 W, H = 160, 120
+#: The ground truth of every observation :func:`observe` made (the oracle backends' source in these tests).
+TRUTH = GroundTruthLog(keep=1 << 12)
 
 
 def scene() -> Scene:
@@ -42,10 +44,11 @@ def orbit_pose(center, azimuth_deg: float, radius: float = 1.6, height: float = 
 
 
 def observe(sim: EmbeddedSimulator, pose: np.ndarray, size=(W, H)) -> Observation:
-    """An Observation (with ground truth) from any camera of the tiny home."""
+    """An Observation from any camera of the tiny home; its ground truth goes to :data:`TRUTH`."""
     K = geometry.intrinsics_from_hfov(size[0], size[1], 79.0)
     r = sim.render(pose, K, size)
-    return Observation(r.rgb, r.depth, pose, K, 0, False, GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
+    return TRUTH.record(Observation(r.rgb, r.depth, pose, K, 0, False),
+                        GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
 
 
 #: Azimuths (degrees) of the four frames the small map is built from, around chair 1.

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from agent_scenes import LARGE_TABLE, large_table, small_home, small_sim
+from agent_scenes import LARGE_TABLE, large_table, oracle_agent, small_home, small_sim
 from navigate.commands import load_agent_config
 from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.mapping import OccupancyMap
-from splatsearch.planner import FMMPlanner
 from splatsearch.perception.oracle import OracleDetector, OracleSegmenter
+from splatsearch.planner import FMMPlanner
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
 
@@ -37,7 +37,7 @@ def test_agent_finds_the_goal_in_a_small_home(home):
     ep = next(e for e in eps if e.object_category == "chair")
     cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
     cfg.fem.tau_m = 12
-    agent = SplatSearchAgent(cfg)
+    agent = oracle_agent(cfg, sim)
     r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
     assert agent.matched is not None and agent.stop_reason == "matched"
     true = np.asarray(sim.scene.object(int(ep.goal_object_id)).center)
@@ -55,7 +55,7 @@ def test_agent_finds_the_goal_through_reprojected_nvsm_views_matching_on_the_obj
                                             "score_frames=false",
                                             "fem.on_object=true", "backends.sift_affine_goal=true",
                                             "nvsm.image_size=96", "fem.tau_m=12"])
-    agent = SplatSearchAgent(cfg)
+    agent = oracle_agent(cfg, sim)
     r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
     assert agent.goal_mask is not None and 0 < agent.goal_mask.mean() < 0.9
     assert agent.matched is not None and agent.stop_reason == "matched"
@@ -92,7 +92,7 @@ def test_ablation_switches_change_behaviour(home):
     for name, kw in {"full": fast, "no_scs": {**fast, "use_scs": False}, "no_nvsm": {"use_nvsm": False}}.items():
         cfg = AgentConfig(**kw)
         cfg.gaussians.iterations = 1
-        agent = SplatSearchAgent(cfg)
+        agent = oracle_agent(cfg, sim)
         obs = sim.reset(ep)
         agent.reset(goal, ep.object_category)
         for _ in range(12):
@@ -103,22 +103,19 @@ def test_ablation_switches_change_behaviour(home):
 
 
 class _Precomputed:
-    """Oracle detections computed outside the agent, so that the agent itself gets no ground truth."""
+    """Oracle detections computed outside the agent, which gets no way to ground truth at all."""
 
     def __init__(self):
         self.detections = []
 
     def detect(self, obs, classes=None):
-        assert obs.gt is None
         return list(self.detections)
 
     def segment(self, obs, detections):
         return detections
 
 
-def test_agent_runs_with_ground_truth_stripped(home):
-    from dataclasses import replace
-
+def test_agent_runs_on_detections_made_outside_it(home):
     from splatsearch.perception.factories import Backends, make_encoder, make_matcher
 
     sim, eps = home
@@ -129,11 +126,11 @@ def test_agent_runs_with_ground_truth_stripped(home):
     cfg.gaussians.iterations = 1
     agent = SplatSearchAgent(cfg, backends)
     agent.reset(_goal(sim, ep), ep.object_category)
-    oracle_det, oracle_seg = OracleDetector(200), OracleSegmenter()
+    oracle_det, oracle_seg = OracleDetector(sim.ground_truth, 200), OracleSegmenter(sim.ground_truth)
     obs = sim.reset(ep)
     for _ in range(12):
         pre.detections = oracle_seg.segment(obs, oracle_det.detect(obs, [ep.object_category]))
-        action = agent.act(replace(obs, gt=None))
+        action = agent.act(obs)
         obs = sim.step(action)
     assert len(agent.db) >= 1 and len(agent.gmap) > 0
 
@@ -145,7 +142,7 @@ def test_nvsm_fires_for_the_harvester(home):
     cfg.nvsm.image_size = 32
     cfg.nvsm.occlusion_check = False
     cfg.gaussians.iterations = 1
-    agent = SplatSearchAgent(cfg)
+    agent = oracle_agent(cfg, sim)
     events = []
     agent.on_nvsm.append(lambda entry, views, obs: events.append((entry.category, views.images.shape)))
     obs = sim.reset(eps[0])
@@ -158,7 +155,6 @@ def test_nvsm_fires_for_the_harvester(home):
 def test_oracle_views_render_nvsm_cameras_with_the_simulator(home):
     """The oracle_nvsm diagnostic: NVSM runs without a 3DGS map, its views are the simulator's renders
     of NVSM's cameras and nothing is missing; the agent refuses the switch without the view source."""
-    from splatsearch.perception.oracle import OracleViews
 
     sim, eps = home
     cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False, use_scs=False)
@@ -177,7 +173,7 @@ def _oracle_nvsm_calls(sim, episode, cfg, steps: int = 12):
     """An explore-only agent with oracle NVSM views, run ``steps`` steps; it and its NovelViews."""
     from splatsearch.perception.oracle import OracleViews
 
-    agent = SplatSearchAgent(cfg, view_source=OracleViews(sim))
+    agent = oracle_agent(cfg, sim, view_source=OracleViews(sim))
     events = []
     agent.on_nvsm.append(lambda entry, views, obs: events.append(views))
     obs = sim.reset(episode)
@@ -218,7 +214,6 @@ def test_score_frames_adds_the_robot_frame_of_every_sighting_beside_nvsm(home):
     """score_frames: FEM also scores the robot's frame at each sighting, NVSM calls included; without it
     only NVSM calls are scored. f_O = 2 leaves sightings where NVSM is not due."""
     from splatsearch.perception.oracle import OracleViews
-    from splatsearch.sim.episodes import render_goal_observation
 
     sim, eps = home
     ep = next(e for e in eps if e.object_category == "chair")
@@ -226,7 +221,7 @@ def test_score_frames_adds_the_robot_frame_of_every_sighting_beside_nvsm(home):
     def recognitions(score_frames):
         cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=False, score_frames=score_frames)
         cfg.soim.f_O, cfg.nvsm.image_size, cfg.fem.tau_m = 2, 32, 10 ** 6  # never a match: every sighting scored
-        agent = SplatSearchAgent(cfg, view_source=OracleViews(sim))
+        agent = oracle_agent(cfg, sim, view_source=OracleViews(sim))
         seen, soim = [], agent._soim
 
         def sightings(obs):
@@ -235,7 +230,7 @@ def test_score_frames_adds_the_robot_frame_of_every_sighting_beside_nvsm(home):
             return out
 
         agent._soim = sightings
-        goal = render_goal_observation(sim, ep)
+        goal = sim.goal_observation(ep)
         obs = sim.reset(ep)
         agent.reset(goal.rgb, ep.object_category, goal)
         while not sim.stopped and sim.steps < 40:
@@ -264,7 +259,7 @@ def test_navigate_views_pictures_the_goal_through_nvsm(home):
     cfg.soim.f_O = 1
     cfg.nvsm.image_size = 48
     cfg.fem.appearance_min = 0.9  # the preset's gate: the picture scores with the object masks
-    calls = goal_views(lambda s, e: SplatSearchAgent(cfg, view_source=OracleViews(s)), sim, ep, max_calls=1)
+    calls = goal_views(lambda s, e: oracle_agent(cfg, s, view_source=OracleViews(s)), sim, ep, max_calls=1)
     assert len(calls) == 1 and set(calls[0]["rows"]) == {"map", "simulator"}
     c = calls[0]
     assert c["counts"]["map"] == c["counts"]["simulator"] and len(c["counts"]["map"]) == 8
@@ -282,7 +277,7 @@ def test_after_a_match_the_agent_stops_beside_a_large_object():
         for ep in eps:
             cfg = AgentConfig(recognition="frame", use_gaussian_map=False, initial_turns=0)
             cfg.fem.tau_m = 0  # the first sighting matches: this test is about what follows
-            agent = SplatSearchAgent(cfg)
+            agent = oracle_agent(cfg, sim)
             r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
             assert agent.matched is not None
             assert agent.stop_reason == "matched", (r["stop_reason"], r["steps"])
@@ -297,7 +292,7 @@ def _matched_on_an_open_map() -> SplatSearchAgent:
     from types import SimpleNamespace
 
     cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
-    agent = SplatSearchAgent(cfg)
+    agent = oracle_agent(cfg)
     agent.reset(None, None)
     agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
     agent.occupancy.explored[:] = True
@@ -324,7 +319,7 @@ def test_stop_target_falls_back_to_the_reachable_cell_nearest_the_object():
 def test_after_a_match_one_cell_from_the_stop_target_is_there():
     """A blocked step may leave the robot a few centimetres short of the target: it stops there rather
     than push forward for the rest of the episode (0.9 m from the object is tau_succ - 0.1)."""
-    from splatsearch.sim.base import Action
+    from splatsearch.task import Action
 
     agent = _matched_on_an_open_map()
     assert agent._ep(np.array([0.93, 0.0]), math.pi / 2) == Action.STOP

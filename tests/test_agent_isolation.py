@@ -1,12 +1,12 @@
-"""Ground-truth isolation: a whole episode to STOP with NVSM and an asynchronous tiny VCICN, where
-``Observation.gt`` raises when anything but the oracle backends reads it, takes the same actions as the
-run where ground truth is plain."""
+"""Ground-truth isolation: a whole episode to STOP with NVSM and an asynchronous tiny VCICN, where the
+simulator's ground truth raises when anything but the oracle backends asks for it or reads it, takes the
+same actions as the run where ground truth is plain. (The agent's Observation has no ground truth field
+at all; this checks the one channel there is.)"""
 
 from __future__ import annotations
 
 import sys
 import threading
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,6 +14,7 @@ import pytest
 from agent_scenes import small_sim
 from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
+from splatsearch.perception import make_backends
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 from splatsearch.vcicn.build import build_components
 from splatsearch.vcicn.config import load_model_config
@@ -27,7 +28,7 @@ class GroundTruthLeak(BaseException):
 
 
 class OracleOnly:
-    """Wraps ``Observation.gt``: any attribute read from outside the oracle backends raises."""
+    """Wraps a GroundTruth: any attribute read from outside the oracle backends raises."""
 
     def __init__(self, gt):
         object.__setattr__(self, "_gt", gt)
@@ -35,7 +36,7 @@ class OracleOnly:
     def __getattribute__(self, name):
         reader = sys._getframe(1).f_globals.get("__name__")
         if reader != ORACLE:
-            raise GroundTruthLeak(f"{reader} read Observation.gt.{name}")
+            raise GroundTruthLeak(f"{reader} read GroundTruth.{name}")
         return getattr(object.__getattribute__(self, "_gt"), name)
 
 
@@ -66,23 +67,9 @@ class SteppedPipeline:
         self.go.clear()
 
 
-class GuardedGoal:
-    """The agent, with the goal camera's observation (``reset``'s third argument) guarded as well."""
-
-    def __init__(self, agent):
-        self.agent = agent
-
-    def __getattr__(self, name):
-        return getattr(self.agent, name)
-
-    def reset(self, goal_image, category, goal_observation=None):
-        guarded = None if goal_observation is None else replace(goal_observation, gt=OracleOnly(goal_observation.gt))
-        self.agent.reset(goal_image, category, guarded)
-
-
 class Recorder:
     """The simulator as run_episode sees it; records actions, lets VCICN finish between steps and,
-    with ``guard``, hands the agent observations whose ground truth only the oracle may read."""
+    with ``guard``, gives ground truth only to the oracle backends, which alone may read it."""
 
     def __init__(self, sim, pipeline, guard):
         self.sim, self.pipeline, self.guard, self.actions = sim, pipeline, guard, []
@@ -90,17 +77,22 @@ class Recorder:
     def __getattr__(self, name):
         return getattr(self.sim, name)
 
-    def _wrap(self, obs):
-        return replace(obs, gt=OracleOnly(obs.gt)) if self.guard else obs
+    def ground_truth(self, obs):
+        if not self.guard:
+            return self.sim.ground_truth(obs)
+        caller = sys._getframe(1).f_globals.get("__name__")
+        if caller != ORACLE:
+            raise GroundTruthLeak(f"{caller} asked for ground truth")
+        return OracleOnly(self.sim.ground_truth(obs))
 
     def reset(self, episode):
         self.actions = []
-        return self._wrap(self.sim.reset(episode))
+        return self.sim.reset(episode)
 
     def step(self, action):
         self.actions.append(int(action))
         self.pipeline.drain()
-        return self._wrap(self.sim.step(action))
+        return self.sim.step(action)
 
 
 @pytest.fixture(scope="module")
@@ -133,10 +125,11 @@ def test_an_episode_takes_the_same_actions_when_only_the_oracle_may_read_ground_
         pipe = VCICNPipeline(**build_components(load_model_config("tiny")))
         pipe.set_progress_bar_config(disable=True)
         stepped = SteppedPipeline(pipe)
-        agent = SplatSearchAgent(_config(recognition), pipeline=stepped)
         recorder = Recorder(sim, stepped, guard)
+        cfg = _config(recognition)
+        agent = SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=recorder.ground_truth), pipeline=stepped)
         try:
-            out = run_episode(recorder, GuardedGoal(agent) if guard else agent, episodes[index], RunConfig(sim.cfg))
+            out = run_episode(recorder, agent, episodes[index], RunConfig(sim.cfg))
         finally:
             agent.close()
         runs[guard] = recorder.actions, out["stop_reason"], agent.stop_reason, stepped.calls

@@ -77,7 +77,8 @@ def test_report_tables_and_doc_region(tmp_path):
     args = ["navigate", "report", "--out", str(tmp_path / "nav"), "--doc", str(doc)]
     assert main(args) == 0
     text = doc.read_text()
-    assert text.startswith("# Bench\nkept above\n<!-- bench:begin -->\n") and text.endswith("<!-- bench:end -->\nkept below\n")
+    assert text.startswith("# Bench\nkept above\n<!-- bench:begin -->\n")
+    assert text.endswith("<!-- bench:end -->\nkept below\n")
     assert "old table" not in text and text.count("<!-- bench:begin -->") == 1
     table = (tmp_path / "nav" / "table.md").read_text()
     assert table in text

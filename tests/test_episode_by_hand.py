@@ -13,8 +13,8 @@ from agent_scenes import small_sim
 from navigate import metrics
 from navigate.runner import RunConfig, run_episode
 from splatsearch import geometry
-from splatsearch.sim.base import Action
 from splatsearch.sim.episodes import Episode, Goal, ImageGoal
+from splatsearch.task import Action
 
 F, L3, R3 = Action.MOVE_FORWARD, [Action.TURN_LEFT] * 6, [Action.TURN_RIGHT] * 6
 START = (0.35, 2.0)  # x, z: 0.35 m from the wall x = 0, on the free line z = 2 between the chairs

@@ -75,8 +75,8 @@ def test_view_points_are_navigable_and_near_the_object(dataset):
     obj = sim.scene.object(int(ep.goal_object_id))
     vps = ep.goal.view_point_positions()
     assert all(sim.nav.is_navigable(p[[0, 2]]) for p in vps)
-    d = np.linalg.norm(np.maximum(np.maximum(obj.box_min[[0, 2]] - vps[:, [0, 2]], vps[:, [0, 2]] - obj.box_max[[0, 2]]),
-                                  0), axis=1)
+    outside = np.maximum(obj.box_min[[0, 2]] - vps[:, [0, 2]], vps[:, [0, 2]] - obj.box_max[[0, 2]])
+    d = np.linalg.norm(np.maximum(outside, 0), axis=1)
     assert d.max() <= 1.0 + 1e-6
     assert ep.info["geodesic_distance"] >= 2.0
     sim.close()
@@ -154,6 +154,30 @@ def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):
     png = Image.open(gif[0].with_suffix(".png"))
     assert png.width > Image.open(gif[0]).width + 200  # the legend beside the map, the title above it
     assert png.height > Image.open(gif[0]).height
+
+
+def test_episode_pictures_build_one_simulator_per_home_and_close_it(dataset, tmp_path, monkeypatch):
+    import splatsearch.sim
+    from navigate.visualize import save_episode_pictures
+
+    every = load_episodes(str(dataset), "val")
+    eps = [e for e in every if e.scene_id == every[0].scene_id]
+    built, closed = [], []
+
+    def counting(scene_id, cfg=None):
+        sim = EmbeddedSimulator(scene_id, cfg)
+        built.append(scene_id)
+        real_close = sim.close
+        sim.close = lambda: (closed.append(scene_id), real_close())
+        return sim
+
+    monkeypatch.setattr(splatsearch.sim, "make_simulator", counting)
+    rows = [{"scene_id": e.scene_id, "episode_id": e.episode_id, "trajectory": [e.start_position[::2]], "steps": 1,
+             "success": 0.0, "spl": 0.0, "distance_to_goal": 1.0, "start_distance": 2.0, "path_length": 0.0,
+             "stop_reason": "stop"} for e in eps]
+    assert len(rows) >= 2
+    save_episode_pictures(rows, eps, tmp_path)
+    assert built == closed == [eps[0].scene_id] and len(list(tmp_path.glob("*.png"))) == len(rows)
 
 
 def test_map_labels_never_overlap():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception_scenes import chair_frames
+from perception_scenes import TRUTH, chair_frames
 from splatsearch.fem import object_score
 from splatsearch.perception import make_matcher
 from splatsearch.perception.config import FEMConfig
@@ -116,7 +116,7 @@ def test_on_object_masks_drop_correspondences_off_the_object():
     full = object_score(goal, views, m).s_max
     on = FEMConfig(on_object=True)
     none_on = object_score(goal, views, m, on, view_masks=np.zeros(views.shape[:3], bool)).s_max
-    chair = frames[0].gt.instance == 1
+    chair = TRUTH(frames[0]).instance == 1
     on_chair = object_score(goal, views, m, on, view_masks=chair[None]).s_max
     assert full > on_chair > 0 and none_on == 0
     assert object_score(goal, views, m, view_masks=chair[None]).s_max == full  # masks alone restrict nothing

@@ -92,7 +92,8 @@ def test_default_backend_follows_cuda_availability():
     assert isinstance(default_rasterizer(), CPURasterizer) == (not torch.cuda.is_available())
 
 
-@pytest.mark.skipif(importlib.util.find_spec("gsplat") is None, reason="gsplat not installed (pip install gsplat packaging)")
+@pytest.mark.skipif(importlib.util.find_spec("gsplat") is None,
+                    reason="gsplat not installed (pip install gsplat packaging)")
 def test_projection_matches_gsplat_torch_reference():
     from gsplat.cuda._torch_impl import _fully_fused_projection
 

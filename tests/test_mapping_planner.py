@@ -11,7 +11,7 @@ from splatsearch import geometry
 from splatsearch.mapping import MapGrid, OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
 from splatsearch.mapping.value_map import fov_confidence, fuse
 from splatsearch.planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
-from splatsearch.sim.base import Action
+from splatsearch.task import Action
 
 
 def test_occupancy_from_a_known_depth_frame():

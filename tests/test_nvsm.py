@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from perception_scenes import chair_frames
+from perception_scenes import TRUTH, chair_frames
 from splatsearch import geometry
 from splatsearch.fem import object_score
 from splatsearch.nvsm import hemisphere_poses, synthesize_views, view_elevation, view_radius
@@ -34,8 +34,8 @@ def entry():
     _, frames, gmap = chair_frames()
     db = ObjectDatabase()
     for obs in frames:
-        dets = make_segmenter("oracle").segment(obs, make_detector("oracle").detect(obs, ["chair"]))
-        obs = dataclasses.replace(obs, gt=None)
+        dets = make_segmenter("oracle", ground_truth=TRUTH).segment(
+            obs, make_detector("oracle", ground_truth=TRUTH).detect(obs, ["chair"]))
         db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, gmap)
     return db.entries[0]
 
@@ -133,7 +133,7 @@ def test_object_radius_scales_with_the_object(entry):
 
 
 def test_the_recognition_chain_runs_without_ground_truth(entry):
-    """SOIM (the fixture) -> NVSM -> FEM with SIFT, on observations whose gt was stripped."""
+    """SOIM (the fixture) -> NVSM -> FEM with SIFT: nothing after SOIM's oracle detections reads ground truth."""
     sim, frames, gmap = chair_frames()
     sift = make_matcher("sift")
     nv = synthesize_views(entry, gmap, sift, NVSMConfig(image_size=128))
@@ -170,7 +170,8 @@ def test_a_real_occluder_makes_the_check_replace_the_view():
     gmap, db = textured_map(), ObjectDatabase()
     for obs in frames[:4]:
         db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w,
-                   make_segmenter("oracle").segment(obs, make_detector("oracle").detect(obs, ["chair"])), gmap)
+                   make_segmenter("oracle", ground_truth=TRUTH).segment(
+                       obs, make_detector("oracle", ground_truth=TRUTH).detect(obs, ["chair"])), gmap)
     sift, k = make_matcher("sift"), 3
     cfg = NVSMConfig(n_views=12, image_size=128, replacement_step_deg=20.0)
     free = synthesize_views(db.entries[0], gmap, sift, cfg)

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from perception_scenes import chair_frames
+from perception_scenes import TRUTH, chair_frames
 from splatsearch.config import load_config
 from splatsearch.perception import make_backends, make_detector, make_encoder, make_matcher, make_segmenter
 from splatsearch.perception.config import BackendsConfig, PerceptionConfig
@@ -16,20 +16,22 @@ from splatsearch.perception.config import BackendsConfig, PerceptionConfig
 def test_oracle_sees_only_visible_instances_of_the_wanted_classes():
     _, frames, _ = chair_frames()
     obs = frames[0]
-    gt = obs.gt
-    det = make_detector("oracle")
+    gt = TRUTH(obs)
+    det = make_detector("oracle", ground_truth=TRUTH)
     found = det.detect(obs)
     visible = {int(i) for i in np.unique(gt.instance) if i > 0 and (gt.instance == i).sum() >= 200}
     assert len(found) == len(visible) >= 1
     assert [d.category for d in det.detect(obs, ["chair"])] == ["chair"]
     assert det.detect(obs, ["table"]) == [] or all(d.category == "table" for d in det.detect(obs, ["table"]))
-    assert make_detector("oracle", config=BackendsConfig(min_pixels=10**6)).detect(obs) == []
-    (chair,) = make_segmenter("oracle").segment(obs, det.detect(obs, ["chair"]))
+    assert make_detector("oracle", config=BackendsConfig(min_pixels=10**6), ground_truth=TRUTH).detect(obs) == []
+    (chair,) = make_segmenter("oracle", ground_truth=TRUTH).segment(obs, det.detect(obs, ["chair"]))
     np.testing.assert_array_equal(chair.mask, gt.instance == 1)
     with pytest.raises(ValueError, match="unknown classes"):
         det.detect(obs, ["unicorn"])
-    with pytest.raises(ValueError, match="Observation.gt"):
-        det.detect(dataclasses.replace(obs, gt=None))
+    with pytest.raises(ValueError, match="no ground truth for this observation"):
+        det.detect(dataclasses.replace(obs))  # a copy: not an observation the simulator returned
+    with pytest.raises(ValueError, match="ground_truth=sim.ground_truth"):
+        make_detector("oracle")
 
 
 def test_sift_many_correspondences_for_the_same_view_few_for_unrelated_images():
@@ -70,7 +72,7 @@ def test_the_preset_is_the_defaults_and_builds_every_backend():
     cfg = load_config(PerceptionConfig, "perception", "default")
     assert cfg == PerceptionConfig()
     assert cfg.nvsm.n_views == 8  # the paper's N_R
-    assert len(make_backends(cfg.backends)) == 4
+    assert len(make_backends(cfg.backends, ground_truth=TRUTH)) == 4
 
 
 def test_perception_commands_are_registered():

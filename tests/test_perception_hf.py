@@ -95,13 +95,13 @@ def test_sam_segments_box_prompts_from_a_folder(tmp_path):
     saved = transformers.SamModel(cfg).eval()
     saved.save_pretrained(tmp_path)
     from splatsearch.perception import Detection, make_segmenter
-    from splatsearch.sim.base import Observation
+    from splatsearch.task import Observation
 
     seg = make_segmenter("sam", str(tmp_path))
     for k, v in saved.state_dict().items():
         torch.testing.assert_close(seg.model.state_dict()[k], v)
     rgb = _images()[0]
-    obs = Observation(rgb, np.ones(rgb.shape[:2], np.float32), np.eye(4), np.eye(3), 0, False)  # gt=None
+    obs = Observation(rgb, np.ones(rgb.shape[:2], np.float32), np.eye(4), np.eye(3), 0, False)
     dets = [Detection("chair", 0.9, (2, 3, 30, 25)), Detection("tv", 0.8, (20, 10, 48, 40))]
     out = seg.segment(obs, dets)
     assert len(out) <= 2 and all(d.mask.shape == (40, 48) and d.mask.dtype == bool and d.mask.any() for d in out)
@@ -125,7 +125,7 @@ def test_owlv2_detects_with_a_local_tokenizer_and_model(tmp_path):
                            image_size=64, patch_size=16), projection_dim=32)
     transformers.Owlv2ForObjectDetection(cfg).save_pretrained(tmp_path)
     from splatsearch.perception import make_detector
-    from splatsearch.sim.base import Observation
+    from splatsearch.task import Observation
 
     det = make_detector("owlv2", str(tmp_path))
     det.threshold = 0.0  # random weights: keep every patch's best query

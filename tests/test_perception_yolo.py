@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from splatsearch.perception.factories import make_detector
-from splatsearch.sim.base import Observation
+from splatsearch.task import Observation
 
 onnx = pytest.importorskip("onnx")  # torch's exporter needs it (the test extra installs it)
 
@@ -35,7 +35,7 @@ def test_yolo_onnx_detects_maps_names_and_rescales(tmp_path):
 
     det = YoloOnnxDetector(tmp_path / "yolo", input_size=64)
     obs = Observation(np.zeros((96, 128, 3), np.uint8), np.zeros((96, 128), np.float32), np.eye(4), np.eye(3), 0,
-                      False, None)
+                      False)
     found = {d.category: d for d in det.detect(obs)}
     assert set(found) == {"sofa", "chair"}
     assert found["sofa"].box == (44, 38, 84, 58)

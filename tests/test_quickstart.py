@@ -40,7 +40,8 @@ def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_m
     (tmp_path / "eval" / "summary.md").write_text("# Inpainting\n\n| table |\n")
     metrics = {m: {"psnr_masked": v} for m, v in (("vcicn", 16.2), ("telea", 18.5), ("none", 12.0))}
     (tmp_path / "eval" / "summary.json").write_text(json.dumps({"methods": metrics}))
-    rows = [{"scene_id": "embedded/val/0", "episode_id": "0", "success": 0.0, "steps": 250, "stop_reason": "step_budget",
+    rows = [{"scene_id": "embedded/val/0", "episode_id": "0", "success": 0.0, "steps": 250,
+             "stop_reason": "step_budget",
              "distance_to_goal": 2.31, "start_distance": 7.11, "path_length": 29.0},
             {"scene_id": "embedded/val/1", "episode_id": "0", "success": 1.0, "steps": 180, "stop_reason": "stop",
              "distance_to_goal": 0.05, "start_distance": 4.0, "path_length": 6.0}]

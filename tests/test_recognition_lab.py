@@ -6,7 +6,15 @@ import math
 
 import numpy as np
 
-from eval.recognition import LabGoal, LabObject, _true_entry, summarize, sweep_markdown
+from eval.recognition import (
+    LabGoal,
+    LabObject,
+    _true_entry,
+    fpr_against_reference,
+    fpr_markdown,
+    summarize,
+    sweep_markdown,
+)
 
 
 def _row(true, rival, rivals=1, source="hybrid", matcher="asift"):
@@ -31,6 +39,22 @@ def test_the_threshold_sweep_is_tpr_and_fpr_at_each_tau_m():
     assert lines[2] == "| source | matcher | 7 | 15 |"
     assert lines[4] == "| hybrid | asift | 0.800 / 0.500 | 0.400 / 0.250 |"
     assert lines[5] == "| frames | asift | 1.000 / 0.000 | 0.000 / 0.000 |"
+
+
+def test_the_fpr_is_compared_with_sift_on_frames_at_tau_7_paired_by_goal():
+    """Goals g0..g4 with rivals (g5 has none): SIFT on frames is false at 7 on g0 and g1; hybrid ASIFT at
+    10 is false on g1 and g2 (g4's rival 9 stays under). Paired over g0..g4: 2/5 - 2/5 = 0, one goal each."""
+    ref = [_row(0, r, source="frames", matcher="sift") | {"episode": f"g{i}"} for i, r in enumerate([7, 8, 1, 0, 6])]
+    own = [_row(0, r, source="hybrid", matcher="asift") | {"episode": f"g{i}"} for i, r in enumerate([3, 12, 10, 0, 9])]
+    rows = ref + own + [_row(0, None, 0, "hybrid", "asift") | {"episode": "g5"}]
+    (c,) = fpr_against_reference(rows, {"asift": 10, "sift": 10})
+    assert (c["source"], c["matcher"], c["difference"].n) == ("hybrid", "asift", 5)
+    assert (c["fpr"], c["reference_fpr"], c["difference"].mean) == (0.4, 0.4, 0.0)
+    assert (c["only_this"], c["only_reference"]) == (1, 1)
+    assert c["difference"].low < 0 < c["difference"].high
+    (c11,) = fpr_against_reference(rows, {"asift": 11, "sift": 10})  # g2's 10 is no longer false
+    assert c11["difference"].mean == -0.2 and (c11["only_this"], c11["only_reference"]) == (0, 1)
+    assert "| hybrid | asift | 11 | 5 | 0.200 | 0.400 | -0.200 [" in fpr_markdown([c11])
 
 
 def test_summaries_are_per_source_and_matcher():

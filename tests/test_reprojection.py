@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception_scenes import W, H, observe, orbit_pose, simulator
+from perception_scenes import H, W, observe, orbit_pose, simulator
 from splatsearch import geometry
 from splatsearch.gaussians.online_map import MapRender
 from splatsearch.reprojection import HybridViews, KeyframeStore, ReprojectionConfig, ReprojectionViews

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from perception_scenes import chair_frames, ideal_map, observe, orbit_pose
+from perception_scenes import TRUTH, chair_frames, ideal_map, observe, orbit_pose
 from splatsearch import geometry
 from splatsearch.gaussians.online_map import OnlineGaussianMap
 from splatsearch.perception import Detection, make_detector, make_segmenter
@@ -16,9 +16,10 @@ from splatsearch.soim import ObjectDatabase
 
 
 def _segmented(obs, classes=("chair",)):
-    """Oracle detections computed beforehand, then the observation with its ground truth stripped."""
-    dets = make_segmenter("oracle").segment(obs, make_detector("oracle").detect(obs, classes))
-    return dataclasses.replace(obs, gt=None), dets
+    """The observation and its oracle detections, segmented."""
+    dets = make_segmenter("oracle", ground_truth=TRUTH).segment(
+        obs, make_detector("oracle", ground_truth=TRUTH).detect(obs, classes))
+    return obs, dets
 
 
 def _feed(db, frames, gmap, classes=("chair",)):

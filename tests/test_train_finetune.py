@@ -81,7 +81,8 @@ def test_lora_trains_motion_modules_and_merges(tmp_path, shards):
     VCICNPipeline(**build_components(load_model_config("tiny"))).save_pretrained(tmp_path / "base")
     base = UNetMotionModel.from_pretrained(tmp_path / "base" / "unet").state_dict()
     _train(tmp_path / "lora", shards, "--pretrained_model_name_or_path", str(tmp_path / "base"), "--trainable", "lora",
-           "--lora_rank", "4", "--lora_alpha", "4", "--max_train_steps", "2", "--train_batch_size", "1", "--checkpointing_steps", "1",
+           "--lora_rank", "4", "--lora_alpha", "4", "--max_train_steps", "2", "--train_batch_size", "1",
+           "--checkpointing_steps", "1",
            "--learning_rate", "1e-2")
     assert (tmp_path / "lora" / "checkpoint-1" / "unet_trainable.safetensors").is_file()
     tuned = UNetMotionModel.from_pretrained(tmp_path / "lora" / "unet").state_dict()
@@ -105,7 +106,8 @@ def test_two_process_cpu_training(tmp_path, shards):
     out = tmp_path / "ddp"
     # accelerate's --cpu flag would start one process (multi-CPU needs MPI there); --multi_gpu starts torchrun,
     # and the script joins a gloo group on the CPU when no accelerator is present.
-    cmd = [sys.executable, "-m", "accelerate.commands.launch", "--multi_gpu", "--num_processes", "2", "--num_machines", "1",
+    cmd = [sys.executable, "-m", "accelerate.commands.launch", "--multi_gpu", "--num_processes", "2",
+           "--num_machines", "1",
            "--mixed_precision", "no", "--dynamo_backend", "no", str(ROOT / "train" / "finetune.py"),
            "--config", "tiny", "--train_data", shards[0], "--validation_data", shards[1], "--output_dir", str(out),
            "--max_train_steps", "3", "--checkpointing_steps", "2", "--validation_steps", "3",
@@ -158,7 +160,7 @@ def test_truncated_shard_is_one_error_or_skipped_with_a_warning(tmp_path, shards
     assert "Traceback" not in io.err
     rc, io = _run_main(["--train_data", data, "--output_dir", str(tmp_path / "b"), "--max_train_steps", "1",
                         "--dataloader_num_workers", "0", "--bad_shards", "skip"], capsys)
-    assert rc == 0 and f"left out 1 of" in io.err and bad.name in io.err
+    assert rc == 0 and "left out 1 of" in io.err and bad.name in io.err
 
 
 def test_unreadable_sample_in_a_worker_is_one_error(tmp_path, shards, capsys):

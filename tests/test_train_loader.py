@@ -1,6 +1,5 @@
 """The training loader: shapes, view-0 reference, determinism, exact skipping on resume."""
 
-import numpy as np
 import pytest
 import torch
 

@@ -38,7 +38,8 @@ class TrainConfig:
     random_mask_prob: float = _f(0.0, "probability of adding random rectangles to a view's mask (views 1..)")
     target_masked_prob: float = _f(0.0, "probability of conditioning on the target masked with the harvested mask "
                                         "instead of the render")
-    prompt_dropout: float = _f(0.15, "probability of replacing the prompt by '' (classifier-free guidance; MVInpainter 0.15)")
+    prompt_dropout: float = _f(0.15, "probability of replacing the prompt by '' "
+                                     "(classifier-free guidance; MVInpainter 0.15)")
     # Optimisation
     train_batch_size: int = _f(1, "sequences per process per micro-step")
     gradient_accumulation_steps: int = _f(1, "micro-steps per optimiser step")
@@ -54,7 +55,8 @@ class TrainConfig:
     mixed_precision: str = _f("no", "no | fp16 | bf16 (frozen VAE and text encoder run in it; the UNet stays fp32)",
                               choices=("no", "fp16", "bf16"))
     gradient_checkpointing: bool = _f(False, "recompute UNet activations in the backward pass")
-    trainable: str = _f("all", "all | motion_modules | lora (motion modules + LoRA on spatial attention, as MVInpainter)",
+    trainable: str = _f("all", "all | motion_modules | lora "
+                               "(motion modules + LoRA on spatial attention, as MVInpainter)",
                         choices=("all", "motion_modules", "lora"))
     lora_rank: int = _f(128, "LoRA rank (MVInpainter: 128)")
     lora_alpha: int = _f(128, "LoRA alpha")
@@ -108,7 +110,8 @@ def parse_args(argv: list[str] | None = None) -> TrainConfig:
     from splatsearch.config import load_config
 
     args = build_parser().parse_args(argv)
-    flags = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if getattr(args, f.name) is not None}
+    flags = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig)
+             if getattr(args, f.name) is not None}
     cfg = dataclasses.replace(load_config(TrainConfig, "train", args.config, args.overrides), **flags)
     check_config(cfg)
     return cfg

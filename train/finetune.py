@@ -36,11 +36,9 @@ from tqdm.auto import tqdm
 from splatsearch.cli import INTERRUPTED
 from splatsearch.config import save_config, to_dict
 from splatsearch.vcicn.loss import diffusion_loss
-from train.checkpoints import (EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume,
-                               save_checkpoint)
+from train.checkpoints import EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume, save_checkpoint
 from train.config import TrainConfig, parse_args
-from train.data import (SequenceTransform, make_train_loader, make_validation_batches, readable_shards,
-                        to_device)
+from train.data import SequenceTransform, make_train_loader, make_validation_batches, readable_shards, to_device
 from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
 from train.vae import pretrained_vae
 from train.validation import completion_grid, save_grid, validation_loss

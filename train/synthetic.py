@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from datagen.shards import HarvestedSample, SampleMeta, ShardWriter
+from splatsearch.task import prompt_for
 
 CLASSES = ("chair", "sofa", "plant", "bed", "toilet", "tv_monitor")
 
@@ -36,7 +37,7 @@ def synthetic_sample(rng: np.random.Generator, key: str, num_views: int = 8, siz
     targets, masks = np.stack(targets), np.stack(masks)
     renders = np.where(masks[..., None], 0, targets).astype(np.uint8)
     cls = CLASSES[int(rng.integers(len(CLASSES)))]
-    meta = SampleMeta(object_class=cls, prompt=f"a photo of a {cls}", scene_id="synthetic/0",
+    meta = SampleMeta(object_class=cls, prompt=prompt_for(cls), scene_id="synthetic/0",
                       object_id=key, poses=np.tile(np.eye(4), (num_views, 1, 1)),
                       K=np.array([[size, 0, size / 2], [0, size, size / 2], [0, 0, 1.0]]),
                       centroid=np.zeros(3), r_v=1.5, opacity_threshold=0.5, generator_version="synthetic-1")

@@ -46,7 +46,8 @@ def completion_grid(pipe: VCICNPipeline, batch: dict, steps: int, guidance: floa
     cols = [["view 0", "reference"]] + [[f"view {i}", f"{missing[:, i].mean():.0%} missing"]
                                         for i in range(1, missing.shape[1])]
     return labelled_grid(tiles, labels, cols, f"Prompts: {'; '.join(batch['prompts'])}. Magenta: missing "
-                         f"pixels VCICN fills (header: mean over the sequences); {steps} DDIM steps, guidance {guidance}.")
+                         f"pixels VCICN fills (header: mean over the sequences); {steps} DDIM steps, "
+                         f"guidance {guidance}.")
 
 
 def save_grid(grid: np.ndarray, out_dir: str | Path, step: int) -> Path:

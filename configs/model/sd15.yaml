@@ -6,7 +6,6 @@ name: sd15
 resolution: 256           # MVInpainter-O 256x256
 num_views: 8              # N_R = 8
 ref_kv: true
-prompt_template: "a photo of a {}"   # not from the paper (it says only "the text prompt of the goal object")
 sd_inpaint_path: null     # e.g. /models/stable-diffusion-inpainting (unet/ vae/ text_encoder/ tokenizer/)
 motion_adapter_path: null # e.g. /models/animatediff-motion-adapter-v1-5-3
 unet:                     # SD1.5 UNet2DConditionModel config + AnimateDiff v3 MotionAdapter config

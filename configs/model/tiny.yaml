@@ -5,7 +5,6 @@ name: tiny
 resolution: 64            # paper/MVInpainter-O: 256
 num_views: 8              # N_R = 8 (paper IV.C)
 ref_kv: true
-prompt_template: "a photo of a {}"
 unet:                     # UNetMotionModel (~1.7 M parameters)
   block_out_channels: [32, 64]
   down_block_types: [CrossAttnDownBlockMotion, DownBlockMotion]

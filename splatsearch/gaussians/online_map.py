@@ -43,7 +43,8 @@ class MapConfig:
     tau_o: float = 0.5  # Eq. 5 opacity threshold O^ < tau_o
     depth_error_factor: float = 10.0  # tau_M = factor x median |D - D^| over mapped pixels
     downsample: int = 2  # the map renders (Eq. 5), densifies and optimises on frames downsampled by this
-    depth_edge_tolerance: float = 0.05  # a downsampled depth block straddling an edge (spread > this x depth) is invalid
+    # a downsampled depth block straddling an edge (spread > this x depth) is invalid
+    depth_edge_tolerance: float = 0.05
     densify_stride: int = 4  # full-resolution pixels: densify on a stride x stride grid of the Eq. 5 mask
     init_scale_factor: float = 0.5  # initial scale = factor x stride x depth / focal (metres)
     init_opacity: float = 0.95
@@ -211,7 +212,8 @@ class OnlineGaussianMap:
             raise ValueError(f"depth must be an [H, W] array of at least {16 * f}x{16 * f} pixels "
                              f"(config.downsample={f}), got shape {depth.shape}")
         if rgb.shape != depth.shape + (3,):
-            raise ValueError(f"rgb shape {rgb.shape} does not match depth shape {depth.shape}: expected {depth.shape + (3,)}")
+            raise ValueError(f"rgb shape {rgb.shape} does not match depth shape {depth.shape}: "
+                             f"expected {depth.shape + (3,)}")
         if rgb.dtype != np.uint8:
             raise ValueError(f"rgb must be uint8 (H, W, 3), got {rgb.dtype}")
         if np.shape(K) != (3, 3) or np.shape(pose_c2w) != (4, 4):
@@ -238,7 +240,8 @@ class OnlineGaussianMap:
         K = frame.K.double().cpu().numpy()
         points = geometry.backproject(frame.depth.cpu().numpy(), K, pose_c2w, torch.stack([u, v], 1).cpu().numpy())
         scales = self.config.init_scale_factor * s * frame.depth[v, u] / (0.5 * (K[0, 0] + K[1, 1]))
-        self.gaussians.grow(Gaussians.from_points(self._tensor(points), frame.rgb[v, u], scales, self.config.init_opacity))
+        new = Gaussians.from_points(self._tensor(points), frame.rgb[v, u], scales, self.config.init_opacity)
+        self.gaussians.grow(new)
         return len(u)
 
     def _prepare(self, rgb: Tensor, depth: Tensor, viewmat: Tensor, K: Tensor) -> _Frame:
@@ -302,7 +305,7 @@ class OnlineGaussianMap:
 
     @classmethod
     def load(cls, path: str | os.PathLike, rasterizer: Rasterizer | None = None,
-             device: torch.device | str | None = None) -> "OnlineGaussianMap":
+             device: torch.device | str | None = None) -> OnlineGaussianMap:
         gaussians, meta = load_safetensors(path)
         config = from_dict(MapConfig, json.loads(meta["config"])) if "config" in meta else MapConfig()
         m = cls(config, rasterizer, gaussians, device)

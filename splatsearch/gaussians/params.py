@@ -55,12 +55,12 @@ class Gaussians:
         return {name: getattr(self, name) for name in PARAM_NAMES}
 
     @classmethod
-    def empty(cls, device: torch.device | str = "cpu") -> "Gaussians":
+    def empty(cls, device: torch.device | str = "cpu") -> Gaussians:
         z = lambda *s: torch.zeros(*s, dtype=torch.float32, device=device)  # noqa: E731
         return cls(z(0, 3), z(0, 4), z(0, 3), z(0), z(0, 3))
 
     @classmethod
-    def from_points(cls, points: Tensor, colors: Tensor, scales: Tensor, opacity: float) -> "Gaussians":
+    def from_points(cls, points: Tensor, colors: Tensor, scales: Tensor, opacity: float) -> Gaussians:
         """Isotropic Gaussians at ``points`` [N, 3] with ``colors`` [N, 3] in [0, 1], ``scales`` [N] metres
         and one initial ``opacity`` in (0, 1)."""
         if not 0.0 < opacity < 1.0:
@@ -71,23 +71,23 @@ class Gaussians:
         logit = torch.full((n,), float(torch.logit(torch.tensor(opacity))), dtype=torch.float32, device=points.device)
         return cls(points.float(), quats, torch.log(scales.float())[:, None].repeat(1, 3), logit, colors.float())
 
-    def select(self, index: Tensor) -> "Gaussians":
+    def select(self, index: Tensor) -> Gaussians:
         """A new container holding the Gaussians at ``index`` (bool mask [N] or integer indices), detached."""
         return Gaussians(**{name: t.detach()[index].clone() for name, t in self.tensors().items()})
 
-    def detach(self) -> "Gaussians":
+    def detach(self) -> Gaussians:
         return Gaussians(**{name: t.detach().clone() for name, t in self.tensors().items()})
 
-    def to(self, device: torch.device | str) -> "Gaussians":
+    def to(self, device: torch.device | str) -> Gaussians:
         return Gaussians(**{name: t.to(device) for name, t in self.tensors().items()})
 
-    def requires_grad_(self, flag: bool = True) -> "Gaussians":
+    def requires_grad_(self, flag: bool = True) -> Gaussians:
         for t in self.tensors().values():
             t.requires_grad_(flag)
         return self
 
     @torch.no_grad()
-    def grow(self, other: "Gaussians") -> None:
+    def grow(self, other: Gaussians) -> None:
         """Append ``other``'s Gaussians (the tensors are replaced by new, detached leaves)."""
         for f in fields(self):
             setattr(self, f.name, torch.cat([getattr(self, f.name).detach(), getattr(other, f.name).detach()]))

@@ -37,7 +37,8 @@ def ssim_map(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> 
     """Per-pixel SSIM of images [..., H, W, C] in [0, 1], averaged over channels:
     [..., H - size + 1, W - size + 1] (the pixels whose window lies inside the image). Differentiable."""
     if img1.shape != img2.shape or img1.ndim < 3:
-        raise ValueError(f"ssim needs two images [..., H, W, C] of equal shape, got {tuple(img1.shape)} and {tuple(img2.shape)}")
+        raise ValueError(f"ssim needs two images [..., H, W, C] of equal shape, got {tuple(img1.shape)} and "
+                         f"{tuple(img2.shape)}")
     H, W, C = img1.shape[-3:]
     if H < size or W < size:
         raise ValueError(f"ssim needs images of at least {size}x{size} pixels, got {W}x{H}")

@@ -14,7 +14,7 @@ class MapGrid:
     size: int  # cells per side
 
     @classmethod
-    def centred(cls, centre_xz, extent_m: float, resolution: float) -> "MapGrid":
+    def centred(cls, centre_xz, extent_m: float, resolution: float) -> MapGrid:
         """A grid of ``extent_m`` metres per side centred on ``centre_xz`` (the robot's start)."""
         n = int(np.ceil(extent_m / resolution))
         c = np.asarray(centre_xz, dtype=np.float64)

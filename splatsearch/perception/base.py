@@ -6,12 +6,13 @@ LoFTR correspondences E(a, b) (IV.E). Each is a protocol here so a backend is ch
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
-from ..sim.base import Observation
+from ..task import Observation
 
 
 @dataclass

@@ -1,40 +1,50 @@
 """Build a backend by name: ``make_detector``, ``make_segmenter``, ``make_encoder``, ``make_matcher``.
 
-Each registry maps a name to a builder ``(path, config) -> backend``. Backends that load weights take
-the local checkpoint folder as ``path``; the no-weights ones ignore it.
+Each registry maps a name to a builder ``(path, config, ground_truth) -> backend``. Backends that load
+weights take the local checkpoint folder as ``path``; the no-weights ones ignore it. Only the oracle
+backends take ``ground_truth`` (``Simulator.ground_truth``), which whoever drives the agent passes in.
 """
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 from .base import Detector, ImageEncoder, Matcher, Segmenter
 from .config import BackendsConfig
 
 
-def _oracle_detector(path, cfg: BackendsConfig):
+def _needs_ground_truth(kind: str, ground_truth):
+    if ground_truth is None:
+        raise ValueError(f"the oracle {kind} reads the simulator's ground truth: build the backends with "
+                         f"make_backends(cfg, ground_truth=sim.ground_truth), or name a learned {kind} "
+                         f"(backends.{kind}=...)")
+    return ground_truth
+
+
+def _oracle_detector(path, cfg: BackendsConfig, ground_truth=None):
     from .oracle import OracleDetector
-    return OracleDetector(cfg.min_pixels)
+    return OracleDetector(_needs_ground_truth("detector", ground_truth), cfg.min_pixels)
 
 
-def _oracle_segmenter(path, cfg: BackendsConfig):
+def _oracle_segmenter(path, cfg: BackendsConfig, ground_truth=None):
     from .oracle import OracleSegmenter
-    return OracleSegmenter()
+    return OracleSegmenter(_needs_ground_truth("segmenter", ground_truth))
 
 
-def _color_histogram(path, cfg: BackendsConfig):
+def _color_histogram(path, cfg: BackendsConfig, ground_truth=None):
     from .color_histogram import ColorHistogramEncoder
     return ColorHistogramEncoder()
 
 
-def _sift(path, cfg: BackendsConfig):
+def _sift(path, cfg: BackendsConfig, ground_truth=None):
     from .sift import SiftMatcher
     return SiftMatcher(cfg.sift_ratio, cfg.sift_ransac_px, root=cfg.sift_root, affine_goal=cfg.sift_affine_goal)
 
 
 def _from_folder(module: str, cls: str) -> Callable:
     """A builder for a backend whose only argument is its local checkpoint folder (imported lazily)."""
-    def build(path, cfg: BackendsConfig):
+    def build(path, cfg: BackendsConfig, ground_truth=None):
         import importlib
 
         return getattr(importlib.import_module(f"{__package__}.{module}"), cls)(path)
@@ -55,18 +65,20 @@ ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _
 MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}
 
 
-def _make(kind: str, registry: dict, name: str, path, cfg: BackendsConfig | None):
+def _make(kind: str, registry: dict, name: str, path, cfg: BackendsConfig | None, ground_truth=None):
     if name not in registry:
         raise ValueError(f"unknown {kind} {name!r}; known: {sorted(registry)}")
-    return registry[name](path, cfg or BackendsConfig())
+    return registry[name](path, cfg or BackendsConfig(), ground_truth)
 
 
-def make_detector(name: str, path: str | None = None, config: BackendsConfig | None = None) -> Detector:
-    return _make("detector", DETECTORS, name, path, config)
+def make_detector(name: str, path: str | None = None, config: BackendsConfig | None = None,
+                  ground_truth=None) -> Detector:
+    return _make("detector", DETECTORS, name, path, config, ground_truth)
 
 
-def make_segmenter(name: str, path: str | None = None, config: BackendsConfig | None = None) -> Segmenter:
-    return _make("segmenter", SEGMENTERS, name, path, config)
+def make_segmenter(name: str, path: str | None = None, config: BackendsConfig | None = None,
+                   ground_truth=None) -> Segmenter:
+    return _make("segmenter", SEGMENTERS, name, path, config, ground_truth)
 
 
 def make_encoder(name: str, path: str | None = None, config: BackendsConfig | None = None) -> ImageEncoder:
@@ -84,9 +96,10 @@ class Backends(NamedTuple):
     matcher: Matcher
 
 
-def make_backends(cfg: BackendsConfig) -> Backends:
-    """All four backends that ``cfg`` names."""
-    return Backends(make_detector(cfg.detector, cfg.detector_path, cfg),
-                    make_segmenter(cfg.segmenter, cfg.segmenter_path, cfg),
+def make_backends(cfg: BackendsConfig, ground_truth=None) -> Backends:
+    """All four backends that ``cfg`` names; ``ground_truth`` (``Simulator.ground_truth``) reaches the
+    oracle detector and segmenter only."""
+    return Backends(make_detector(cfg.detector, cfg.detector_path, cfg, ground_truth),
+                    make_segmenter(cfg.segmenter, cfg.segmenter_path, cfg, ground_truth),
                     make_encoder(cfg.encoder, cfg.encoder_path, cfg),
                     make_matcher(cfg.matcher, cfg.matcher_path, cfg))

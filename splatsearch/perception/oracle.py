@@ -1,36 +1,34 @@
 """Oracle detector and segmenter: the simulator's ground truth standing in for YOLOv7 and MobileSAM.
 
-These two classes are the only place in the agent's perception that reads ``Observation.gt``; they
-see exactly what is visible in the frame (the rendered instance and class images).
+These two classes are the only place in the agent's perception that reads ground truth. Whoever drives
+the agent hands it to them at construction: ``ground_truth``, usually ``sim.ground_truth``, maps an
+observation the simulator returned to its rendered instance and class images, so they see exactly what
+is visible in the frame.
 :class:`OracleViews` is a diagnostic, not a stand-in: NVSM's cameras rendered by the simulator.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..sim.base import Observation
-from ..sim.objects import CLASSES
+from ..sim.base import GroundTruth
+from ..task import CLASSES, Observation
 from .base import Detection, box_of_mask
 
-
-def _ground_truth(obs: Observation):
-    if obs.gt is None:
-        raise ValueError("the oracle backends need Observation.gt (simulator ground truth); this observation "
-                         "has none: use a learned detector/segmenter (backends.detector=...) instead")
-    return obs.gt
+#: ``obs -> GroundTruth`` of an observation (``Simulator.ground_truth``).
+GroundTruthSource = Callable[[Observation], GroundTruth]
 
 
 class OracleDetector:
     """Every visible instance of the wanted classes with at least ``min_pixels`` pixels, score 1."""
 
-    def __init__(self, min_pixels: int = 200):
-        self.min_pixels = min_pixels
+    def __init__(self, ground_truth: GroundTruthSource, min_pixels: int = 200):
+        self.ground_truth, self.min_pixels = ground_truth, min_pixels
 
     def detect(self, obs: Observation, classes: Sequence[str] | None = None) -> list[Detection]:
-        gt = _ground_truth(obs)
+        gt = self.ground_truth(obs)
         wanted = set(CLASSES[1:] if classes is None else classes)
         unknown = wanted - set(CLASSES)
         if unknown:
@@ -50,8 +48,11 @@ class OracleDetector:
 class OracleSegmenter:
     """The mask of the instance that covers most of each detection's box (a box prompt, as SAM takes)."""
 
+    def __init__(self, ground_truth: GroundTruthSource):
+        self.ground_truth = ground_truth
+
     def segment(self, obs: Observation, detections: list[Detection]) -> list[Detection]:
-        gt = _ground_truth(obs)
+        gt = self.ground_truth(obs)
         out = []
         for d in detections:
             x0, y0, x1, y1 = d.box

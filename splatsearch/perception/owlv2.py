@@ -8,13 +8,12 @@ query above ``threshold`` gives a box, then per-class non-maximum suppression.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
 
-from ..sim.base import Observation
-from ..sim.objects import CLASSES
+from ..task import CLASSES, Observation
 from .base import Detection, nms_detections
 from .hf_encoders import CLIP_MEAN, CLIP_STD, checkpoint_dir, model_type
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..sim.base import Observation
+from ..task import Observation
 from .base import Detection
 from .hf_encoders import checkpoint_dir, model_type
 

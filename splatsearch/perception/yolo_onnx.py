@@ -10,13 +10,13 @@ NMS. COCO names are mapped to ours (couch -> sofa, dining table -> table, potted
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import cv2
 import numpy as np
 
-from ..sim.base import Observation
+from ..task import Observation
 from .base import Detection, nms_detections
 
 #: COCO (and VOC) names -> the classes of this toolkit; other names pass through unchanged.

@@ -1,8 +1,8 @@
 """Simulators behind one protocol: the embedded procedural homes (default) and their episodes."""
 
+from ..task import CLASSES, GOAL_CLASSES
 from .base import Action, CameraSpec, ObjectInfo, Observation, Render, Simulator
 from .embedded import EmbeddedSimulator, SimConfig
-from .objects import CLASSES, GOAL_CLASSES
 from .scene import SPLITS, build_scene, parse_scene_id
 
 __all__ = ["Action", "CameraSpec", "ObjectInfo", "Observation", "Render", "Simulator", "EmbeddedSimulator",

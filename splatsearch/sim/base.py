@@ -1,26 +1,21 @@
 """The Simulator protocol and the data it exchanges (DESIGN.md, "Interfaces").
 
 The embedded procedural simulator (:mod:`splatsearch.sim.embedded`) implements it; a habitat-sim
-adapter would implement the same. ``Observation.gt`` is ground truth: only oracle perception,
-episode generation and metrics may read it.
+adapter would implement the same. The agent's :class:`~splatsearch.task.Observation` carries no ground
+truth: a simulator keeps the :class:`GroundTruth` of what it returned, and ``Simulator.ground_truth``
+hands it to the callers that may read it (oracle perception, episode generation and metrics).
 """
 
 from __future__ import annotations
 
-import enum
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
-
-class Action(enum.IntEnum):
-    """Habitat's discrete IIN actions."""
-
-    STOP = 0
-    MOVE_FORWARD = 1
-    TURN_LEFT = 2
-    TURN_RIGHT = 3
+from ..task import Action, Observation
 
 
 @dataclass(frozen=True)
@@ -55,17 +50,24 @@ class GroundTruth:
     position: np.ndarray  # (3,) agent floor position, world
 
 
-@dataclass
-class Observation:
-    """What the robot receives each step: RGB-D, its camera pose and intrinsics, and ground truth."""
+class GroundTruthLog:
+    """The ground truth of the last ``keep`` observations a simulator returned, found by the
+    observation's identity: the only way ground truth reaches oracle perception."""
 
-    rgb: np.ndarray  # (H, W, 3) uint8
-    depth: np.ndarray  # (H, W) float32 metres, 0 = invalid
-    pose_c2w: np.ndarray  # (4, 4) float64 OpenCV camera-to-world
-    K: np.ndarray  # (3, 3)
-    step: int
-    collided: bool
-    gt: GroundTruth | None = None
+    def __init__(self, keep: int = 4):
+        self._items: deque[tuple[Observation, GroundTruth]] = deque(maxlen=keep)
+
+    def record(self, obs: Observation, gt: GroundTruth) -> Observation:
+        self._items.append((obs, gt))
+        return obs
+
+    def __call__(self, obs: Observation) -> GroundTruth:
+        for seen, gt in reversed(self._items):
+            if seen is obs:
+                return gt
+        raise ValueError("no ground truth for this observation: the oracle backends read the simulator's ground "
+                         "truth of the observations it returned last; pass ground_truth=sim.ground_truth to "
+                         "make_backends, or use a learned detector/segmenter (backends.detector=...)")
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,12 @@ class Simulator(Protocol):
     def reset(self, episode) -> Observation: ...
 
     def step(self, action: Action) -> Observation: ...
+
+    def goal_observation(self, episode) -> Observation:
+        """The episode's goal camera (its RGB is the goal image I^g)."""
+
+    def ground_truth(self, obs: Observation) -> GroundTruth:
+        """The ground truth of an observation this simulator returned lately (for oracle perception only)."""
 
     def render(self, pose_c2w: np.ndarray, K: np.ndarray, size: tuple[int, int]) -> Render: ...
 

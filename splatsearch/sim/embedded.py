@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import geometry
-from .base import Action, AgentState, CameraSpec, GroundTruth, ObjectInfo, Observation, Render
+from ..task import CLASS_ID
+from .base import Action, AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Observation, Render
 from .navgrid import NavGrid
-from .objects import CLASS_ID
 from .renderer import SceneRenderer
 from .scene import Scene, build_scene
 
@@ -45,6 +45,7 @@ class EmbeddedSimulator:
         for o in self.scene.objects:
             self._inst2class[o.object_id] = CLASS_ID[o.category]
         self.state: AgentState | None = None
+        self._truth = GroundTruthLog()
         self.steps = 0
         self.stopped = False
 
@@ -89,6 +90,18 @@ class EmbeddedSimulator:
         depth[(depth > self.camera.max_depth) | (depth < self.camera.min_depth)] = 0.0
         return Render(rgb, depth, inst, self._inst2class[np.clip(inst, 0, len(self._inst2class) - 1)])
 
+    def goal_observation(self, episode) -> Observation:
+        """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
+        from .episodes import goal_camera
+
+        pose, K, size = goal_camera(episode)
+        r = self.render(pose, K, size)
+        return self._truth.record(Observation(r.rgb, r.depth, pose, K, 0, False),
+                                  GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
+
+    def ground_truth(self, obs: Observation) -> GroundTruth:
+        return self._truth(obs)
+
     def geodesic_distance(self, a, ends) -> float:
         ends = np.atleast_2d(np.asarray(ends, dtype=np.float64))
         return self.nav.geodesic_distance(np.asarray(a, np.float64)[[0, 2]], ends[:, [0, 2]])
@@ -130,8 +143,8 @@ class EmbeddedSimulator:
     def _observe(self, collided: bool) -> Observation:
         pose = self.camera_pose()
         r = self.render(pose, self.K, (self.camera.width, self.camera.height))
-        return Observation(r.rgb, r.depth, pose, self.K.copy(), self.steps, collided,
-                           GroundTruth(r.instance, r.semantic, self.state.position.copy()))
+        return self._truth.record(Observation(r.rgb, r.depth, pose, self.K.copy(), self.steps, collided),
+                                  GroundTruth(r.instance, r.semantic, self.state.position.copy()))
 
     def close(self) -> None:
         self.renderer.release()

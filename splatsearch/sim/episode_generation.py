@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import geometry
+from ..task import GOAL_CLASSES
 from .base import ObjectInfo
 from .embedded import EmbeddedSimulator
 from .episodes import Episode, Goal, ImageGoal
-from .objects import GOAL_CLASSES
 from .scene import parse_scene_id
 
 
@@ -112,7 +112,8 @@ class EpisodeGenerator:
         if self.split == "val_hard":
             r = self.rng.uniform(*cfg.hard_radius_m)
             theta = math.pi - self.rng.uniform(0.0, math.pi)  # (0, pi]
-            eye = np.array([c[0] + r * math.cos(theta), self.rng.uniform(*cfg.hard_height_m), c[2] + r * math.sin(theta)])
+            height = self.rng.uniform(*cfg.hard_height_m)
+            eye = np.array([c[0] + r * math.cos(theta), height, c[2] + r * math.sin(theta)])
             if self.rng.random() < 0.5:  # azimuth is measured from a random side of the object
                 eye[[0, 2]] = 2 * c[[0, 2]] - eye[[0, 2]]
         else:

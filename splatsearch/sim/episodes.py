@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import geometry
-from .base import GroundTruth, Observation
 
 
 @dataclass
@@ -76,17 +75,15 @@ class Episode:
         return self.goal.image_goals[self.goal_image_id]
 
 
-def render_goal_image(sim, episode: "Episode"):
+def render_goal_image(sim, episode: Episode):
     """The episode's goal image I^g: ``sim`` renders its image-goal camera (uint8 [H, W, 3])."""
-    return render_goal_observation(sim, episode).rgb
+    return sim.goal_observation(episode).rgb
 
 
-def render_goal_observation(sim, episode: "Episode") -> Observation:
-    """The goal camera as an Observation, ground truth included (for the oracle detector only)."""
+def goal_camera(episode: Episode) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """The image-goal camera of ``episode``: pose c2w (4, 4), K (3, 3) and (width, height)."""
     ig = episode.image_goal
-    pose, K = ig.pose_c2w(), ig.intrinsics()
-    r = sim.render(pose, K, (ig.image_dimensions[1], ig.image_dimensions[0]))
-    return Observation(r.rgb, r.depth, pose, K, 0, False, GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
+    return ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])
 
 
 def scene_basename(scene_id: str) -> str:

@@ -11,12 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Class ids as rendered in the semantic image (0 = background: walls, floor, ceiling).
-CLASSES = ("background", "tv", "sofa", "chair", "table", "plant", "monitor",
-           "bed", "cabinet", "shelf", "lamp")
-CLASS_ID = {name: i for i, name in enumerate(CLASSES)}
-#: The six classes the paper trains VCICN on and navigates to.
-GOAL_CLASSES = ("tv", "sofa", "chair", "table", "plant", "monitor")
 #: Classes placed against a wall, facing into the room.
 WALL_CLASSES = ("sofa", "bed", "cabinet", "shelf", "tv")
 
@@ -171,7 +165,3 @@ def transform_parts(parts: list[Part], quarter_turns: int, offset: np.ndarray) -
         out.append(Part(lo, hi, p.layer, p.uv_scale, p.fit))
     return out
 
-
-def prompt_for(category: str) -> str:
-    """Text prompt for VCICN's CLIP conditioning (the goal object's class)."""
-    return f"a photo of a {category}"

@@ -13,8 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..task import CLASS_ID, GOAL_CLASSES
 from .base import ObjectInfo
-from .objects import CLASS_ID, GOAL_CLASSES, ROOM_CLASS_WEIGHTS, WALL_CLASSES, ObjectBuilder, Part, transform_parts
+from .objects import ROOM_CLASS_WEIGHTS, WALL_CLASSES, ObjectBuilder, Part, transform_parts
 from .textures import make_texture
 
 SPLITS = ("train", "val", "val_hard", "test")

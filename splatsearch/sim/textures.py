@@ -21,7 +21,7 @@ PHOTOS = ("astronaut.png", "coffee.png", "chelsea.png", "rocket.jpg", "hubble_de
 MATERIALS = ("brick.png", "grass.png", "gravel.png")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _skimage_image(name: str) -> np.ndarray:
     import skimage.data
 

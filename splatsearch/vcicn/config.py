@@ -20,7 +20,6 @@ class VCICNModelConfig:
     resolution: int = 64                      # pixels, square; latents are resolution / 8
     num_views: int = 8                        # N_R
     ref_kv: bool = True                       # MVInpainter's Ref-KV in spatial self-attention
-    prompt_template: str = "a photo of a {}"  # prompt from the goal object's class
     unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels is forced to 9)
     vae: dict = field(default_factory=dict)           # AutoencoderKL kwargs
     text_encoder: dict = field(default_factory=dict)  # CLIPTextConfig kwargs

@@ -7,8 +7,15 @@ import torch.nn.functional as F
 from diffusers import AutoencoderKL, DDPMScheduler, UNetMotionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
-from splatsearch.vcicn.conditioning import (encode_prompts, encode_views, force_reference_mask, latent_masks,
-                                            masked_views, predict_noise, unet_input)
+from splatsearch.vcicn.conditioning import (
+    encode_prompts,
+    encode_views,
+    force_reference_mask,
+    latent_masks,
+    masked_views,
+    predict_noise,
+    unet_input,
+)
 
 
 def drop_prompts(prompts: list[str], p: float, generator: torch.Generator) -> list[str]:

@@ -17,8 +17,15 @@ from diffusers import AutoencoderKL, DDIMScheduler, DiffusionPipeline, Scheduler
 from diffusers.utils import BaseOutput
 from transformers import CLIPTextModel, CLIPTokenizer
 
-from splatsearch.vcicn.conditioning import (encode_prompts, encode_views, force_reference_mask, latent_masks,
-                                            masked_views, predict_noise, unet_input)
+from splatsearch.vcicn.conditioning import (
+    encode_prompts,
+    encode_views,
+    force_reference_mask,
+    latent_masks,
+    masked_views,
+    predict_noise,
+    unet_input,
+)
 from splatsearch.vcicn.ref_kv import set_ref_kv
 
 COMPONENTS = ("unet", "vae", "text_encoder", "tokenizer", "scheduler")
@@ -46,7 +53,7 @@ class VCICNPipeline(DiffusionPipeline):
         set_ref_kv(unet, ref_kv)  # attention processors are not saved with the weights
 
     @classmethod
-    def from_pretrained(cls, pretrained_model_name_or_path, **kwargs) -> "VCICNPipeline":
+    def from_pretrained(cls, pretrained_model_name_or_path, **kwargs) -> VCICNPipeline:
         check_vcicn_folder(pretrained_model_name_or_path)
         return super().from_pretrained(pretrained_model_name_or_path, **kwargs)
 
@@ -110,7 +117,8 @@ class VCICNPipeline(DiffusionPipeline):
         if len(prompts) != b:
             raise ValueError(f"got {len(prompts)} prompts for {b} sequences: pass one per sequence or a string")
         if f > self.unet.config.motion_max_seq_length:
-            raise ValueError(f"{f} views exceed the motion modules' max length {self.unet.config.motion_max_seq_length}")
+            raise ValueError(f"{f} views exceed the motion modules' max length "
+                             f"{self.unet.config.motion_max_seq_length}")
         if num_inference_steps < 1 or guidance_scale < 0:
             raise ValueError(f"need num_inference_steps >= 1 and guidance_scale >= 0; got {num_inference_steps}, "
                              f"{guidance_scale}")

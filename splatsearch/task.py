@@ -1,0 +1,47 @@
+"""The IIN task interface: what an agent receives and returns, whatever simulator runs the episode.
+
+Habitat's InstanceImageNav task gives the agent RGB-D, its pose and the goal image, and takes one of
+four discrete actions. Nothing here carries ground truth: a simulator keeps that to itself and hands it
+to oracle perception only (``Simulator.ground_truth``).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class Action(enum.IntEnum):
+    """Habitat's discrete IIN actions."""
+
+    STOP = 0
+    MOVE_FORWARD = 1
+    TURN_LEFT = 2
+    TURN_RIGHT = 3
+
+
+@dataclass
+class Observation:
+    """What the robot receives each step: RGB-D, its camera pose and intrinsics."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres, 0 = invalid
+    pose_c2w: np.ndarray  # (4, 4) float64 OpenCV camera-to-world
+    K: np.ndarray  # (3, 3)
+    step: int
+    collided: bool
+
+
+#: Class ids as rendered in the semantic image (0 = background: walls, floor, ceiling).
+CLASSES = ("background", "tv", "sofa", "chair", "table", "plant", "monitor",
+           "bed", "cabinet", "shelf", "lamp")
+CLASS_ID = {name: i for i, name in enumerate(CLASSES)}
+#: The six classes the paper trains VCICN on and navigates to.
+GOAL_CLASSES = ("tv", "sofa", "chair", "table", "plant", "monitor")
+
+
+def prompt_for(category: str) -> str:
+    """Text prompt for VCICN's CLIP conditioning (the goal object's class)."""
+    return f"a photo of a {category}"
