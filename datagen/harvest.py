@@ -22,6 +22,7 @@ import numpy as np
 
 from splatsearch import __version__
 from splatsearch.agent import AgentConfig, SplatSearchAgent
+from splatsearch.atomic import atomic_write_text
 from splatsearch.perception import make_backends
 from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
 from splatsearch.task import prompt_for
@@ -120,7 +121,8 @@ def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, ho
                 writer.write(s)
     record["samples"] = len(samples)
     record["shard"] = shard_fingerprint(shard) if samples else None
-    _write_json(record_path(out_dir, home_index), record)  # last: a home with a record is done
+    # last: a home with a record is done
+    atomic_write_text(record_path(out_dir, home_index), json.dumps(record, indent=2))
     return record
 
 
@@ -204,13 +206,6 @@ def remove_partial(out_dir: Path) -> None:
         p.unlink(missing_ok=True)
 
 
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)
-
-
 def read_records(out_dir: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((out_dir / "homes").glob("home-*.json"))]
 
@@ -234,5 +229,5 @@ def write_manifest(out_dir: Path, cfg_dict: dict, seed: int) -> dict:
         "target_render_psnr_on_observed": float(np.mean(psnr)) if psnr else None,
         "skipped": skipped, "shards": sorted(p.name for p in out_dir.glob("shard-*.tar")),
         "config": cfg_dict, "seed": seed, "generator_version": GENERATOR}
-    _write_json(out_dir / "manifest.json", manifest)
+    atomic_write_text(out_dir / "manifest.json", json.dumps(manifest, indent=2))
     return manifest

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import pickle
 from collections import defaultdict
 from dataclasses import dataclass, replace
@@ -90,19 +89,16 @@ class LabGoal:
 
 
 def _atomic_pickle(obj, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "wb") as f:
-        pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
+    from splatsearch.atomic import atomic_write
+
+    atomic_write(path, lambda tmp: tmp.write_bytes(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)))
 
 
 def _agent_config(overrides=()):
-    from splatsearch.agent import AgentConfig
-    from splatsearch.config import load_config
+    from splatsearch.agents import load_agent_config
 
-    return load_config(AgentConfig, "agent", ["splatsearch"],
-                       ["use_vcicn=false", "use_scs=false", "use_vcs=false", "use_nvsm=false", "nvsm_views=hybrid",
-                        *overrides])
+    return load_agent_config("splatsearch", ["use_vcicn=false", "use_scs=false", "use_vcs=false", "use_nvsm=false",
+                                             "nvsm_views=hybrid", *overrides])
 
 
 def explore_home(job) -> Path:
@@ -473,7 +469,7 @@ def recognition(args: argparse.Namespace) -> int:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from navigate.commands import NavigateConfig
+    from navigate.config import NavigateConfig
     from splatsearch.config import load_config
 
     matchers = args.matchers.split(",")
@@ -525,7 +521,7 @@ def add_parser(s) -> None:
 
     r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
                                          "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
-    add_config_args(r, "navigate", "cpu_bench", "navigate.commands:NavigateConfig")
+    add_config_args(r, "navigate", "cpu_bench", "navigate.config:NavigateConfig")
     r.add_argument("--scenes", type=parse_range, default=range(25, 45),
                    help="val homes A:B (default 25:45, apart from the bench's 0:25, so that nothing is tuned on it)")
     r.add_argument("--steps", type=int, default=300, help="exploration steps per home (default 300)")

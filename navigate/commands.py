@@ -4,88 +4,26 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 
+from splatsearch.agents import AgentFactory, preset_names
 from splatsearch.cli import add_config_args, parse_shard
-from splatsearch.sim.embedded import SimConfig
 
-from .metrics import NEAR_GOAL_M, SUCCESS_DISTANCE
-
-
-@dataclass
-class NavigateConfig:
-    sim: SimConfig = field(default_factory=SimConfig)
-    success_distance: float = SUCCESS_DISTANCE
+from .config import NavigateConfig
+from .metrics import NEAR_GOAL_M
 
 
 def agent_names() -> list[str]:
-    from splatsearch.config import CONFIG_ROOT
-
-    return ["oracle"] + sorted(p.stem for p in (CONFIG_ROOT / "agent").glob("*.yaml"))
+    return ["oracle"] + preset_names()
 
 
-def load_agent_config(name: str, overrides=()):
-    """``configs/agent/<name>.yaml`` on top of ``splatsearch.yaml`` (ablations list only what differs)."""
-    from splatsearch.agent import AgentConfig
-    from splatsearch.config import load_config
+def make_agent_factory(name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
+    """``(sim, episode) -> agent``: the A* oracle, or an agent preset of configs/agent/."""
+    if name == "oracle":
+        from .oracle import OracleFactory
 
-    presets = ["splatsearch"] if name == "splatsearch" else ["splatsearch", name]
-    return load_config(AgentConfig, "agent", presets, overrides)
-
-
-class AgentFactory:
-    """``(sim, episode) -> agent`` for an agent preset; picklable, so worker processes can build their
-    own (the VCICN pipeline and the backends are loaded once per process, on first use). The
-    episode is read only by the oracle."""
-
-    def __init__(self, name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
-        if name not in agent_names():
-            raise ValueError(f"unknown agent {name!r}; available: {agent_names()}")
-        self.name, self.cfg, self.checkpoint = name, cfg, checkpoint
-        self.agent_cfg = None if name == "oracle" else load_agent_config(name, agent_overrides)
-        if self.agent_cfg is not None and self.agent_cfg.use_vcicn and checkpoint is None:
-            print(f"{name}: no --checkpoint given, so VCICN is off and FEM scores the raw NVSM renders "
-                  "(the no_vcicn ablation)", file=sys.stderr)
-            self.agent_cfg.use_vcicn = False
-        if self.agent_cfg is not None and self.agent_cfg.use_vcicn:
-            from splatsearch.vcicn.pipeline import check_vcicn_folder
-
-            check_vcicn_folder(checkpoint)  # fail now, not in every episode
-        self._loaded, self._sim = None, None
-
-    def __getstate__(self):
-        return {**self.__dict__, "_loaded": None, "_sim": None}
-
-    def _ground_truth(self, obs):
-        """The oracle backends' source: the simulator of the agent built last (backends outlive scenes)."""
-        return self._sim.ground_truth(obs)
-
-    def __call__(self, sim, episode):
-        if self.name == "oracle":
-            from .oracle import OracleAgent
-
-            return OracleAgent(sim, episode, self.cfg.success_distance)
-        from splatsearch.agent import SplatSearchAgent
-
-        if self._loaded is None:
-            from splatsearch.perception.factories import make_backends
-
-            pipeline = None
-            if self.agent_cfg.use_vcicn:
-                from splatsearch.vcicn.pipeline import VCICNPipeline
-
-                pipeline = VCICNPipeline.from_pretrained(self.checkpoint)
-                pipeline.set_progress_bar_config(disable=True)
-            self._loaded = (make_backends(self.agent_cfg.backends, ground_truth=self._ground_truth), pipeline)
-        self._sim = sim
-        views = None
-        if self.agent_cfg.nvsm_views == "simulator":
-            from splatsearch.perception.oracle import OracleViews
-
-            views = OracleViews(sim)
-        return SplatSearchAgent(self.agent_cfg, *self._loaded, view_source=views)
+        return OracleFactory(cfg.success_distance)
+    return AgentFactory(name, checkpoint, agent_overrides)
 
 
 def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> list:
@@ -102,9 +40,9 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpo
 
     from .runner import RunConfig, run_episodes, write_summary
 
-    factory = AgentFactory(name, cfg, checkpoint, agent_overrides)
+    factory = make_agent_factory(name, cfg, checkpoint, agent_overrides)
     save_config(cfg, out)
-    if factory.agent_cfg is not None:
+    if isinstance(factory, AgentFactory):
         save_config(factory.agent_cfg, out, "agent_config.yaml")
     rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance), num_workers=num_workers)
     if pictures or animation:
@@ -276,7 +214,7 @@ def _common(p) -> None:
     p.add_argument("--num-workers", type=int, default=1, help="episodes run in parallel processes")
     p.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
-    add_config_args(p, "navigate", "default", "navigate.commands:NavigateConfig")
+    add_config_args(p, "navigate", "default", "navigate.config:NavigateConfig")
 
 
 def _report_args(p) -> None:

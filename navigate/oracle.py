@@ -14,9 +14,19 @@ import math
 import numpy as np
 
 from splatsearch import geometry
-from splatsearch.task import Action
+from splatsearch.task import Action, EpisodeReport
 
 from .metrics import SUCCESS_DISTANCE
+
+
+class OracleFactory:
+    """``(sim, episode) -> OracleAgent``, picklable for worker processes (``navigate run --agent oracle``)."""
+
+    def __init__(self, success_distance: float = SUCCESS_DISTANCE):
+        self.success_distance = success_distance
+
+    def __call__(self, sim, episode):
+        return OracleAgent(sim, episode, self.success_distance)
 
 
 class OracleAgent:
@@ -33,6 +43,12 @@ class OracleAgent:
     def reset(self, goal_image=None, category=None, goal_observation=None) -> None:
         self.field = self.sim.nav.distance_field(self.ends)
         self.plan, self.expected = [], None
+
+    def close(self) -> None:
+        pass
+
+    def episode_report(self) -> EpisodeReport:
+        return EpisodeReport()
 
     def _reached(self, xz) -> bool:
         return self.sim.nav.geodesic_distance(xz, self.ends) < self.success_distance

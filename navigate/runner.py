@@ -17,6 +17,7 @@ import numpy as np
 
 from splatsearch.sim import SimConfig, make_simulator
 from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95, rate_ci95
+from splatsearch.task import Agent
 
 from . import metrics
 
@@ -36,7 +37,7 @@ def row_key(row: dict) -> str:
     return f"{row['scene_id']}#{row['episode_id']}"
 
 
-def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
+def run_episode(sim, agent: Agent, episode, cfg: RunConfig) -> dict:
     """Run one episode to STOP or the step budget; return its habitat-style measures."""
     obs = sim.reset(episode)
     goal = sim.goal_observation(episode)  # its ground truth reaches only the oracle detector (sim.ground_truth)
@@ -55,18 +56,18 @@ def run_episode(sim, agent, episode, cfg: RunConfig) -> dict:
            "distance_to_goal": dist, "start_distance": d0, "path_length": length, "steps": sim.steps,
            "stop_reason": "stop" if sim.stopped else "step_budget", "seconds": seconds,
            "trajectory": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in sim.state.trajectory]}
-    out["module_seconds"] = dict(getattr(agent, "module_seconds", {})) or {"agent_total": seconds}
-    steps_s = getattr(agent, "step_seconds", None)
-    if steps_s:
-        out["main_loop_s_per_step"] = float(np.median(steps_s))
-    if hasattr(agent, "map_snapshot"):
-        out["agent_map"] = agent.map_snapshot()
+    report = agent.episode_report()
+    out["module_seconds"] = dict(report.module_seconds) or {"agent_total": seconds}
+    if report.step_seconds:
+        out["main_loop_s_per_step"] = float(np.median(report.step_seconds))
+    if report.map_snapshot is not None:
+        out["agent_map"] = report.map_snapshot
     for k in ("stop_reason", "recognitions"):
-        if getattr(agent, k, None) is not None:
-            out[f"agent_{k}"] = _jsonable(getattr(agent, k))
-    if hasattr(agent, "matched"):
-        out["matched"] = matched_instance(sim, episode, agent.matched)
-        out.update(goal_scores(sim, episode, out["agent_map"].get("objects", [])))
+        if getattr(report, k) is not None:
+            out[f"agent_{k}"] = _jsonable(getattr(report, k))
+    if report.map_snapshot is not None:
+        out["matched"] = matched_instance(sim, episode, report.matched)
+        out.update(goal_scores(sim, episode, report.map_snapshot.get("objects", [])))
     return out
 
 
@@ -128,8 +129,7 @@ def _run_scene(job) -> list[dict]:
                 try:
                     rec = run_episode(sim, agent, ep, cfg)
                 finally:
-                    if hasattr(agent, "close"):
-                        agent.close()
+                    agent.close()
             except Exception as e:  # record and go on: one bad episode must not end the run
                 rec = {"scene_id": ep.scene_id, "episode_id": ep.episode_id, "object_category": ep.object_category,
                        "success": 0.0, "spl": 0.0, "error": f"{type(e).__name__}: {e}",

@@ -73,11 +73,12 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
 
 
 def views(args: argparse.Namespace) -> int:
+    from splatsearch.agents import AgentFactory
     from splatsearch.config import load_config
     from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import load_episodes
 
-    from .commands import AgentFactory, NavigateConfig
+    from .config import NavigateConfig
     from .visualize import save_rgb
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
@@ -87,8 +88,8 @@ def views(args: argparse.Namespace) -> int:
     ep = episodes[args.index]
     # a frame match would end the episode before NVSM pictures the goal: FEM scores NVSM's calls only
     # (--agent-set score_frames=true puts the frames back)
-    factory = AgentFactory(args.agent, cfg, args.checkpoint, ["score_frames=false", *args.agent_overrides])
-    if factory.agent_cfg is None or factory.agent_cfg.recognition != "nvsm":
+    factory = AgentFactory(args.agent, args.checkpoint, ["score_frames=false", *args.agent_overrides])
+    if factory.agent_cfg.recognition != "nvsm":
         raise ValueError(f"agent {args.agent!r} makes no novel views; use splatsearch or one of its ablations")
     sim = make_simulator(ep.scene_id, cfg.sim)
     try:
@@ -121,5 +122,5 @@ def register(s) -> None:
     v.add_argument("--out", required=True, help="folder for the pictures")
     v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
-    add_config_args(v, "navigate", "default", "navigate.commands:NavigateConfig")
+    add_config_args(v, "navigate", "default", "navigate.config:NavigateConfig")
     v.set_defaults(func=views)

@@ -34,6 +34,7 @@ from . import geometry
 from .fem import goal_features, object_appearance, object_score
 from .gaussians.online_map import MapConfig, OnlineGaussianMap
 from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
+from .mapping.grid import disk_mask
 from .nvsm import NovelViews, camera_in_free_space, synthesize_views
 from .perception.base import dilate_mask
 from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
@@ -42,7 +43,7 @@ from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utiliti
 from .planner.fmm import yaw_towards
 from .reprojection import HybridViews, KeyframeStore, ReprojectionConfig
 from .soim import ObjectDatabase, ObjectEntry
-from .task import GOAL_CLASSES, Action, Observation, prompt_for
+from .task import GOAL_CLASSES, Action, EpisodeReport, Observation, prompt_for
 
 
 @dataclass
@@ -177,7 +178,7 @@ class SplatSearchAgent:
         t0, vcicn0 = time.perf_counter(), self.module_seconds["vcicn"]
         self.steps += 1
         pose = obs.pose_c2w
-        xz, yaw = pose[:3, 3][[0, 2]], self._yaw(pose)
+        xz, yaw = pose[:3, 3][[0, 2]], geometry.yaw_from_pose(pose)
         if self.occupancy is None:  # maps are centred on where the robot starts
             self.occupancy = OccupancyMap(self.cfg.occupancy, xz)
             self.value_map = ValueMap(self.occupancy.grid, self.cfg.value_map)
@@ -201,11 +202,6 @@ class SplatSearchAgent:
         yield
         self.module_seconds[name] += time.perf_counter() - t
 
-    @staticmethod
-    def _yaw(pose: np.ndarray) -> float:
-        f = pose[:3, 2]
-        return math.atan2(-f[0], -f[2])
-
     # ---- MGM ----------------------------------------------------------------------------------
     def _mgm(self, obs: Observation) -> None:
         with self._timer("mgm_occupancy"):
@@ -216,7 +212,7 @@ class SplatSearchAgent:
         if self.goal_embedding is not None:
             with self._timer("mgm_value_map"):
                 v = float(self.backends.encoder.encode(obs.rgb[None])[0] @ self.goal_embedding)
-                hfov = 2 * math.atan(0.5 * obs.rgb.shape[1] / obs.K[0, 0])
+                hfov = geometry.hfov_from_intrinsics(obs.K, obs.rgb.shape[1])
                 f = obs.pose_c2w[:3, 2][[0, 2]]
                 self.value_map.update(v, self.occupancy.last_fov, self.occupancy.free, obs.pose_c2w[:3, 3][[0, 2]],
                                       f, hfov)
@@ -292,6 +288,10 @@ class SplatSearchAgent:
             else:
                 self._finish(entry.index, views, *self.complete_views(entry, views))
         self._collect(block=not self.cfg.vcicn.asynchronous)
+
+    def episode_report(self) -> EpisodeReport:
+        return EpisodeReport(dict(self.module_seconds), list(self.step_seconds), self.stop_reason,
+                             self.recognitions, self.map_snapshot(), self.matched)
 
     def map_snapshot(self, stride: int = 4) -> dict:
         """The agent's map at the end of an episode, compact, for pictures: frontiers, the objects of
@@ -419,10 +419,7 @@ class SplatSearchAgent:
     def _disk_cells(self, centre_xz: np.ndarray, radius: float) -> np.ndarray:
         g = self.occupancy.grid
         rad = int(radius / g.resolution)
-        c = g.to_cells(centre_xz)
-        rr, cc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
-        keep = rr ** 2 + cc ** 2 <= rad ** 2
-        return np.stack([rr[keep] + c[0], cc[keep] + c[1]], axis=1)
+        return np.argwhere(disk_mask(rad)) - rad + g.to_cells(centre_xz)
 
     def _stop_cells(self, entry: ObjectEntry, xz: np.ndarray) -> np.ndarray:
         """Where to STOP after a match: the known-free cells within ``tau_succ`` - 0.1 m of the object's

@@ -13,6 +13,8 @@ import importlib
 import os
 import sys
 
+from .layout import use_applications
+
 #: Command groups: dotted module path of each ``register(subparsers)``.
 COMMAND_MODULES = (
     "datagen.episodes_cli",  # episodes generate / show
@@ -129,6 +131,7 @@ def set_torch_threads(n: int) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    use_applications()
     parser = argparse.ArgumentParser(
         prog="splatsearch",
         description="SplatSearch toolkit: embedded simulator, 3DGS mapping, VCICN data/training/evaluation, "

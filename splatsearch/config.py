@@ -15,10 +15,13 @@ from typing import Any, TypeVar
 
 import yaml
 
+from .atomic import atomic_write_text
+from .layout import CONFIGS
+
 T = TypeVar("T")
 
-#: Root of the YAML presets (``configs/<group>/<name>.yaml``), next to the installed packages.
-CONFIG_ROOT = Path(os.environ.get("SPLATSEARCH_CONFIGS", Path(__file__).resolve().parents[1] / "configs"))
+#: Root of the YAML presets (``configs/<group>/<name>.yaml``): the checkout's, or the wheel's copy.
+CONFIG_ROOT = CONFIGS
 
 
 class ConfigError(ValueError):
@@ -162,10 +165,4 @@ def load_config(cls: type[T], group: str | None = None,
 
 def save_config(cfg: Any, out_dir: str | os.PathLike, name: str = "config.yaml") -> Path:
     """Write the resolved config next to a run's outputs (atomically)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / name
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    tmp.replace(path)
-    return path
+    return atomic_write_text(Path(out_dir) / name, yaml.safe_dump(to_dict(cfg), sort_keys=False))

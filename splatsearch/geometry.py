@@ -26,8 +26,8 @@ def intrinsics_from_hfov(width: int, height: int, hfov_deg: float) -> np.ndarray
 
 
 def hfov_from_intrinsics(K: np.ndarray, width: int) -> float:
-    """Horizontal field of view in degrees of a pinhole K for an image ``width`` pixels wide."""
-    return math.degrees(2.0 * math.atan(0.5 * width / K[0, 0]))
+    """Horizontal field of view in radians of a pinhole K for an image ``width`` pixels wide."""
+    return 2.0 * math.atan(0.5 * width / K[0, 0])
 
 
 def yaw_forward(yaw: float) -> np.ndarray:
@@ -38,6 +38,12 @@ def yaw_forward(yaw: float) -> np.ndarray:
 def quat_xyzw_from_yaw(yaw: float) -> list[float]:
     """Habitat rotation [x, y, z, w] for a rotation of ``yaw`` radians about +Y."""
     return [0.0, math.sin(yaw / 2.0), 0.0, math.cos(yaw / 2.0)]
+
+
+def yaw_from_pose(pose_c2w: np.ndarray) -> float:
+    """Heading (radians, 0 faces -Z, as ``yaw_forward``) of an OpenCV camera-to-world pose (4, 4)."""
+    f = np.asarray(pose_c2w)[:3, 2]
+    return math.atan2(-f[0], -f[2])
 
 
 def yaw_from_quat_xyzw(q) -> float:

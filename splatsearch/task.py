@@ -8,7 +8,8 @@ to oracle perception only (``Simulator.ground_truth``).
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -32,6 +33,31 @@ class Observation:
     K: np.ndarray  # (3, 3)
     step: int
     collided: bool
+
+
+@dataclass
+class EpisodeReport:
+    """What an agent tells the runner about its episode, beside the simulator's own measures."""
+
+    module_seconds: dict[str, float] = field(default_factory=dict)  # per module, summed over the episode
+    step_seconds: list[float] = field(default_factory=list)  # the main loop's time per step
+    stop_reason: str | None = None
+    recognitions: list | None = None  # FEM's decisions (an agent that recognises nothing: None)
+    map_snapshot: dict | None = None  # the agent's map for the top-down picture (None: it keeps none)
+    matched: object | None = None  # the map entry it matched (anything with a ``centroid``), judged by the runner
+
+
+class Agent(Protocol):
+    """What runs an IIN episode: habitat-lab's ``reset`` / ``act``, then ``close`` and its report."""
+
+    def reset(self, goal_image: np.ndarray | None, category: str | None,
+              goal_observation: Observation | None = None) -> None: ...
+
+    def act(self, obs: Observation) -> Action: ...
+
+    def close(self) -> None: ...
+
+    def episode_report(self) -> EpisodeReport: ...
 
 
 #: Class ids as rendered in the semantic image (0 = background: walls, floor, ceiling).

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from agent_scenes import LARGE_TABLE, large_table, oracle_agent, small_home, small_sim
-from navigate.commands import load_agent_config
 from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
+from splatsearch.agents import load_agent_config
 from splatsearch.mapping import OccupancyMap
 from splatsearch.perception.oracle import OracleDetector, OracleSegmenter
 from splatsearch.planner import FMMPlanner

@@ -14,7 +14,7 @@ from navigate import metrics
 from navigate.runner import RunConfig, run_episode
 from splatsearch import geometry
 from splatsearch.sim.episodes import Episode, Goal, ImageGoal
-from splatsearch.task import Action
+from splatsearch.task import Action, EpisodeReport
 
 F, L3, R3 = Action.MOVE_FORWARD, [Action.TURN_LEFT] * 6, [Action.TURN_RIGHT] * 6
 START = (0.35, 2.0)  # x, z: 0.35 m from the wall x = 0, on the free line z = 2 between the chairs
@@ -33,6 +33,12 @@ class Scripted:
     def act(self, obs):
         self.i += 1
         return self.actions[self.i - 1]
+
+    def close(self):
+        pass
+
+    def episode_report(self):
+        return EpisodeReport()
 
 
 def _episode(goal_x: float) -> Episode:

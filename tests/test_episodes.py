@@ -97,6 +97,9 @@ def test_crashing_agent_is_recorded_and_run_goes_on(dataset, tmp_path):
         def reset(self, goal_image, category, goal_observation=None):
             raise RuntimeError("boom")
 
+        def close(self):  # the runner closes an agent whose episode failed
+            pass
+
     eps = load_episodes(dataset, "val")[:2]
     rows = run_episodes(eps, lambda sim, ep: Broken(), tmp_path, RunConfig(SimConfig()), progress=False)
     assert len(rows) == 2 and all("boom" in r["error"] for r in rows)

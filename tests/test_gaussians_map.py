@@ -61,7 +61,7 @@ def test_unobserved_regions_have_low_opacity_and_mapped_high():
     outside[16:54, 16:54] = False
     assert inner.mean() < 0.3
     assert (opacity[outside] > 0.7).mean() > 0.97
-    mask = m.unobserved_mask(POSE, K, W, H, threshold=0.5)
+    mask = opacity < 0.5  # NVSM's missing pixels (nvsm.opacity_threshold)
     assert mask[28:42, 28:42].mean() > 0.8 and mask[outside].mean() < 0.05
 
 
@@ -91,15 +91,6 @@ def test_map_reloads_to_the_same_renders(tmp_path):
     from_ply = OnlineGaussianMap(m.config, gaussians=load_ply(save_ply(tmp_path / "map.ply", m.gaussians)))
     for a, b in zip(before, from_ply.render(POSE, K, W, H)):
         np.testing.assert_allclose(a.astype(np.float32), b.astype(np.float32), atol=1.0)
-
-
-def test_gaussians_near_matches_brute_force():
-    m = _mapped(frames=1)
-    points = m.means[:5].numpy() + 0.05
-    found = m.gaussians_near(points, radius=0.2)
-    dist = torch.cdist(torch.from_numpy(points), m.means).amin(0)
-    np.testing.assert_array_equal(found, torch.nonzero(dist <= 0.2).ravel().numpy())
-    assert len(m.gaussians_near(np.zeros((0, 3)), 0.2)) == 0
 
 
 def test_bad_frames_raise_or_are_masked():

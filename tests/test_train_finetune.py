@@ -40,6 +40,25 @@ def _losses(out, split="train"):
     return {r["step"]: r["loss"] for r in lines if r["split"] == split}
 
 
+def test_mixed_precision_comes_from_accelerate_unless_a_flag_names_it(shards, tmp_path, monkeypatch):
+    """As in diffusers' examples: no --mixed_precision takes accelerate's (launch --mixed_precision sets
+    ACCELERATE_MIXED_PRECISION); the frozen VAE runs in it and the UNet stays fp32."""
+    from train.config import parse_args
+    from train.finetune import setup
+
+    base = ["--config", "tiny", "--train_data", shards[0], "--output_dir", str(tmp_path), "--report_to", "none",
+            "--vae_pretrain_steps", "0"]
+    assert parse_args(base).mixed_precision is None
+    monkeypatch.setenv("ACCELERATE_MIXED_PRECISION", "bf16")
+    for flags, want in (([], "bf16"), (["--mixed_precision", "no"], "no")):
+        AcceleratorState._reset_state(True)
+        run = setup(parse_args(base + flags))
+        assert run.accelerator.mixed_precision == want
+        assert run.components["vae"].dtype == (torch.bfloat16 if want == "bf16" else torch.float32)
+        assert next(run.unet.parameters()).dtype == torch.float32
+    AcceleratorState._reset_state(True)
+
+
 def test_resume_gives_the_same_next_losses(tmp_path, shards):
     common = ["--max_train_steps", "6", "--checkpointing_steps", "3", "--train_batch_size", "1"]
     straight = _train(tmp_path / "a", shards, *common)

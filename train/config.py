@@ -52,8 +52,10 @@ class TrainConfig:
     max_grad_norm: float = _f(1.0, "gradient clipping norm")
     lr_scheduler: str = _f("constant_with_warmup", "diffusers get_scheduler name (constant, cosine, linear, ...)")
     lr_warmup_steps: int = _f(500, "warm-up optimiser steps")
-    mixed_precision: str = _f("no", "no | fp16 | bf16 (frozen VAE and text encoder run in it; the UNet stays fp32)",
-                              choices=("no", "fp16", "bf16"))
+    mixed_precision: str | None = _f(None, "no | fp16 | bf16 (frozen VAE and text encoder run in it; the UNet "
+                                           "stays fp32); default: accelerate's (launch --mixed_precision or its "
+                                           "config file), as in diffusers' examples",
+                                     choices=("no", "fp16", "bf16"))
     gradient_checkpointing: bool = _f(False, "recompute UNet activations in the backward pass")
     trainable: str = _f("all", "all | motion_modules | lora "
                                "(motion modules + LoRA on spatial attention, as MVInpainter)",

@@ -77,7 +77,7 @@ def setup(cfg: TrainConfig) -> Run:
         pretrained_vae(components, cfg, accelerator,
                        lambda: make_train_loader(shards, _transform(cfg, components), cfg.train_batch_size,
                                                  0, cfg.shuffle_buffer, cfg.seed, bad_shards=cfg.bad_shards))
-    prepare_frozen(components, accelerator.device, WEIGHT_DTYPES[cfg.mixed_precision])
+    prepare_frozen(components, accelerator.device, WEIGHT_DTYPES[accelerator.mixed_precision])
     unet = components["unet"]
     params = configure_trainable(unet, cfg)
     ema = make_ema(unet, cfg)
@@ -224,7 +224,7 @@ def save_final(run: Run, step: int) -> None:
         if run.ema is not None:
             run.ema.copy_to(unet.parameters())
         pipe = _pipeline(run, merged_unet(unet).eval())
-        if run.cfg.mixed_precision != "no":  # save the frozen models in full precision
+        if acc.mixed_precision != "no":  # save the frozen models in full precision
             pipe.vae.to(dtype=torch.float32)
             pipe.text_encoder.to(dtype=torch.float32)
         save_pipeline(pipe, Path(run.cfg.output_dir))

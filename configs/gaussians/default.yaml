@@ -23,5 +23,4 @@ lr_log_scales: 1.0e-3       # [AS]
 lr_logit_opacities: 5.0e-2  # [AS]
 lr_colors: 2.5e-3           # [AS]
 prune_opacity: 0.005        # [AS] remove Gaussians with opacity below this
-unobserved_threshold: 0.5   # [ours] default of unobserved_mask (opacity < 0.5 = missing, to inpaint)
 seed: 0

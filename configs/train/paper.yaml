@@ -14,7 +14,7 @@ adam_weight_decay: 0.01        # MVInpainter (the paper does not say)
 max_grad_norm: 1.0             # MVInpainter
 lr_scheduler: constant_with_warmup   # MVInpainter
 lr_warmup_steps: 500                 # MVInpainter
-mixed_precision: fp16          # MVInpainter
+# mixed precision comes from accelerate: MVInpainter trains in fp16 (accelerate launch --mixed_precision fp16)
 gradient_checkpointing: true   # MVInpainter
 trainable: lora                # MVInpainter: motion modules + LoRA rank 128 (the paper does not say)
 lora_rank: 128

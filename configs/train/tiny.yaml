@@ -9,7 +9,6 @@ max_train_steps: 300
 learning_rate: 1.0e-3          # not from the paper (1e-4): a random-init tiny model needs more
 lr_scheduler: constant_with_warmup
 lr_warmup_steps: 10
-mixed_precision: "no"
 trainable: all                 # random init: everything trains
 prompt_dropout: 0.15           # MVInpainter
 dataloader_num_workers: 2

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, safe_open, save_file
 
+from ..atomic import atomic_write
 from .params import PARAM_NAMES, Gaussians
 
 SH_C0 = 0.28209479177387814  #: degree-0 spherical-harmonic constant
@@ -22,17 +23,9 @@ PLY_PROPERTIES = ("x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2",
                   "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3")
 
 
-def _atomic(path: Path, write) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
-    return path
-
-
 def save_safetensors(path: str | os.PathLike, gaussians: Gaussians, metadata: dict[str, str] | None = None) -> Path:
     tensors = {k: v.detach().float().contiguous().cpu() for k, v in gaussians.tensors().items()}
-    return _atomic(Path(path), lambda p: save_file(tensors, str(p), metadata=metadata or {}))
+    return atomic_write(path, lambda p: save_file(tensors, str(p), metadata=metadata or {}))
 
 
 def load_safetensors(path: str | os.PathLike) -> tuple[Gaussians, dict[str, str]]:
@@ -61,7 +54,7 @@ def save_ply(path: str | os.PathLike, gaussians: Gaussians) -> Path:
             f.write(header.encode("ascii"))
             f.write(data.tobytes())
 
-    return _atomic(Path(path), write)
+    return atomic_write(path, write)
 
 
 def load_ply(path: str | os.PathLike) -> Gaussians:

@@ -8,8 +8,8 @@ Per RGB-D frame with its pose (:meth:`OnlineGaussianMap.update`):
 3. optimise a few Adam iterations on the current frame and a window of keyframes with
    L = L_p + L_g, L_p = |I - I^| + (1 - SSIM(I, I^)) (Eq. 3), L_g = |D - D^| on valid depth (Eq. 4);
 4. prune transparent Gaussians.
-The map renders any camera (:meth:`render`, :meth:`render_views`) and its unobserved pixels
-(:meth:`unobserved_mask`, opacity < threshold), which NVSM and VCICN consume.
+The map renders any camera (:meth:`render`, :meth:`render_views`) with its opacity; NVSM calls the
+pixels under ``nvsm.opacity_threshold`` unobserved, the ones VCICN completes.
 """
 
 from __future__ import annotations
@@ -61,7 +61,6 @@ class MapConfig:
     lr_logit_opacities: float = 5.0e-2
     lr_colors: float = 2.5e-3
     prune_opacity: float = 0.005  # Gaussians below this opacity are removed
-    unobserved_threshold: float = 0.5  # default opacity threshold of unobserved_mask
     seed: int = 0
 
 
@@ -141,17 +140,6 @@ class OnlineGaussianMap:
         """[N, 3] Gaussian means, world metres (detached)."""
         return self.gaussians.means.detach()
 
-    def gaussians_near(self, points: np.ndarray, radius: float) -> np.ndarray:
-        """Sorted indices (int64) of the Gaussians whose means lie within ``radius`` metres of any of
-        ``points`` [P, 3] (world)."""
-        from scipy.spatial import cKDTree
-
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        if len(self) == 0 or len(points) == 0:
-            return np.zeros(0, dtype=np.int64)
-        hits = cKDTree(self.means.cpu().numpy()).query_ball_point(points, r=radius)
-        return np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]))
-
     @torch.no_grad()
     def render_views(self, poses_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
         """Render C cameras (poses [C, 4, 4] OpenCV c2w, one K [3, 3]) in one rasterizer call: [C, ...]."""
@@ -166,13 +154,6 @@ class OnlineGaussianMap:
         """Render one camera: rgb [H, W, 3] uint8, depth [H, W] metres, opacity [H, W]."""
         r = self.render_views(np.asarray(pose_c2w)[None], K, width, height)
         return MapRender(r.rgb[0], r.depth[0], r.opacity[0])
-
-    def unobserved_mask(self, pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int,
-                        threshold: float | None = None) -> np.ndarray:
-        """bool [H, W], True where the rendered opacity is below ``threshold`` (default
-        ``config.unobserved_threshold``): the pixels the map has not observed (1 = missing, to inpaint)."""
-        t = self.config.unobserved_threshold if threshold is None else threshold
-        return self.render(pose_c2w, K, width, height).opacity < t
 
     # ---- the update of Eq. 3-5 -----------------------------------------------------------------
     def update(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray) -> UpdateStats:

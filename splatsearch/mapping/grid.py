@@ -7,6 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def disk_mask(radius: int) -> np.ndarray:
+    """bool (2 r + 1, 2 r + 1): the cells within ``radius`` cells of the centre (row, col offsets + r)."""
+    rr, cc = np.ogrid[-radius:radius + 1, -radius:radius + 1]
+    return rr ** 2 + cc ** 2 <= radius ** 2
+
+
 @dataclass(frozen=True)
 class MapGrid:
     origin: tuple[float, float]  # world (x, z) of cell (0, 0)'s corner

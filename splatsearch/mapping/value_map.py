@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import MapGrid
+from .grid import MapGrid, disk_mask
 
 
 @dataclass
@@ -67,8 +67,7 @@ class ValueMap:
         """V(f): mean value of the mapped cells within r_val of the frontier cell (0 if none)."""
         rad = int(math.ceil(self.cfg.r_val / self.grid.resolution))
         r0, c0 = cell
-        rr, cc = np.ogrid[-rad:rad + 1, -rad:rad + 1]
-        disk = rr ** 2 + cc ** 2 <= rad ** 2
+        disk = disk_mask(rad)
         sl = (slice(max(r0 - rad, 0), r0 + rad + 1), slice(max(c0 - rad, 0), c0 + rad + 1))
         d = disk[(sl[0].start - (r0 - rad)):(sl[0].start - (r0 - rad)) + self.value[sl].shape[0],
                  (sl[1].start - (c0 - rad)):(sl[1].start - (c0 - rad)) + self.value[sl].shape[1]]

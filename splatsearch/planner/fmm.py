@@ -17,7 +17,7 @@ import numpy as np
 import skfmm
 
 from .. import geometry
-from ..mapping.grid import MapGrid
+from ..mapping.grid import MapGrid, disk_mask
 from ..task import Action
 
 
@@ -98,8 +98,7 @@ class FMMPlanner:
         if not math.isfinite(d_here) or d_here <= stop_distance:
             return None, float(d_here)
         ring = int(round(self.cfg.stg_ring_m / self.grid.resolution))
-        rr, cc = np.ogrid[-ring:ring + 1, -ring:ring + 1]
-        on_ring = np.argwhere(rr ** 2 + cc ** 2 <= ring ** 2) - ring + np.array(here)
+        on_ring = np.argwhere(disk_mask(ring)) - ring + np.array(here)
         on_ring = on_ring[self.grid.inside(on_ring)]
         best = on_ring[np.argmin(field[on_ring[:, 0], on_ring[:, 1]])]
         target = self.grid.to_world(best) - np.asarray(position_xz)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import geometry
+from ..atomic import atomic_write
 
 
 @dataclass
@@ -119,11 +120,12 @@ def save_scene_episodes(episodes: list[Episode], path: str | os.PathLike) -> Pat
         d = asdict(ep)
         d["goals"] = []
         eps.append(d)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:  # mtime=0: same bytes
-        gz.write(json.dumps({"episodes": eps, "goals": goals}).encode())
-    tmp.replace(path)
-    return path
+
+    def write(tmp):
+        with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:  # mtime=0: same bytes
+            gz.write(json.dumps({"episodes": eps, "goals": goals}).encode())
+
+    return atomic_write(path, write)
 
 
 def _read_json_gz(path: Path) -> dict:

@@ -1,0 +1,76 @@
+"""Agent presets (``configs/agent/``) and the picklable factory that builds one agent per simulator.
+
+A preset is layered: the dataclass defaults of :class:`~splatsearch.agent.AgentConfig` <- the perception
+preset ``configs/perception/default.yaml`` (SOIM, NVSM, FEM and the backends, which
+``perception calibrate`` and the recognition lab read too) <- ``configs/agent/splatsearch.yaml`` <- the
+named ablation, which lists only what differs <- ``key=value`` overrides.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from . import config
+from .config import load_config
+
+
+def preset_names() -> list[str]:
+    """The agent presets of ``configs/agent/``."""
+    return sorted(p.stem for p in (config.CONFIG_ROOT / "agent").glob("*.yaml"))
+
+
+def load_agent_config(name: str, overrides=()):
+    """The agent preset ``name`` (see the module docstring for its layers)."""
+    from .agent import AgentConfig
+
+    presets = [config.CONFIG_ROOT / "perception" / "default.yaml", "splatsearch"]
+    return load_config(AgentConfig, "agent", presets if name == "splatsearch" else [*presets, name], overrides)
+
+
+class AgentFactory:
+    """``(sim, episode) -> SplatSearchAgent`` for an agent preset; picklable, so that worker processes
+    build their own. The VCICN pipeline and the backends are loaded once per process, on first use; the
+    oracle backends read the ground truth of the simulator of the agent built last."""
+
+    def __init__(self, name: str, checkpoint: str | None = None, agent_overrides=()):
+        if name not in preset_names():
+            raise ValueError(f"unknown agent preset {name!r}; available: {preset_names()}")
+        self.name, self.checkpoint = name, checkpoint
+        self.agent_cfg = load_agent_config(name, agent_overrides)
+        if self.agent_cfg.use_vcicn and checkpoint is None:
+            print(f"{name}: no --checkpoint given, so VCICN is off and FEM scores the raw NVSM renders "
+                  "(the no_vcicn ablation)", file=sys.stderr)
+            self.agent_cfg.use_vcicn = False
+        if self.agent_cfg.use_vcicn:
+            from .vcicn.pipeline import check_vcicn_folder
+
+            check_vcicn_folder(checkpoint)  # fail now, not in every episode
+        self._loaded, self._sim = None, None
+
+    def __getstate__(self):
+        return {**self.__dict__, "_loaded": None, "_sim": None}
+
+    def _ground_truth(self, obs):
+        """The oracle backends' source: the simulator of the agent built last (backends outlive scenes)."""
+        return self._sim.ground_truth(obs)
+
+    def __call__(self, sim, episode=None):
+        from .agent import SplatSearchAgent
+
+        if self._loaded is None:
+            from .perception.factories import make_backends
+
+            pipeline = None
+            if self.agent_cfg.use_vcicn:
+                from .vcicn.pipeline import VCICNPipeline
+
+                pipeline = VCICNPipeline.from_pretrained(self.checkpoint)
+                pipeline.set_progress_bar_config(disable=True)
+            self._loaded = (make_backends(self.agent_cfg.backends, ground_truth=self._ground_truth), pipeline)
+        self._sim = sim
+        views = None
+        if self.agent_cfg.nvsm_views == "simulator":
+            from .perception.oracle import OracleViews
+
+            views = OracleViews(sim)
+        return SplatSearchAgent(self.agent_cfg, *self._loaded, view_source=views)

@@ -1,0 +1,49 @@
+"""Packaging and presets: the wheel lists every package folder, only ``splatsearch`` lands at the top of
+site-packages, and the agent presets stand on the perception preset."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+import splatsearch.config
+from splatsearch import layout
+from splatsearch.agents import load_agent_config
+
+tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+ROOT = Path(__file__).resolve().parents[1]
+APPLICATIONS = ("datagen", "train", "eval", "navigate")
+
+
+def _setuptools() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+
+
+def test_every_package_folder_is_in_the_wheel_and_only_splatsearch_is_top_level():
+    st = _setuptools()
+    listed = set(st["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "splatsearch").rglob("__init__.py")}
+    assert found <= listed, f"add {sorted(found - listed)} to [tool.setuptools] packages in pyproject.toml"
+    for app in APPLICATIONS:
+        assert st["package-dir"][f"splatsearch._apps.{app}"] == app and f"splatsearch._apps.{app}" in listed
+        assert not list((ROOT / app).glob("*/__init__.py")), f"{app} grew a subpackage: list it in pyproject.toml"
+    assert st["package-dir"]["splatsearch.configs"] == "configs"
+    assert {p.split(".")[0] for p in listed} == {"splatsearch"}
+
+
+def test_a_checkout_finds_its_applications_and_presets_beside_the_package():
+    assert layout.APPLICATIONS == ROOT and layout.CONFIGS == ROOT / "configs"
+    assert (layout.APPLICATIONS / "train" / "finetune.py").is_file()
+
+
+def test_the_agent_presets_stand_on_the_perception_preset(tmp_path, monkeypatch):
+    """Editing configs/perception/default.yaml reaches every agent; the agent presets and overrides win."""
+    shutil.copytree(ROOT / "configs", tmp_path / "configs")
+    perception = tmp_path / "configs" / "perception" / "default.yaml"
+    perception.write_text(perception.read_text().replace("  f_O: 3 ", "  f_O: 5 ").replace("tau_m: 7 ", "tau_m: 9 "))
+    monkeypatch.setattr(splatsearch.config, "CONFIG_ROOT", tmp_path / "configs")
+    assert load_agent_config("no_nvsm").soim.f_O == 5
+    assert load_agent_config("splatsearch").fem.tau_m == 10  # configs/agent/splatsearch.yaml sets it
+    assert load_agent_config("splatsearch", ["soim.f_O=2"]).soim.f_O == 2
