@@ -8,6 +8,8 @@ from pathlib import Path
 
 from splatsearch.cli import add_config_args, parse_range, parse_shard
 
+from . import episodes
+
 
 def harvest(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config, save_config, to_dict
@@ -87,7 +89,7 @@ def check(args: argparse.Namespace) -> int:
     return check_dataset(Path(args.dir), args.repair, args.num_workers)
 
 
-def register(sub) -> None:
+def register_datagen(sub) -> None:
     p = sub.add_parser("datagen", help="harvest, check and export VCICN training data")
     s = p.add_subparsers(dest="datagen_command", metavar="ACTION", required=True)
     h = s.add_parser("harvest", help="run SplatSearch without VCICN over homes; every NVSM trigger is a sample",
@@ -127,3 +129,22 @@ def register(sub) -> None:
     c.add_argument("--repair", action="store_true", help="harvest the bad homes of a harvest folder again")
     c.add_argument("--num-workers", type=int, default=1, help="homes repaired in parallel processes")
     c.set_defaults(func=check)
+
+
+def register_episodes(sub) -> None:
+    p = sub.add_parser("episodes", help="generate or show InstanceImageNav episodes")
+    s = p.add_subparsers(dest="episodes_command", metavar="ACTION", required=True)
+    g = s.add_parser("generate", help="write habitat-lab IIN JSON.gz episodes for embedded homes")
+    g.add_argument("--split", required=True, help="train, val, val_hard or test")
+    g.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
+    g.add_argument("--per-scene", type=int, default=5, help="episodes per home")
+    g.add_argument("--seed", type=int, default=0, help="seed of the starts, goals and goal cameras (default 0)")
+    g.add_argument("--out", required=True, help="dataset folder (<out>/<split>/content/*.json.gz)")
+    add_config_args(g, "episodes", "default", "datagen.episodes:EpisodesCommandConfig")
+    g.set_defaults(func=episodes.generate)
+    w = s.add_parser("show", help="write an episode's goal image and a top-down map")
+    w.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    w.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
+    w.add_argument("--index", type=int, default=0, help="episode index within the split (default 0)")
+    w.add_argument("--out", required=True, help="folder for the goal image and the map")
+    w.set_defaults(func=episodes.show)

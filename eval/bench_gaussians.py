@@ -184,18 +184,3 @@ def bench(args: argparse.Namespace) -> int:
     print_table(res, TARGETS, f"3DGS rasterizer (CPU) and online map ({args.scene}, {res['frames']} frames)")
     write_json(args.json, res, TARGETS)
     return 0
-
-
-def register(sub) -> None:
-    from splatsearch.cli import add_config_args
-
-    p = sub.add_parser("gaussians", help="3D Gaussian Splatting map tools")
-    s = p.add_subparsers(dest="gaussians_command", metavar="ACTION", required=True)
-    b = s.add_parser("bench", help="rasterizer speed, online-map update time and held-out quality")
-    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
-    b.add_argument("--scene", default="embedded/train/0", help="embedded scene of the mapping trajectory")
-    b.add_argument("--frames", type=int, default=40, help="frames of the mapping trajectory (>= 30)")
-    b.add_argument("--repeats", type=int, default=5, help="timing repeats (the minimum is reported)")
-    b.add_argument("--seed", type=int, default=0, help="seed of the map's initialisation (default 0)")
-    add_config_args(b, "gaussians", "default", "splatsearch.gaussians.online_map:MapConfig")
-    b.set_defaults(func=bench)

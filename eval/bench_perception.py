@@ -142,29 +142,3 @@ def calibrate(args: argparse.Namespace) -> int:
     write_json(args.json, {"matcher": cfg.backends.matcher, "positive_pairs": len(pos), "negative_pairs": len(neg),
                            "tau_m": c.tau_m, "precision": c.precision, "recall": c.recall, "f1": c.f1, "roc": c.roc})
     return 0
-
-
-def register(sub) -> None:
-    from splatsearch.cli import add_config_args, parse_range
-
-    p = sub.add_parser("perception", help="SOIM / NVSM / FEM tools")
-    s = p.add_subparsers(dest="perception_command", metavar="ACTION", required=True)
-    b = s.add_parser("bench", help="SOIM ms/frame, NVSM ms per 8 views, FEM ms per 8 SIFT pairs, missing fraction "
-                                   "(default backends: oracle detector/segmenter = simulator ground truth, SIFT)")
-    add_config_args(b, "perception", "default", "splatsearch.perception.config:PerceptionConfig")
-    b.add_argument("--scene", default="embedded/val/0", help="embedded scene id (default: embedded/val/0)")
-    b.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    b.add_argument("--forward", type=int, default=4, help="steps walked between the two full turns")
-    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
-    b.set_defaults(func=bench)
-    c = s.add_parser("calibrate", help="pick fem.tau_m from same-instance / other-instance goal-image pairs "
-                                       "(ROC, precision, recall at tau_m)")
-    add_config_args(c, "perception", "default", "splatsearch.perception.config:PerceptionConfig")
-    c.add_argument("--split", default="val", help="embedded split whose homes give the pairs (default: val)")
-    c.add_argument("--scenes", type=parse_range, default=range(0, 4), help="scene indices A:B (default: 0:4)")
-    c.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    c.add_argument("--json", default=None, help="also write the numbers and the ROC to this JSON file")
-    c.set_defaults(func=calibrate)
-    from .recognition import add_parser
-
-    add_parser(s)

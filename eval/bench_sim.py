@@ -96,11 +96,3 @@ def bench(args: argparse.Namespace) -> int:
     print_table(res, TARGETS, "embedded simulator (one process)")
     write_json(args.json, res, TARGETS)
     return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("sim", help="embedded simulator tools")
-    s = p.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
-    b = s.add_parser("bench", help="renders/s, steps/s, scene build and episode generation time")
-    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
-    b.set_defaults(func=bench)

@@ -19,31 +19,7 @@ from pathlib import Path
 TRAIN_BATCH, TRAIN_RES, VIEWS = 2, 32, 8  # configs/train/tiny.yaml
 
 
-def register(subparsers) -> None:
-    from splatsearch.cli import add_config_args
-
-    parser = subparsers.add_parser("vcicn", help="VCICN multi-view inpainting: bench, convert weights")
-    sub = parser.add_subparsers(dest="vcicn_command", metavar="SUBCOMMAND")
-    sub.required = True
-    bench = sub.add_parser("bench", help="time training, loading and inference of the tiny preset; parameter counts")
-    bench.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
-    bench.add_argument("--steps", type=int, default=20, help="timed training steps (after 3 warm-up steps)")
-    bench.add_argument("--seed", type=int, default=0, help="seed of the random model and data (default 0)")
-    bench.add_argument("--threads", type=int, default=None,
-                       help="torch intra-op threads (default: torch's); 1 is steadier on a CPU shared with other jobs")
-    bench.set_defaults(func=_bench)
-    convert = sub.add_parser("convert", help="MVInpainter-O checkpoint -> VCICN diffusers folder")
-    convert.add_argument("--checkpoint", required=True, help="MVInpainter-O checkpoint folder or .pt/.safetensors")
-    convert.add_argument("--output_dir", required=True, type=Path, help="the VCICN diffusers folder to write")
-    convert.add_argument("--lora_alpha", type=float, default=None, help="LoRA alpha (default: = rank, scale 1)")
-    add_config_args(convert, "model", "sd15", "splatsearch.vcicn.config:VCICNModelConfig")
-    convert.add_argument("--base", default=None,
-                         help="a VCICN folder to take VAE/text encoder/tokenizer from "
-                              "(default: --config's local paths)")
-    convert.set_defaults(func=_convert)
-
-
-def _bench(args: argparse.Namespace) -> int:
+def bench(args: argparse.Namespace) -> int:
     import torch
 
     if args.threads is not None:
@@ -169,7 +145,7 @@ def _print_table(results: dict) -> None:
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
 
 
-def _convert(args: argparse.Namespace) -> int:
+def convert(args: argparse.Namespace) -> int:
     from splatsearch.vcicn.convert import convert_mvinpainter
     from splatsearch.vcicn.pipeline import VCICNPipeline
 

@@ -1,11 +1,15 @@
-"""``splatsearch eval inpaint``: offline inpainting evaluation of a VCICN checkpoint."""
+"""The command groups of eval/: ``sim``, ``perception``, ``gaussians`` and ``vcicn`` (benches and tools),
+``eval`` (offline inpainting evaluation) and ``quickstart``. Handlers live in their modules and import
+their heavy dependencies when they run, so ``--help`` stays fast."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from splatsearch.cli import add_config_args
+from splatsearch.cli import add_config_args, parse_range
+
+from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, quickstart, recognition
 
 
 def inpaint(args: argparse.Namespace) -> int:
@@ -36,7 +40,7 @@ def inpaint(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register_eval(sub) -> None:
     p = sub.add_parser("eval", help="offline evaluation")
     s = p.add_subparsers(dest="eval_command", metavar="ACTION", required=True)
     i = s.add_parser("inpaint", help="complete held-out harvested views with VCICN / Telea / none and score them")
@@ -49,3 +53,99 @@ def register(sub) -> None:
     i.add_argument("--limit", type=int, default=None, help="at most N samples")
     add_config_args(i, "eval", "default", "eval.inpaint:InpaintEvalConfig")
     i.set_defaults(func=inpaint)
+
+
+def register_sim(sub) -> None:
+    p = sub.add_parser("sim", help="embedded simulator tools")
+    s = p.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
+    b = s.add_parser("bench", help="renders/s, steps/s, scene build and episode generation time")
+    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    b.set_defaults(func=bench_sim.bench)
+
+
+def register_perception(sub) -> None:
+    p = sub.add_parser("perception", help="SOIM / NVSM / FEM tools")
+    s = p.add_subparsers(dest="perception_command", metavar="ACTION", required=True)
+    b = s.add_parser("bench", help="SOIM ms/frame, NVSM ms per 8 views, FEM ms per 8 SIFT pairs, missing fraction "
+                                   "(default backends: oracle detector/segmenter = simulator ground truth, SIFT)")
+    add_config_args(b, "perception", "default", "splatsearch.perception.config:PerceptionConfig")
+    b.add_argument("--scene", default="embedded/val/0", help="embedded scene id (default: embedded/val/0)")
+    b.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    b.add_argument("--forward", type=int, default=4, help="steps walked between the two full turns")
+    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    b.set_defaults(func=bench_perception.bench)
+    c = s.add_parser("calibrate", help="pick fem.tau_m from same-instance / other-instance goal-image pairs "
+                                       "(ROC, precision, recall at tau_m)")
+    add_config_args(c, "perception", "default", "splatsearch.perception.config:PerceptionConfig")
+    c.add_argument("--split", default="val", help="embedded split whose homes give the pairs (default: val)")
+    c.add_argument("--scenes", type=parse_range, default=range(0, 4), help="scene indices A:B (default: 0:4)")
+    c.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    c.add_argument("--json", default=None, help="also write the numbers and the ROC to this JSON file")
+    c.set_defaults(func=bench_perception.calibrate)
+    _recognition_parser(s)
+
+
+def _recognition_parser(s) -> None:
+    r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
+                                         "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
+    add_config_args(r, "navigate", "cpu_bench", "navigate.config:NavigateConfig")
+    r.add_argument("--scenes", type=parse_range, default=range(25, 45),
+                   help="val homes A:B (default 25:45, apart from the bench's 0:25, so that nothing is tuned on it)")
+    r.add_argument("--steps", type=int, default=300, help="exploration steps per home (default 300)")
+    r.add_argument("--per-scene", type=int, default=5, help="val_hard goal images per home (default 5)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the starts and of the episodes")
+    r.add_argument("--nvsm", action="append", default=[], metavar="KEY=VALUE",
+                   help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
+    r.add_argument("--matchers", default="sift,asift,asift_colour_v0",
+                   help=f"comma list of {', '.join(recognition.MATCHERS)} (default: sift,asift,asift_colour_v0: "
+                        "the FEM before issue 12, ASIFT, and the splatsearch preset's FEM, ASIFT with the "
+                        "appearance gate that view 0 passing opens for the whole call)")
+    r.add_argument("--view0", choices=("frame", "crop"), default="frame",
+                   help="FEM's view 0 of the rendered sources: the whole robot frame (default, as fem.view0) or "
+                        "NVSM's square crop of it")
+    r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
+    r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
+    r.add_argument("--num-workers", type=int, default=2, help="processes for exploring and rendering")
+    r.set_defaults(func=recognition.recognition)
+
+
+def register_gaussians(sub) -> None:
+    p = sub.add_parser("gaussians", help="3D Gaussian Splatting map tools")
+    s = p.add_subparsers(dest="gaussians_command", metavar="ACTION", required=True)
+    b = s.add_parser("bench", help="rasterizer speed, online-map update time and held-out quality")
+    b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    b.add_argument("--scene", default="embedded/train/0", help="embedded scene of the mapping trajectory")
+    b.add_argument("--frames", type=int, default=40, help="frames of the mapping trajectory (>= 30)")
+    b.add_argument("--repeats", type=int, default=5, help="timing repeats (the minimum is reported)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the map's initialisation (default 0)")
+    add_config_args(b, "gaussians", "default", "splatsearch.gaussians.online_map:MapConfig")
+    b.set_defaults(func=bench_gaussians.bench)
+
+
+def register_vcicn(subparsers) -> None:
+    parser = subparsers.add_parser("vcicn", help="VCICN multi-view inpainting: bench, convert weights")
+    sub = parser.add_subparsers(dest="vcicn_command", metavar="SUBCOMMAND")
+    sub.required = True
+    bench = sub.add_parser("bench", help="time training, loading and inference of the tiny preset; parameter counts")
+    bench.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
+    bench.add_argument("--steps", type=int, default=20, help="timed training steps (after 3 warm-up steps)")
+    bench.add_argument("--seed", type=int, default=0, help="seed of the random model and data (default 0)")
+    bench.add_argument("--threads", type=int, default=None,
+                       help="torch intra-op threads (default: torch's); 1 is steadier on a CPU shared with other jobs")
+    bench.set_defaults(func=bench_vcicn.bench)
+    convert = sub.add_parser("convert", help="MVInpainter-O checkpoint -> VCICN diffusers folder")
+    convert.add_argument("--checkpoint", required=True, help="MVInpainter-O checkpoint folder or .pt/.safetensors")
+    convert.add_argument("--output_dir", required=True, type=Path, help="the VCICN diffusers folder to write")
+    convert.add_argument("--lora_alpha", type=float, default=None, help="LoRA alpha (default: = rank, scale 1)")
+    add_config_args(convert, "model", "sd15", "splatsearch.vcicn.config:VCICNModelConfig")
+    convert.add_argument("--base", default=None,
+                         help="a VCICN folder to take VAE/text encoder/tokenizer from "
+                              "(default: --config's local paths)")
+    convert.set_defaults(func=bench_vcicn.convert)
+
+
+def register_quickstart(sub) -> None:
+    p = sub.add_parser("quickstart", help="harvest -> fine-tune -> evaluate -> navigate, small, on this CPU")
+    p.add_argument("--out", required=True, help="run folder; a rerun with the same folder resumes")
+    add_config_args(p, "quickstart", "default", "eval.quickstart:QuickstartConfig")
+    p.set_defaults(func=quickstart.quickstart)

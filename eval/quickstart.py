@@ -18,7 +18,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from splatsearch.cli import add_config_args
 from splatsearch.stats import format_ci
 
 REPO = Path(__file__).resolve().parents[1]
@@ -188,10 +187,3 @@ def navigation_note(episodes: list[dict], cfg: QuickstartConfig) -> list[str]:
                      f"{e['distance_to_goal']:.2f} m from the goal (geodesic; it started {e['start_distance']:.2f} "
                      f"m away), path {e['path_length']:.1f} m")
     return lines
-
-
-def register(sub) -> None:
-    p = sub.add_parser("quickstart", help="harvest -> fine-tune -> evaluate -> navigate, small, on this CPU")
-    p.add_argument("--out", required=True, help="run folder; a rerun with the same folder resumes")
-    add_config_args(p, "quickstart", "default", "eval.quickstart:QuickstartConfig")
-    p.set_defaults(func=quickstart)

@@ -514,29 +514,3 @@ def recognition(args: argparse.Namespace) -> int:
     print(text)
     print(f"wrote {out / 'table.md'}, rows.json and {sum(p is not None for p in pics)} failure pictures")
     return 0
-
-
-def add_parser(s) -> None:
-    from splatsearch.cli import add_config_args, parse_range
-
-    r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
-                                         "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
-    add_config_args(r, "navigate", "cpu_bench", "navigate.config:NavigateConfig")
-    r.add_argument("--scenes", type=parse_range, default=range(25, 45),
-                   help="val homes A:B (default 25:45, apart from the bench's 0:25, so that nothing is tuned on it)")
-    r.add_argument("--steps", type=int, default=300, help="exploration steps per home (default 300)")
-    r.add_argument("--per-scene", type=int, default=5, help="val_hard goal images per home (default 5)")
-    r.add_argument("--seed", type=int, default=0, help="seed of the starts and of the episodes")
-    r.add_argument("--nvsm", action="append", default=[], metavar="KEY=VALUE",
-                   help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
-    r.add_argument("--matchers", default="sift,asift,asift_colour_v0",
-                   help=f"comma list of {', '.join(MATCHERS)} (default: sift,asift,asift_colour_v0: the FEM before "
-                        "issue 12, ASIFT, and the splatsearch preset's FEM, ASIFT with the appearance gate that "
-                        "view 0 passing opens for the whole call)")
-    r.add_argument("--view0", choices=("frame", "crop"), default="frame",
-                   help="FEM's view 0 of the rendered sources: the whole robot frame (default, as fem.view0) or "
-                        "NVSM's square crop of it")
-    r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
-    r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
-    r.add_argument("--num-workers", type=int, default=2, help="processes for exploring and rendering")
-    r.set_defaults(func=recognition)

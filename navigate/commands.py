@@ -9,6 +9,7 @@ from pathlib import Path
 from splatsearch.agents import AgentFactory, preset_names
 from splatsearch.cli import add_config_args, parse_shard
 
+from . import views
 from .config import NavigateConfig
 from .metrics import NEAR_GOAL_M
 
@@ -225,7 +226,7 @@ def _report_args(p) -> None:
                                                f"{DOC_END} (e.g. docs/bench.md)")
 
 
-def register(sub) -> None:
+def register_navigate(sub) -> None:
     p = sub.add_parser("navigate", help="run Instance Image Goal Navigation episodes")
     s = p.add_subparsers(dest="navigate_command", metavar="ACTION", required=True)
     r = s.add_parser("run", help="run an agent over an episode set (episodes.jsonl, summary.json, summary.md)")
@@ -254,6 +255,19 @@ def register(sub) -> None:
     _report_args(t)
     t.set_defaults(func=report)
 
-    from .views import register as register_views
+    _views_parser(s)
 
-    register_views(s)
+
+def _views_parser(s) -> None:
+    v = s.add_parser("views", help="what FEM sees of an episode's goal through NVSM: map, VCICN and simulator views")
+    v.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    v.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
+    v.add_argument("--index", type=int, default=0, help="episode index within the split")
+    v.add_argument("--agent", default="splatsearch", help="splatsearch or one of its ablation presets")
+    v.add_argument("--checkpoint", default=None, help="VCICN diffusers folder: adds VCICN's completions")
+    v.add_argument("--max-calls", type=int, default=3, help="NVSM calls on the goal instance to picture")
+    v.add_argument("--out", required=True, help="folder for the pictures")
+    v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
+    add_config_args(v, "navigate", "default", "navigate.config:NavigateConfig")
+    v.set_defaults(func=views.views)

@@ -107,20 +107,3 @@ def views(args: argparse.Namespace) -> int:
         best = ", ".join(f"{name} s_max {max(n)}" for name, n in c["counts"].items())
         print(f"  step {c['step']}: {best} -> {path}")
     return 0
-
-
-def register(s) -> None:
-    from splatsearch.cli import add_config_args
-
-    v = s.add_parser("views", help="what FEM sees of an episode's goal through NVSM: map, VCICN and simulator views")
-    v.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
-    v.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
-    v.add_argument("--index", type=int, default=0, help="episode index within the split")
-    v.add_argument("--agent", default="splatsearch", help="splatsearch or one of its ablation presets")
-    v.add_argument("--checkpoint", default=None, help="VCICN diffusers folder: adds VCICN's completions")
-    v.add_argument("--max-calls", type=int, default=3, help="NVSM calls on the goal instance to picture")
-    v.add_argument("--out", required=True, help="folder for the pictures")
-    v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
-    add_config_args(v, "navigate", "default", "navigate.config:NavigateConfig")
-    v.set_defaults(func=views)

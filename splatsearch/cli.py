@@ -15,17 +15,17 @@ import sys
 
 from .layout import use_applications
 
-#: Command groups: dotted module path of each ``register(subparsers)``.
-COMMAND_MODULES = (
-    "datagen.episodes_cli",  # episodes generate / show
-    "datagen.commands",  # datagen harvest / check / export / import-multiview
-    "eval.bench_sim",  # sim bench
-    "eval.bench_perception",  # perception bench
-    "eval.bench_gaussians",  # gaussians bench
-    "navigate.commands",  # navigate run / bench
-    "eval.commands",  # eval inpaint
-    "eval.quickstart",  # quickstart
-    "eval.bench_vcicn",  # vcicn bench / convert
+#: Command groups: ``module:function`` of each ``register_<group>(subparsers)``, one commands.py per package.
+COMMAND_GROUPS = (
+    "datagen.commands:register_episodes",  # episodes generate / show
+    "datagen.commands:register_datagen",  # datagen harvest / check / export / import-multiview / bench
+    "eval.commands:register_sim",  # sim bench
+    "eval.commands:register_perception",  # perception bench / calibrate / recognition
+    "eval.commands:register_gaussians",  # gaussians bench
+    "navigate.commands:register_navigate",  # navigate run / bench / report / views
+    "eval.commands:register_eval",  # eval inpaint
+    "eval.commands:register_quickstart",  # quickstart
+    "eval.commands:register_vcicn",  # vcicn bench / convert
 )
 
 
@@ -141,8 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "and the simulator's make the online map 10-20x slower)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    for entry in COMMAND_GROUPS:
+        module, register = entry.split(":")
+        getattr(importlib.import_module(module), register)(sub)
     return parser
 
 

@@ -6,7 +6,6 @@ import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from splatsearch.cli import add_config_args, parse_range
 from splatsearch.sim.embedded import SimConfig
 from splatsearch.sim.episode_generation import EpisodeConfig
 
@@ -69,22 +68,3 @@ def show(args: argparse.Namespace) -> int:
           f"{out / (stem + '_goal.png')}, {out / (stem + '_map.png')}")
     sim.close()
     return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("episodes", help="generate or show InstanceImageNav episodes")
-    s = p.add_subparsers(dest="episodes_command", metavar="ACTION", required=True)
-    g = s.add_parser("generate", help="write habitat-lab IIN JSON.gz episodes for embedded homes")
-    g.add_argument("--split", required=True, help="train, val, val_hard or test")
-    g.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
-    g.add_argument("--per-scene", type=int, default=5, help="episodes per home")
-    g.add_argument("--seed", type=int, default=0, help="seed of the starts, goals and goal cameras (default 0)")
-    g.add_argument("--out", required=True, help="dataset folder (<out>/<split>/content/*.json.gz)")
-    add_config_args(g, "episodes", "default", "datagen.episodes_cli:EpisodesCommandConfig")
-    g.set_defaults(func=generate)
-    w = s.add_parser("show", help="write an episode's goal image and a top-down map")
-    w.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
-    w.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
-    w.add_argument("--index", type=int, default=0, help="episode index within the split (default 0)")
-    w.add_argument("--out", required=True, help="folder for the goal image and the map")
-    w.set_defaults(func=show)
