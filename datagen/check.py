@@ -10,6 +10,8 @@ import sys
 import tarfile
 from pathlib import Path
 
+from splatsearch.errors import UserError
+
 from .shards import BadShardError, decode_sample, iter_records, shard_samples
 
 _HOME_SHARD = re.compile(r"^shard-(\d+)\.tar$")
@@ -28,12 +30,12 @@ def check_dataset(root: Path, repair: bool = False, num_workers: int = 1) -> int
             for record in iter_records([str(shard)]):
                 s = decode_sample(record)
                 if "sha256" not in record:
-                    raise ValueError(f"sample {s.key}: no {s.key}.sha256 checksum (written before checksums "
+                    raise UserError(f"sample {s.key}: no {s.key}.sha256 checksum (written before checksums "
                                      "existed); re-harvest it, or `datagen export` the data to add them")
                 if size is None:
                     size = s.renders.shape[1:3]
                 elif s.renders.shape[1:3] != size:
-                    raise ValueError(f"sample {s.key}: size {s.renders.shape[1:3]} differs from the dataset's {size}")
+                    raise UserError(f"sample {s.key}: size {s.renders.shape[1:3]} differs from the dataset's {size}")
                 n += 1
                 classes[s.meta.object_class] = classes.get(s.meta.object_class, 0) + 1
                 missing.append(float(s.masks[1:].mean()))

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from splatsearch.cli import add_config_args, parse_range, parse_shard
+from splatsearch.errors import UserError
 
 from . import episodes
 
@@ -18,7 +19,7 @@ def harvest(args: argparse.Namespace) -> int:
     from .harvest import HarvestConfig, harvest_homes, home_problem, write_manifest
 
     if args.split not in SPLITS:
-        raise ValueError(f"unknown split {args.split!r}; choose one of {SPLITS}")
+        raise UserError(f"unknown split {args.split!r}; choose one of {SPLITS}")
     cfg = load_config(HarvestConfig, "datagen", args.config, args.overrides)
     out = Path(args.out)
     save_config(cfg, out, "harvest_config.yaml")

@@ -6,6 +6,7 @@ import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from splatsearch.errors import UserError
 from splatsearch.sim.embedded import SimConfig
 from splatsearch.sim.episode_generation import EpisodeConfig
 
@@ -30,7 +31,7 @@ def generate(args: argparse.Namespace) -> int:
     from splatsearch.sim.scene import SPLITS
 
     if args.split not in SPLITS:
-        raise ValueError(f"unknown split {args.split!r}; choose one of {SPLITS}")
+        raise UserError(f"unknown split {args.split!r}; choose one of {SPLITS}")
     cfg = load_config(EpisodesCommandConfig, "episodes", args.config, args.overrides)
     root = Path(args.out)
     save_config(cfg, root / args.split, "episodes_config.yaml")
@@ -55,7 +56,7 @@ def show(args: argparse.Namespace) -> int:
 
     eps = load_episodes(args.episodes, args.split)
     if not 0 <= args.index < len(eps):
-        raise ValueError(f"--index {args.index} out of range: {len(eps)} episodes")
+        raise UserError(f"--index {args.index} out of range: {len(eps)} episodes")
     ep = eps[args.index]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

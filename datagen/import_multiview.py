@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from splatsearch.errors import UserError
 from splatsearch.task import prompt_for
 
 from .shards import HarvestedSample, SampleMeta
@@ -49,12 +50,12 @@ def _square(img: np.ndarray, size: int) -> np.ndarray:
 def import_sequence(folder: Path, size: int, rng: np.random.Generator) -> HarvestedSample:
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     if len(files) < 2:
-        raise ValueError(f"sequence {folder} has {len(files)} images; a sequence needs at least 2 views")
+        raise UserError(f"sequence {folder} has {len(files)} images; a sequence needs at least 2 views")
     views = []
     for f in files:
         img = cv2.imread(str(f), cv2.IMREAD_COLOR)
         if img is None:
-            raise ValueError(f"{f} is not a readable image")
+            raise UserError(f"{f} is not a readable image")
         views.append(_square(img[..., ::-1], size))
     targets = np.stack(views)
     masks = np.stack([np.zeros((size, size), bool)] + [free_form_mask(rng, size) for _ in views[1:]])

@@ -28,6 +28,8 @@ import cv2
 import numpy as np
 import webdataset as wds
 
+from splatsearch.errors import UserError
+
 FILES_PER_VIEW = ("render", "mask", "target")
 
 
@@ -61,7 +63,7 @@ class SampleMeta:
                     "opacity_threshold", "generator_version")
         missing = [k for k in required if k not in d]
         if missing:
-            raise ValueError(f"sample {key}: {key}.json lacks {missing}; re-harvest it with datagen "
+            raise UserError(f"sample {key}: {key}.json lacks {missing}; re-harvest it with datagen "
                              "(the format is in docs/formats.md, 'Harvested samples')")
         known = {k: d.pop(k) for k in required}
         return cls(object_class=known["class"], prompt=known["prompt"], scene_id=known["scene_id"],
@@ -187,7 +189,7 @@ def decode_sample(record: dict[str, Any]) -> HarvestedSample:
     key = record.get("__key__", "?")
     where = f"sample {key}" + (f" in {record['__url__']}" if "__url__" in record else "")
     if "json" not in record:
-        raise ValueError(f"{where}: no {key}.json; every sample needs its metadata (see docs/formats.md)")
+        raise UserError(f"{where}: no {key}.json; every sample needs its metadata (see docs/formats.md)")
     meta = SampleMeta.from_json(record["json"], key)
     n = len(meta.poses)
     views = {}
@@ -195,19 +197,19 @@ def decode_sample(record: dict[str, Any]) -> HarvestedSample:
         present = [f for f in FILES_PER_VIEW if f"view{i}.{f}.png" in record]
         if len(present) < len(FILES_PER_VIEW):
             lacking = [f"{key}.view{i}.{f}.png" for f in FILES_PER_VIEW if f not in present]
-            raise ValueError(f"{where}: view {i} of {n} is incomplete, missing {lacking}; re-harvest the sample "
+            raise UserError(f"{where}: view {i} of {n} is incomplete, missing {lacking}; re-harvest the sample "
                              "or remove it from the shard")
         views[i] = [_unpng(record[f"view{i}.{f}.png"], f == "mask", f"{where} view {i} {f}") for f in FILES_PER_VIEW]
     extra = sorted(k for k in record if k.startswith(f"view{n}."))
     if extra:
-        raise ValueError(f"{where}: files {extra} beyond the {n} poses in its json; write one pose per view")
+        raise UserError(f"{where}: files {extra} beyond the {n} poses in its json; write one pose per view")
     sample = HarvestedSample(key=key, meta=meta,
                              renders=_stack([v[0] for v in views.values()], where, "render"),
                              masks=_stack([v[1] > 127 for v in views.values()], where, "mask"),
                              targets=_stack([v[2] for v in views.values()], where, "target"))
     sample.validate()
     if "sha256" in record and bytes(record["sha256"]).decode() != sample_checksum(record):
-        raise ValueError(f"{where}: its files do not match {key}.sha256: a file changed after it was written; "
+        raise UserError(f"{where}: its files do not match {key}.sha256: a file changed after it was written; "
                          "re-harvest the sample")
     return sample
 
@@ -286,13 +288,13 @@ def _png(img: np.ndarray) -> bytes:
 def _unpng(data: bytes, gray: bool, where: str) -> np.ndarray:
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR)
     if img is None:
-        raise ValueError(f"{where}: not a readable PNG (corrupt shard?); re-harvest the sample")
+        raise UserError(f"{where}: not a readable PNG (corrupt shard?); re-harvest the sample")
     return img if gray else img[..., ::-1]
 
 
 def _stack(views: list[np.ndarray], where: str, what: str) -> np.ndarray:
     shapes = {v.shape for v in views}
     if len(shapes) > 1:
-        raise ValueError(f"{where}: the {what} images have different sizes {sorted(shapes)}; all views of a "
+        raise UserError(f"{where}: the {what} images have different sizes {sorted(shapes)}; all views of a "
                          "sample must share one size")
     return np.stack(views)

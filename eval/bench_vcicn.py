@@ -16,6 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from splatsearch.errors import UserError
+
 TRAIN_BATCH, TRAIN_RES, VIEWS = 2, 32, 8  # configs/train/tiny.yaml
 
 
@@ -157,7 +159,7 @@ def convert(args: argparse.Namespace) -> int:
 
         cfg = load_model_config(args.config, args.overrides)
         if cfg.sd_inpaint_path is None:
-            raise ValueError("convert needs the frozen parts (VAE, text encoder, tokenizer): pass "
+            raise UserError("convert needs the frozen parts (VAE, text encoder, tokenizer): pass "
                              "--base <VCICN folder> or --set sd_inpaint_path=<SD1.5-inpainting folder> "
                              "--set motion_adapter_path=<folder>")
         base = VCICNPipeline(**build_components(cfg))

@@ -8,6 +8,7 @@ import argparse
 from pathlib import Path
 
 from splatsearch.cli import add_config_args, parse_range
+from splatsearch.errors import UserError
 
 from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, quickstart, recognition
 
@@ -21,12 +22,12 @@ def inpaint(args: argparse.Namespace) -> int:
     methods = args.methods.split(",")
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
-        raise ValueError(f"unknown method(s) {unknown}; choose from {','.join(METHODS)}")
+        raise UserError(f"unknown method(s) {unknown}; choose from {','.join(METHODS)}")
     cfg = load_config(InpaintEvalConfig, "eval", args.config, args.overrides)
     pipe = None
     if "vcicn" in methods:
         if args.checkpoint is None:
-            raise ValueError("--methods includes vcicn: give --checkpoint (a VCICN diffusers folder, e.g. the "
+            raise UserError("--methods includes vcicn: give --checkpoint (a VCICN diffusers folder, e.g. the "
                              "output_dir of train/finetune.py), or drop vcicn from --methods")
         from splatsearch.vcicn.pipeline import VCICNPipeline
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from splatsearch.errors import UserError
 from splatsearch.stats import format_ci, mean_ci95
 
 from .metrics import psnr, ssim, view_consistency
@@ -52,11 +53,11 @@ def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
         import torch
 
         if pipe is None:
-            raise ValueError("method vcicn needs --checkpoint (a VCICN diffusers folder)")
+            raise UserError("method vcicn needs --checkpoint (a VCICN diffusers folder)")
         out = pipe(renders[None], masks[None], sample.meta.prompt, num_inference_steps=cfg.num_inference_steps,
                    guidance_scale=cfg.guidance_scale, generator=torch.Generator().manual_seed(cfg.seed))
         return out.images[0][1:]
-    raise ValueError(f"unknown method {method!r}; choose from {METHODS}")
+    raise UserError(f"unknown method {method!r}; choose from {METHODS}")
 
 
 class SceneOracle:
@@ -101,7 +102,7 @@ class SceneOracle:
         h, w = sample.targets.shape[1:3]
         renders = [sim.render(pose, sample.meta.K, (w, h)) for pose in sample.meta.poses[1:]]
         if not all(np.array_equal(r.rgb, t) for r, t in zip(renders, sample.targets[1:])):
-            raise ValueError(f"sample {sample.key}: the simulator's views of {sample.meta.scene_id} differ from the "
+            raise UserError(f"sample {sample.key}: the simulator's views of {sample.meta.scene_id} differ from the "
                              f"sample's targets (harvested by {sample.meta.generator_version}); re-harvest it")
         return np.stack([r.depth for r in renders])
 
@@ -194,7 +195,7 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
     finally:
         oracle.close()
     if not rows:
-        raise ValueError(f"no samples in {data}")
+        raise UserError(f"no samples in {data}")
     (out / "samples.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     summary = summarize(rows, methods)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from splatsearch.errors import UserError
+
 SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
 RENDERED = ("map", "reprojection", "hybrid")
 
@@ -164,7 +166,7 @@ def render_home(job) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     state = pickle.loads(explore_path.read_bytes())
     if state.get("version") != CACHE_VERSION:
-        raise ValueError(f"{explore_path} was cached by another version of the lab: "
+        raise UserError(f"{explore_path} was cached by another version of the lab: "
                          f"delete {explore_path.parent.parent}")
     cfg = _agent_config([f"nvsm.{o}" for o in nvsm_overrides])
     nv_cfg = replace(cfg.nvsm, occlusion_check=False)
@@ -475,7 +477,7 @@ def recognition(args: argparse.Namespace) -> int:
     matchers = args.matchers.split(",")
     unknown = set(matchers) - set(MATCHERS)
     if unknown:
-        raise SystemExit(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
+        raise UserError(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
     nav = load_config(NavigateConfig, "navigate", args.config, args.overrides)
     cache = Path(args.cache)
     homes = [f"embedded/val/{i}" for i in args.scenes]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from splatsearch.agents import AgentFactory, preset_names
 from splatsearch.cli import add_config_args, parse_shard
+from splatsearch.errors import UserError
 
 from . import views
 from .config import NavigateConfig
@@ -85,7 +86,7 @@ def report(args: argparse.Namespace) -> int:
     """Write (and print) the bench's tables from the cells under ``--out``; with ``--doc``, also
     into that page between its bench markers."""
     if not any(Path(args.out).glob("*/*/summary.json")):
-        raise SystemExit(f"{args.out}: no <agent>/<split>/summary.json (run navigate bench --out {args.out})")
+        raise UserError(f"{args.out}: no <agent>/<split>/summary.json (run navigate bench --out {args.out})")
     md = write_bench_tables(Path(args.out), [a for a in args.agents.split(",") if a],
                             [s for s in args.splits.split(",") if s], args.baseline,
                             [Path(d) for d in args.pool])
@@ -105,7 +106,7 @@ def update_doc(doc: Path, md: str) -> None:
     text = doc.read_text()
     i, j = text.find(DOC_BEGIN), text.find(DOC_END)
     if i < 0 or j < i:
-        raise SystemExit(f"{doc}: needs the lines {DOC_BEGIN} and {DOC_END} (in that order) around the tables")
+        raise UserError(f"{doc}: needs the lines {DOC_BEGIN} and {DOC_END} (in that order) around the tables")
     doc.write_text(text[:i + len(DOC_BEGIN)] + "\n" + md + text[j:])
 
 

@@ -14,6 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from splatsearch.errors import UserError
+
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
     out = np.ascontiguousarray(img).copy()
@@ -84,13 +86,13 @@ def views(args: argparse.Namespace) -> int:
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
     episodes = load_episodes(args.episodes, args.split)
     if not 0 <= args.index < len(episodes):
-        raise ValueError(f"--index {args.index} is outside the {len(episodes)} episodes of {args.episodes}")
+        raise UserError(f"--index {args.index} is outside the {len(episodes)} episodes of {args.episodes}")
     ep = episodes[args.index]
     # a frame match would end the episode before NVSM pictures the goal: FEM scores NVSM's calls only
     # (--agent-set score_frames=true puts the frames back)
     factory = AgentFactory(args.agent, args.checkpoint, ["score_frames=false", *args.agent_overrides])
     if factory.agent_cfg.recognition != "nvsm":
-        raise ValueError(f"agent {args.agent!r} makes no novel views; use splatsearch or one of its ablations")
+        raise UserError(f"agent {args.agent!r} makes no novel views; use splatsearch or one of its ablations")
     sim = make_simulator(ep.scene_id, cfg.sim)
     try:
         calls = goal_views(factory, sim, ep, args.max_calls)

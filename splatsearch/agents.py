@@ -12,6 +12,7 @@ import sys
 
 from . import config
 from .config import load_config
+from .errors import UserError
 
 
 def preset_names() -> list[str]:
@@ -34,7 +35,7 @@ class AgentFactory:
 
     def __init__(self, name: str, checkpoint: str | None = None, agent_overrides=()):
         if name not in preset_names():
-            raise ValueError(f"unknown agent preset {name!r}; available: {preset_names()}")
+            raise UserError(f"unknown agent preset {name!r}; available: {preset_names()}")
         self.name, self.checkpoint = name, checkpoint
         self.agent_cfg = load_agent_config(name, agent_overrides)
         if self.agent_cfg.use_vcicn and checkpoint is None:

@@ -13,6 +13,7 @@ import importlib
 import os
 import sys
 
+from .errors import UserError
 from .layout import use_applications
 
 #: Command groups: ``module:function`` of each ``register_<group>(subparsers)``, one commands.py per package.
@@ -153,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     set_torch_threads(args.torch_threads)
     try:
         rc = args.func(args)
-    except (ValueError, FileNotFoundError) as e:  # user errors: one clear line, no traceback
+    except (UserError, FileNotFoundError) as e:  # user errors: one clear line; anything else is a bug
         print(f"splatsearch: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 import yaml
 
 from .atomic import atomic_write_text
+from .errors import UserError
 from .layout import CONFIGS
 
 T = TypeVar("T")
@@ -24,7 +25,7 @@ T = TypeVar("T")
 CONFIG_ROOT = CONFIGS
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError):
     """A preset, key or value that does not fit the config dataclass."""
 
 

@@ -76,3 +76,18 @@ def test_ctrl_c_prints_one_line_and_exits_130(monkeypatch, capsys):
     assert main(["datagen", "check", "nowhere"]) == 130
     err = capsys.readouterr().err
     assert err == INTERRUPTED + "\n"
+
+
+def test_a_user_error_is_one_line_and_exit_2_and_a_bug_keeps_its_traceback(tmp_path, capsys, monkeypatch):
+    import datagen.commands
+
+    assert main(["episodes", "generate", "--split", "nosuch", "--scenes", "0:1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("splatsearch: error: unknown split 'nosuch'") and err.count("\n") == 1
+
+    def bug(args):
+        raise ValueError("an internal invariant broke")
+
+    monkeypatch.setattr(datagen.commands, "check", bug)
+    with pytest.raises(ValueError, match="internal invariant"):
+        main(["datagen", "check", "nowhere"])

@@ -16,6 +16,8 @@ from diffusers import UNetMotionModel
 from diffusers.training_utils import EMAModel
 from safetensors.torch import load_file, save_file
 
+from splatsearch.errors import UserError
+
 CHECKPOINT = re.compile(r"^checkpoint-(\d+)$")
 
 
@@ -42,7 +44,7 @@ def register_checkpoint_hooks(accelerator: Accelerator, ema: EMAModel | None, lo
                 state = load_file(str(Path(input_dir) / "unet_trainable.safetensors"))
                 missing = {n for n, p in unet.named_parameters() if p.requires_grad} - set(state)
                 if missing:
-                    raise ValueError(f"{input_dir}: unet_trainable.safetensors lacks {sorted(missing)[:3]}...; was the "
+                    raise UserError(f"{input_dir}: unet_trainable.safetensors lacks {sorted(missing)[:3]}...; was the "
                                      "checkpoint written with the same --trainable / --lora_rank?")
                 unet.load_state_dict(state, strict=False)
             else:

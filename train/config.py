@@ -11,6 +11,8 @@ import dataclasses
 import typing
 from dataclasses import dataclass, field
 
+from splatsearch.errors import UserError
+
 
 def _f(default, help: str, **kw):
     return field(default=default, metadata={"help": help, **kw})
@@ -121,10 +123,10 @@ def parse_args(argv: list[str] | None = None) -> TrainConfig:
 
 def check_config(cfg: TrainConfig) -> None:
     if cfg.train_data is None:
-        raise ValueError("no --train_data: pass webdataset shards, e.g. --train_data 'data/train/shard-*.tar'")
+        raise UserError("no --train_data: pass webdataset shards, e.g. --train_data 'data/train/shard-*.tar'")
     if cfg.use_ema and cfg.trainable == "lora":
-        raise ValueError("--use_ema with --trainable lora is not supported: use one of them")
+        raise UserError("--use_ema with --trainable lora is not supported: use one of them")
     for name in ("train_batch_size", "gradient_accumulation_steps", "max_train_steps", "checkpointing_steps",
                  "validation_steps", "num_views"):
         if getattr(cfg, name) < 1:
-            raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
+            raise UserError(f"--{name} must be >= 1, got {getattr(cfg, name)}")

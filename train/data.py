@@ -21,6 +21,7 @@ import webdataset as wds
 from torch.utils.data import DataLoader, get_worker_info
 
 from datagen.shards import BadShardError, HarvestedSample, decode_sample, expand_shards, shard_samples
+from splatsearch.errors import UserError
 
 
 @dataclass
@@ -40,7 +41,7 @@ class SequenceTransform:
         except ValueError as e:
             raise BadShardError.of(record.get("__url__", "?"), str(e)) from None
         if sample.num_views < self.num_views:
-            raise ValueError(f"sample {sample.key} has {sample.num_views} views, fewer than --num_views "
+            raise UserError(f"sample {sample.key} has {sample.num_views} views, fewer than --num_views "
                              f"{self.num_views}; lower --num_views or re-harvest")
         rng = np.random.default_rng([self.seed, record["__index__"]])
         return to_sequence(sample, self, rng)
@@ -74,7 +75,7 @@ class ShardErrors:
 
     def __init__(self, policy: str = "fail"):
         if policy not in self.POLICIES:
-            raise ValueError(f"--bad_shards must be one of {self.POLICIES}, got {policy!r}")
+            raise UserError(f"--bad_shards must be one of {self.POLICIES}, got {policy!r}")
         self.policy, self.skipped = policy, 0
 
     def __call__(self, exn: Exception) -> bool:

@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 
 from splatsearch.cli import INTERRUPTED
 from splatsearch.config import save_config, to_dict
+from splatsearch.errors import UserError
 from splatsearch.vcicn.loss import diffusion_loss
 from train.checkpoints import EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume, save_checkpoint
 from train.config import TrainConfig, parse_args
@@ -165,7 +166,7 @@ def make_loaders(run: Run, start_step: int):
         val_batches = make_validation_batches(val_shards, transform, cfg.train_batch_size, cfg.validation_batches,
                                               cfg.bad_shards)
         if not val_batches:
-            raise ValueError(f"--validation_data {cfg.validation_data} holds no sample")
+            raise UserError(f"--validation_data {cfg.validation_data} holds no sample")
     return loader, val_batches
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple
 
+from ..errors import UserError
 from .base import Detector, ImageEncoder, Matcher, Segmenter
 from .config import BackendsConfig
 
@@ -67,7 +68,7 @@ MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_lo
 
 def _make(kind: str, registry: dict, name: str, path, cfg: BackendsConfig | None, ground_truth=None):
     if name not in registry:
-        raise ValueError(f"unknown {kind} {name!r}; known: {sorted(registry)}")
+        raise UserError(f"unknown {kind} {name!r}; known: {sorted(registry)}")
     return registry[name](path, cfg or BackendsConfig(), ground_truth)
 
 

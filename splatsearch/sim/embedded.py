@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import geometry
+from ..errors import UserError
 from ..task import CLASS_ID
 from .base import Action, AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Observation, Render
 from .navgrid import NavGrid
@@ -53,13 +54,13 @@ class EmbeddedSimulator:
     def reset(self, episode) -> Observation:
         """Place the agent at an episode's ``start_position`` / ``start_rotation`` ([x, y, z, w])."""
         if getattr(episode, "scene_id", self.scene_id) != self.scene_id:
-            raise ValueError(f"episode is in scene {episode.scene_id}, this simulator holds {self.scene_id}")
+            raise UserError(f"episode is in scene {episode.scene_id}, this simulator holds {self.scene_id}")
         return self.reset_to(episode.start_position, geometry.yaw_from_quat_xyzw(episode.start_rotation))
 
     def reset_to(self, position, yaw: float) -> Observation:
         p = np.array([position[0], 0.0, position[2]], dtype=np.float64)
         if not self.nav.is_navigable(p[[0, 2]]):
-            raise ValueError(f"start position {list(position)} is not navigable in {self.scene_id}")
+            raise UserError(f"start position {list(position)} is not navigable in {self.scene_id}")
         self.state = AgentState(p, float(yaw), [p.copy()])
         self.steps, self.stopped = 0, False
         return self._observe(False)

@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import geometry
 from ..atomic import atomic_write
+from ..errors import UserError
 
 
 @dataclass
@@ -107,7 +108,7 @@ def _goal_from_json(d: dict, where: str) -> Goal:
         d["image_goals"] = [ImageGoal(**i) for i in d["image_goals"]]
         return Goal(**d)
     except (KeyError, TypeError) as e:
-        raise ValueError(f"{where}: goal is not an InstanceImageNav goal ({e})") from None
+        raise UserError(f"{where}: goal is not an InstanceImageNav goal ({e})") from None
 
 
 def save_scene_episodes(episodes: list[Episode], path: str | os.PathLike) -> Path:
@@ -133,7 +134,7 @@ def _read_json_gz(path: Path) -> dict:
         with gzip.open(path, "rt") as f:
             return json.load(f)
     except (OSError, json.JSONDecodeError, EOFError) as e:
-        raise ValueError(f"{path} is not a gzipped JSON episode file ({e}); "
+        raise UserError(f"{path} is not a gzipped JSON episode file ({e}); "
                          "generate one with `splatsearch episodes generate`") from None
 
 
@@ -141,7 +142,7 @@ def load_scene_episodes(path: str | os.PathLike) -> list[Episode]:
     path = Path(path)
     data = _read_json_gz(path)
     if not isinstance(data, dict) or "episodes" not in data or "goals" not in data:
-        raise ValueError(f"{path} is not a habitat-lab InstanceImageNav content file: it needs top-level "
+        raise UserError(f"{path} is not a habitat-lab InstanceImageNav content file: it needs top-level "
                          "'episodes' and 'goals'")
     out = []
     for i, d in enumerate(data["episodes"]):
@@ -151,7 +152,7 @@ def load_scene_episodes(path: str | os.PathLike) -> list[Episode]:
             d["goals"] = [_goal_from_json(data["goals"][key], f"{path} goal {key}")]
             out.append(Episode(**d))
         except (KeyError, TypeError) as e:
-            raise ValueError(f"{path}: episode {i} is not an InstanceImageNav episode ({e!r})") from None
+            raise UserError(f"{path}: episode {i} is not an InstanceImageNav episode ({e!r})") from None
     return out
 
 
@@ -169,7 +170,7 @@ def load_episodes(root: str | os.PathLike, split: str | None = None) -> list[Epi
             raise FileNotFoundError(f"no split folder {root}")
     files = sorted(root.glob("content/*.json.gz")) or sorted(root.glob("*/content/*.json.gz"))
     if not files:
-        raise ValueError(f"{root} holds no InstanceImageNav content files (<split>/content/*.json.gz)")
+        raise UserError(f"{root} holds no InstanceImageNav content files (<split>/content/*.json.gz)")
     eps = [e for f in files for e in load_scene_episodes(f)]
     return sorted(eps, key=lambda e: (e.scene_id, int(e.episode_id) if e.episode_id.isdigit() else e.episode_id))
 

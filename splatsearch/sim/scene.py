@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import UserError
 from ..task import CLASS_ID, GOAL_CLASSES
 from .base import ObjectInfo
 from .objects import ROOM_CLASS_WEIGHTS, WALL_CLASSES, ObjectBuilder, Part, transform_parts
@@ -68,7 +69,7 @@ def parse_scene_id(scene_id: str) -> tuple[str, int]:
     """``embedded/<split>/<index>`` -> (split, index), with a clear error otherwise."""
     parts = str(scene_id).split("/")
     if len(parts) != 3 or parts[0] != "embedded" or parts[1] not in SPLITS or not parts[2].isdigit():
-        raise ValueError(f"unknown scene id {scene_id!r}: embedded scenes are named embedded/<split>/<index> "
+        raise UserError(f"unknown scene id {scene_id!r}: embedded scenes are named embedded/<split>/<index> "
                          f"with split in {SPLITS}, e.g. embedded/val/3")
     return parts[1], int(parts[2])
 
