@@ -22,7 +22,7 @@ def agent_names() -> list[str]:
 def make_agent_factory(name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
     """``(sim, episode) -> agent``: the A* oracle, or an agent preset of configs/agent/."""
     if name == "oracle":
-        from .oracle import OracleFactory
+        from .oracle_agent import OracleFactory
 
         return OracleFactory(cfg.success_distance)
     return AgentFactory(name, checkpoint, agent_overrides)

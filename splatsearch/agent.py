@@ -63,7 +63,7 @@ class AgentConfig:
     use_scs: bool = True  # False = "w/o SCS": delta = 0
     use_vcs: bool = True  # False = "w/o VCS": beta = 0
     use_gaussian_map: bool = True
-    initial_turns: int = 11  # look around once at the start (VLFM does the same); 0 to skip
+    look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / planner.turn_deg - 1 turns
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
     frontier_min_cells: int = 8
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
@@ -129,6 +129,11 @@ class SplatSearchAgent:
         self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
         self.on_sighting: list[Callable[[ObjectEntry, np.ndarray, Observation], None]] = []  # entry, mask, frame
         self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline is not None else None
+
+    @property
+    def initial_turns(self) -> int:
+        """TURN_LEFTs that look once around at the start (``look_around``): a full circle of headings."""
+        return round(360.0 / self.cfg.planner.turn_deg) - 1 if self.cfg.look_around else 0
 
     @staticmethod
     def uses_nvsm(cfg: AgentConfig) -> bool:
@@ -373,7 +378,7 @@ class SplatSearchAgent:
 
     # ---- EP -------------------------------------------------------------------------------------
     def _ep(self, xz: np.ndarray, yaw: float) -> Action:
-        if self.steps <= self.cfg.initial_turns:
+        if self.steps <= self.initial_turns:
             return Action.TURN_LEFT
         occ = self.occupancy
         if self.matched is not None:

@@ -57,6 +57,11 @@ class AgentFactory:
 
     def __call__(self, sim, episode=None):
         from .agent import SplatSearchAgent
+        from .errors import UserError
+
+        if sim.turn_deg != self.agent_cfg.planner.turn_deg:
+            raise UserError(f"the simulator turns {sim.turn_deg} deg per action and agent {self.name!r} plans with "
+                            f"{self.agent_cfg.planner.turn_deg}: set --agent-set planner.turn_deg={sim.turn_deg}")
 
         if self._loaded is None:
             from .perception.factories import make_backends

@@ -275,7 +275,7 @@ def test_after_a_match_the_agent_stops_beside_a_large_object():
         eps = EpisodeGenerator(sim, EpisodeConfig(min_geodesic_m=1.5), "val", np.random.default_rng(0)).generate(2)
         assert len(eps) == 2
         for ep in eps:
-            cfg = AgentConfig(recognition="frame", use_gaussian_map=False, initial_turns=0)
+            cfg = AgentConfig(recognition="frame", use_gaussian_map=False, look_around=False)
             cfg.fem.tau_m = 0  # the first sighting matches: this test is about what follows
             agent = oracle_agent(cfg, sim)
             r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
@@ -298,7 +298,7 @@ def _matched_on_an_open_map() -> SplatSearchAgent:
     agent.occupancy.explored[:] = True
     agent.planner = FMMPlanner(agent.occupancy.grid, cfg.planner)
     agent.matched = SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]]))
-    agent.steps = cfg.initial_turns + 1
+    agent.steps = agent.initial_turns + 1
     return agent
 
 
@@ -324,3 +324,18 @@ def test_after_a_match_one_cell_from_the_stop_target_is_there():
     agent = _matched_on_an_open_map()
     assert agent._ep(np.array([0.93, 0.0]), math.pi / 2) == Action.STOP
     assert agent._ep(np.array([1.0, 0.0]), math.pi / 2) != Action.STOP  # two cells out: go closer
+
+
+def test_the_initial_look_around_is_a_full_circle_and_the_factory_checks_the_turn(home):
+    from splatsearch.agents import AgentFactory
+    from splatsearch.errors import UserError
+
+    sim, _ = home
+    assert oracle_agent(AgentConfig(recognition="frame", use_gaussian_map=False)).initial_turns == 11  # 12 x 30 deg
+    cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
+    cfg.planner.turn_deg = 15.0
+    assert oracle_agent(cfg).initial_turns == 23
+    assert oracle_agent(AgentConfig(recognition="frame", use_gaussian_map=False, look_around=False)).initial_turns == 0
+    factory = AgentFactory("frontier_greedy", agent_overrides=["planner.turn_deg=15"])
+    with pytest.raises(UserError, match="planner.turn_deg=30.0"):
+        factory(sim)

@@ -21,7 +21,7 @@ from splatsearch.cli import main
 REPO = Path(__file__).resolve().parents[1]
 
 #: A harvest small enough for the default test run (seconds per home).
-TINY = ["sim.max_steps=30", "sim.camera.width=96", "sim.camera.height=72", "agent.initial_turns=11",
+TINY = ["sim.max_steps=30", "sim.camera.width=96", "sim.camera.height=72", "agent.look_around=true",
         "agent.nvsm.image_size=32", "agent.nvsm.occlusion_check=false", "agent.soim.f_O=1",
         "agent.gaussians.iterations=1", "min_missing=0.0", "min_object_fraction=0.0"]
 

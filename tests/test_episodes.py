@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from navigate import metrics
-from navigate.oracle import OracleAgent
+from navigate.oracle_agent import OracleAgent
 from navigate.runner import RunConfig, run_episodes, summarize
 from splatsearch.cli import main
 from splatsearch.config import ConfigError, load_config

@@ -5,7 +5,6 @@ use_vcicn: true          # needs --checkpoint (a VCICN diffusers folder); withou
 use_scs: true
 use_vcs: true
 use_gaussian_map: true
-initial_turns: 11        # ours (VLFM also looks around first)
 tau_succ: 1.0            # paper
 map_every: 1
 # NVSM's view source. The paper renders the 3DGS map ("map"); that stays the path to use on a GPU with

@@ -6,7 +6,6 @@ agent:
   use_vcicn: false
   use_scs: false
   use_vcs: false
-  initial_turns: 11
   nvsm:
     n_views: 8
     image_size: 64

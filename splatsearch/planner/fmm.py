@@ -25,7 +25,7 @@ from ..task import Action
 class PlannerConfig:
     obstacle_dilation_m: float = 0.25  # the robot's radius (0.18 m) plus a margin for 0.25 m steps
     stg_ring_m: float = 0.3  # short-term goal ring radius (SemExp: 5 cells at 5 cm = 0.25 m)
-    turn_deg: float = 30.0
+    turn_deg: float = 30.0  # the robot's turn action (habitat's TURN_ANGLE); AgentFactory checks the simulator's
     collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
     collision_box_m: float = 0.25
     window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin

@@ -99,6 +99,7 @@ class AgentState:
 
 class Simulator(Protocol):
     camera: CameraSpec
+    turn_deg: float  # TURN_LEFT / TURN_RIGHT (habitat's TURN_ANGLE)
 
     def reset(self, episode) -> Observation: ...
 

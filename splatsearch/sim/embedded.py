@@ -91,6 +91,10 @@ class EmbeddedSimulator:
         depth[(depth > self.camera.max_depth) | (depth < self.camera.min_depth)] = 0.0
         return Render(rgb, depth, inst, self._inst2class[np.clip(inst, 0, len(self._inst2class) - 1)])
 
+    @property
+    def turn_deg(self) -> float:
+        return self.cfg.turn_deg
+
     def goal_observation(self, episode) -> Observation:
         """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
         from .episodes import goal_camera
