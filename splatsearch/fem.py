@@ -45,7 +45,18 @@ APPEARANCE_BINS = (18, 8)
 def object_appearance(image: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """The object's colour inside ``mask`` (H, W) bool (the whole image when None): the square root of its
     normalised hue-saturation histogram, a unit vector, so that the dot product of two is their
-    Bhattacharyya coefficient (1 = the same colour distribution, 0 = disjoint)."""
+    Bhattacharyya coefficient (1 = the same colour distribution, 0 = disjoint).
+
+    Args:
+        image: [H, W, 3] uint8 RGB image.
+        mask: [H, W] bool, where the object is; None for the whole image.
+
+    Returns:
+        [18 * 8] float32 (:data:`APPEARANCE_BINS`) unit vector; all zeros for an empty mask.
+
+    Raises:
+        ValueError: not an RGB uint8 image, or a mask of another size.
+    """
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"object_appearance: expected an RGB uint8 image (H, W, 3), got {image.dtype} {image.shape}")
@@ -68,7 +79,23 @@ def object_score(goal: np.ndarray, views, matcher: Matcher, config: FEMConfig | 
     ``view_masks`` (N, H, W) bool, or a list: where each view shows the object; keypoints elsewhere are ignored when
     ``fem.on_object``, and the appearance gate (``fem.appearance_min`` > 0) reads the object's colour
     there. ``goal_features``: the goal's precomputed features (:func:`goal_features`), reused across
-    objects; ``goal_appearance``: :func:`object_appearance` of the goal object (default: all of I^g)."""
+    objects; ``goal_appearance``: :func:`object_appearance` of the goal object (default: all of I^g).
+
+    Args:
+        goal: [H', W', 3] uint8 goal image I^g.
+        views: [N, H, W, 3] uint8, or N arrays [H_i, W_i, 3] uint8.
+        matcher: E (:class:`~splatsearch.perception.Matcher`).
+        config: the FEM config (default :class:`~splatsearch.perception.config.FEMConfig`).
+        view_masks: [N, H, W] bool, or N arrays [H_i, W_i] bool; needed by ``fem.on_object`` and the gate.
+        goal_features: the goal's features from :func:`goal_features`, or None to compute them.
+        goal_appearance: [18 * 8] float goal appearance, or None.
+
+    Returns:
+        :class:`ObjectScore`: s_max, i*, E of each view, the match decision and, if gated, the similarities.
+
+    Raises:
+        ValueError: no views, views or masks of the wrong shape, or masks needed but missing.
+    """
     cfg = config or FEMConfig()
     views = [np.asarray(v) for v in views]
     if not views or any(v.ndim != 3 or v.shape[2] != 3 for v in views):
@@ -96,7 +123,15 @@ def object_score(goal: np.ndarray, views, matcher: Matcher, config: FEMConfig | 
 
 def gated_views(similarity: list[float], config: FEMConfig) -> list[int]:
     """The views that pass the appearance gate, given each view's similarity to the goal object: those at
-    ``appearance_min`` or above, or all of them when view 0 passes and ``appearance_view0``."""
+    ``appearance_min`` or above, or all of them when view 0 passes and ``appearance_view0``.
+
+    Args:
+        similarity: N appearance similarities (Bhattacharyya coefficients), view 0 first.
+        config: the FEM config (``appearance_min``, ``appearance_view0``).
+
+    Returns:
+        The indices of the views that pass, ascending.
+    """
     if config.appearance_view0 and similarity and similarity[0] >= config.appearance_min:
         return list(range(len(similarity)))
     return [i for i, a in enumerate(similarity) if a >= config.appearance_min]
@@ -104,7 +139,16 @@ def gated_views(similarity: list[float], config: FEMConfig) -> list[int]:
 
 def goal_features(goal: np.ndarray, matcher: Matcher, mask: np.ndarray | None = None):
     """The goal image's features for a feature matcher (ASIFT where it is configured), inside ``mask``
-    (H', W') bool when given; None for a matcher without features (Efficient LoFTR)."""
+    (H', W') bool when given; None for a matcher without features (Efficient LoFTR).
+
+    Args:
+        goal: [H', W', 3] uint8 goal image.
+        matcher: the matcher (``features`` / ``goal_features`` where it has them).
+        mask: [H', W'] bool, where the goal object is; None for the whole image.
+
+    Returns:
+        The matcher's features of the goal, or None.
+    """
     if not hasattr(matcher, "features"):
         return None
     if hasattr(matcher, "goal_features"):
@@ -139,7 +183,18 @@ class Calibration:
 def calibrate_tau_m(positives, negatives) -> Calibration:
     """Pick tau_m ("determined through simulated experiments", IV.E) as the threshold of best F1 on
     s_max of positive pairs (goal vs the same instance) and negative pairs (goal vs another instance
-    of its class). Ties go to the larger threshold (fewer false matches)."""
+    of its class). Ties go to the larger threshold (fewer false matches).
+
+    Args:
+        positives: [N_pos] int s_max of the positive pairs.
+        negatives: [N_neg] int s_max of the negative pairs.
+
+    Returns:
+        :class:`Calibration`: tau_m, its precision, recall and F1, and the ROC over all thresholds.
+
+    Raises:
+        ValueError: no positive or no negative pair.
+    """
     pos, neg = np.asarray(positives, np.int64), np.asarray(negatives, np.int64)
     if len(pos) == 0 or len(neg) == 0:
         raise ValueError(f"need positive and negative pairs, got {len(pos)} and {len(neg)}")

@@ -49,7 +49,17 @@ class NovelViews:
 def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float,
                      elevation_deg: float) -> np.ndarray:
     """(M, 4, 4) c2w poses at ``radius_m`` from the centroid, at the given azimuths (degrees, 0 = +Z,
-    counter-clockwise seen from above) and elevation, each looking at the centroid."""
+    counter-clockwise seen from above) and elevation, each looking at the centroid.
+
+    Args:
+        centroid: [3] float target point, world metres (y up).
+        azimuths_deg: [M] float azimuths, degrees.
+        radius_m: distance of the cameras from the centroid, metres.
+        elevation_deg: elevation above the centroid's horizontal plane, degrees.
+
+    Returns:
+        [M, 4, 4] float64 OpenCV camera-to-world poses.
+    """
     c = np.asarray(centroid, np.float64)
     el = math.radians(elevation_deg)
     poses = []
@@ -61,7 +71,18 @@ def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: f
 
 def view_radius(entry: ObjectEntry, cfg: NVSMConfig) -> float:
     """r_v: ``cfg.radius_m``, or (``radius_mode="object"``, ours) ``radius_per_extent`` x the object's size
-    (the largest 5-95 percentile span of its points along x, y, z) within [min_radius_m, max_radius_m]."""
+    (the largest 5-95 percentile span of its points along x, y, z) within [min_radius_m, max_radius_m].
+
+    Args:
+        entry: the object; ``entry.points`` [P, 3] world metres.
+        cfg: the NVSM config (``radius_mode``, ``radius_m``, ``radius_per_extent``, the radius bounds).
+
+    Returns:
+        r_v, metres.
+
+    Raises:
+        ValueError: an unknown ``radius_mode``.
+    """
     if cfg.radius_mode == "fixed":
         return float(cfg.radius_m)
     if cfg.radius_mode != "object":
@@ -72,7 +93,19 @@ def view_radius(entry: ObjectEntry, cfg: NVSMConfig) -> float:
 
 def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None = None) -> float:
     """``cfg.elevation_deg``, raised so that every camera at ``radius_m`` (default ``cfg.radius_m``) is
-    ``min_camera_height_m`` above the floor."""
+    ``min_camera_height_m`` above the floor.
+
+    Args:
+        centroid: [3] float object centroid, world metres (y up).
+        cfg: the NVSM config (``elevation_deg``, ``floor_y``, ``min_camera_height_m``).
+        radius_m: camera distance from the centroid, metres (default ``cfg.radius_m``).
+
+    Returns:
+        The elevation, degrees.
+
+    Raises:
+        ValueError: no camera at ``radius_m`` can stay that high above the floor.
+    """
     r = cfg.radius_m if radius_m is None else radius_m
     lowest = cfg.floor_y + cfg.min_camera_height_m - float(centroid[1])
     if lowest > r:
@@ -84,7 +117,19 @@ def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None
 def reference_crop(ref: ReferenceView, size: int, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """View 0: a square crop of the robot frame around the object's mask (``margin`` x its box, inside
     the frame), resized to ``size``; returns the image (size, size, 3), the crop's K (3, 3) and the
-    object's mask in it (size, size) bool."""
+    object's mask in it (size, size) bool.
+
+    Args:
+        ref: the robot frame: rgb [H, W, 3] uint8, mask [H, W] bool (non-empty), K [3, 3].
+        size: side of the output, pixels.
+        margin: crop side / the larger side of the mask's box (clipped to the frame).
+
+    Returns:
+        image [size, size, 3] uint8, K [3, 3] (the dtype of ``ref.K``), mask [size, size] bool.
+
+    Raises:
+        ValueError: the reference mask is empty.
+    """
     if not ref.mask.any():
         raise ValueError("the reference view has an empty mask")
     h, w = ref.mask.shape
@@ -107,7 +152,19 @@ def object_masks(points: np.ndarray, poses_c2w: np.ndarray, K: np.ndarray, size:
                  dilate_px: int) -> np.ndarray:
     """(M, size, size) bool: where each render (depth (M, size, size), 0 = nothing) shows the object, from
     its points (P, 3) projected into the cameras and kept where they are not behind the rendered
-    surface, dilated by ``dilate_px``."""
+    surface, dilated by ``dilate_px``.
+
+    Args:
+        points: [P, 3] float object points, world metres.
+        poses_c2w: [M, 4, 4] float OpenCV camera-to-world poses of the renders.
+        K: [3, 3] float intrinsics shared by the renders.
+        size: side of the square renders, pixels.
+        depth: [M, size, size] float rendered depth, metres; 0 = nothing rendered.
+        dilate_px: dilation of each mask, pixels (0: none).
+
+    Returns:
+        [M, size, size] bool object masks.
+    """
     out = np.zeros((len(poses_c2w), size, size), bool)
     for k, pose in enumerate(poses_c2w):
         uv, z = geometry.project(np.asarray(points, np.float64), pose, K)
@@ -131,6 +188,20 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
     passes a test against its occupancy map: inside or behind a wall; ours, beside the paper's check).
     Such a camera first moves closer along its ray (``backoff_steps`` x ``backoff_factor``, ours), then
     the next angle is tried, as for the paper's check.
+
+    Args:
+        entry: the object (centroid [3], points [P, 3] world metres, and its reference view).
+        source: the view source; ``render_views(poses [M, 4, 4], K, size, size)`` and
+            ``render(pose [4, 4], K, size, size)`` return :class:`~splatsearch.gaussians.online_map.MapRender`.
+        matcher: E of the occlusion check (correspondences to the previous kept view).
+        config: the NVSM config (default :class:`~splatsearch.perception.config.NVSMConfig`; ``n_views`` >= 2).
+        camera_free: optional test of a [4, 4] OpenCV camera-to-world pose, e.g. :func:`camera_in_free_space`.
+
+    Returns:
+        :class:`NovelViews` of N_R = ``n_views`` views of ``image_size`` x ``image_size`` pixels.
+
+    Raises:
+        ValueError: ``n_views`` < 2, an invalid radius / elevation setting or an empty reference mask.
     """
     cfg = config or NVSMConfig()
     if cfg.n_views < 2:
@@ -187,7 +258,18 @@ def camera_in_free_space(occupancy, pose: np.ndarray, object_points: np.ndarray,
     ``wall_clearance_m`` of it (a square window), and no occupied cell lies on the line from it to the
     object's centroid other than the object's own (cells within ``object_margin_m`` of its points, so a
     wall right behind the object still blocks). ``occupancy``: a :class:`~splatsearch.mapping.OccupancyMap`;
-    ``object_points`` (P, 3) world."""
+    ``object_points`` (P, 3) world.
+
+    Args:
+        occupancy: the agent's occupancy map (its ``grid`` over world x, z; ``free`` and ``occupied`` cells).
+        pose: [4, 4] float OpenCV camera-to-world pose of the camera, metres.
+        object_points: [P, 3] float object points, world metres.
+        wall_clearance_m: half-side of the square window that must hold no occupied cell, metres.
+        object_margin_m: cells within this distance of an object point do not block the line, metres.
+
+    Returns:
+        True if the camera is usable.
+    """
     occ, g = occupancy, occupancy.grid
     obj = np.asarray(object_points, np.float64).reshape(-1, 3)[:, [0, 2]]
     eye, c = pose[:3, 3][[0, 2]], obj.mean(axis=0)

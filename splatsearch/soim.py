@@ -68,6 +68,12 @@ class ObjectDatabase:
     """D_O. Explicit state: :attr:`entries`."""
 
     def __init__(self, config: SOIMConfig | None = None, seed: int = 0):
+        """An empty database.
+
+        Args:
+            config: the SOIM config (default :class:`~splatsearch.perception.config.SOIMConfig`).
+            seed: seed of the random subsampling of an entry's points beyond ``max_points``.
+        """
         self.config = config or SOIMConfig()
         self.entries: list[ObjectEntry] = []
         self._rng = np.random.default_rng(seed)
@@ -79,7 +85,22 @@ class ObjectDatabase:
                 detections: list[Detection], gmap) -> list[Sighting]:
         """Add one frame's segmented detections (rgb (H, W, 3) uint8, z-depth (H, W) metres, 0 = invalid)
         using ``gmap`` (an :class:`~splatsearch.gaussians.online_map.OnlineGaussianMap`, already
-        updated with this frame; None without a map: centroids are then the points' means)."""
+        updated with this frame; None without a map: centroids are then the points' means).
+
+        Args:
+            rgb: [H, W, 3] uint8 frame.
+            depth: [H, W] float z-depth, metres; <= 0 or non-finite = invalid.
+            K: [3, 3] float pinhole intrinsics.
+            pose_c2w: [4, 4] float OpenCV camera-to-world pose, metres.
+            detections: the frame's segmented detections, each with a mask [H, W] bool.
+            gmap: the 3DGS map (its ``means`` [N, 3] world metres), or None.
+
+        Returns:
+            One :class:`Sighting` per detection, in order (``skipped`` says why one was not used).
+
+        Raises:
+            ValueError: ``depth`` and ``rgb`` differ in size.
+        """
         if depth.shape != rgb.shape[:2]:
             raise ValueError(f"depth {depth.shape} and rgb {rgb.shape} differ in size")
         out, index = [], _MapIndex(gmap)

@@ -52,8 +52,31 @@ def rasterize_forward(means2d, conics, colors, opacities, depths, radii, gids, o
                       n_cams, height, width, tiles_x, tiles_y, tile,
                       out_rgb, out_depth, out_T, out_last):
     """Composite every tile. Per-pair inputs [P, ...] (``gids`` indexes them); outputs [C, H, W(, 3)]
-    (every pixel is written): ``out_rgb``, ``out_depth`` (alpha-weighted camera z), ``out_T`` the final
-    transmittance and ``out_last`` one past the last composited intersection of each pixel."""
+    (every pixel is written).
+
+    Args:
+        means2d: [P, 2] float32 screen-space means of the (camera, Gaussian) pairs, pixels.
+        conics: [P, 3] float32 (a, b, c) of each pair's inverse 2D covariance [[a, b], [b, c]].
+        colors: [P, 3] float32 RGB of each pair's Gaussian.
+        opacities: [P] float32 opacity o of each pair's Gaussian, in (0, 1).
+        depths: [P] float32 camera z of each pair, metres.
+        radii: [P, 2] int32 half-widths (x, y) of each pair's screen box, pixels.
+        gids: [M] int32 pair index of each depth-sorted tile intersection (``Bins.pair_ids``).
+        offsets: [C * tiles_y * tiles_x + 1] int64: tile t's intersections are ``gids[offsets[t]:offsets[t + 1]]``.
+        n_cams: number of cameras C.
+        height: image height H, pixels.
+        width: image width W, pixels.
+        tiles_x: tiles per image row.
+        tiles_y: tiles per image column.
+        tile: tile side, pixels (:data:`~splatsearch.gaussians.tiles.TILE`).
+        out_rgb: [C, H, W, 3] float32, written: the composited colour.
+        out_depth: [C, H, W] float32, written: the alpha-weighted camera z, metres.
+        out_T: [C, H, W] float32, written: the final transmittance.
+        out_last: [C, H, W] int64, written: one past the last composited intersection of each pixel.
+
+    Returns:
+        None; the results are written into the ``out_*`` arrays.
+    """
     per_cam = tiles_x * tiles_y
     for t in prange(n_cams * per_cam):
         c = t // per_cam
@@ -120,10 +143,23 @@ def rasterize_backward(means2d, conics, colors, opacities, depths, radii, gids, 
                        final_T, last, v_rgb, v_depth, v_alpha, out_grad):
     """Gradients of a loss through :func:`rasterize_forward`, back to front.
 
-    ``v_rgb`` [C, H, W, 3], ``v_depth`` (w.r.t. the alpha-weighted depth) and ``v_alpha`` [C, H, W] are
-    the incoming gradients; ``out_grad`` [M, 10] receives one row per intersection (:data:`N_GRAD`).
     With T_i the transmittance in front of Gaussian i and S the colour composited behind it,
     dC/dalpha_i = c_i T_i - S / (1 - alpha_i) and d(1 - T_final)/dalpha_i = T_final / (1 - alpha_i).
+
+    Args:
+        means2d, conics, colors, opacities, depths, radii, gids, offsets: the per-pair inputs and the
+            tile lists of the forward pass, as in :func:`rasterize_forward`.
+        n_cams, height, width, tiles_x, tiles_y, tile: the image and tile grid, as in :func:`rasterize_forward`.
+        final_T: [C, H, W] float32 final transmittance (the forward's ``out_T``).
+        last: [C, H, W] int64 one past the last composited intersection (the forward's ``out_last``).
+        v_rgb: [C, H, W, 3] float32 incoming gradient w.r.t. the composited colour.
+        v_depth: [C, H, W] float32 incoming gradient w.r.t. the alpha-weighted depth.
+        v_alpha: [C, H, W] float32 incoming gradient w.r.t. the accumulated alpha 1 - T_final.
+        out_grad: [M, 10] float32 zeros, written: one row per intersection (:data:`N_GRAD`): mean2d (2),
+            conic (3), opacity, colour (3), depth.
+
+    Returns:
+        None; the gradients are written into ``out_grad`` (rows of intersections no pixel composited stay 0).
     """
     per_cam = tiles_x * tiles_y
     for t in prange(n_cams * per_cam):

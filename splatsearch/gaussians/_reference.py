@@ -40,7 +40,19 @@ def _composite_camera(means2d: Tensor, conics: Tensor, colors: Tensor, opacities
 
 
 def reference_rasterize(gaussians: Gaussians, viewmats: Tensor, Ks: Tensor, width: int, height: int) -> RenderOutput:
-    """Same contract as :class:`splatsearch.gaussians.rasterizer.Rasterizer`; any float dtype."""
+    """Same contract as :class:`splatsearch.gaussians.rasterizer.Rasterizer`; any float dtype.
+
+    Args:
+        gaussians: N Gaussians, any float dtype (the cameras are cast to it).
+        viewmats: [C, 4, 4] OpenCV world-to-camera matrices.
+        Ks: [C, 3, 3] pinhole intrinsics.
+        width: image width W, pixels.
+        height: image height H, pixels.
+
+    Returns:
+        rgb [C, H, W, 3], expected z-depth [C, H, W] in metres (0 where nothing was rendered) and
+        alpha [C, H, W], all in the Gaussians' dtype.
+    """
     check_cameras(viewmats, Ks, width, height)
     dtype = gaussians.means.dtype
     opac = gaussians.opacities

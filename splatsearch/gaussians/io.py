@@ -24,11 +24,33 @@ PLY_PROPERTIES = ("x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2",
 
 
 def save_safetensors(path: str | os.PathLike, gaussians: Gaussians, metadata: dict[str, str] | None = None) -> Path:
+    """Save the Gaussians losslessly (float32, CPU) to a .safetensors file, written atomically.
+
+    Args:
+        path: the file to write (parent folders are made).
+        gaussians: N Gaussians; their :data:`~splatsearch.gaussians.params.PARAM_NAMES` tensors are saved.
+        metadata: str -> str entries stored in the file's header (default: none).
+
+    Returns:
+        The path written.
+    """
     tensors = {k: v.detach().float().contiguous().cpu() for k, v in gaussians.tensors().items()}
     return atomic_write(path, lambda p: save_file(tensors, str(p), metadata=metadata or {}))
 
 
 def load_safetensors(path: str | os.PathLike) -> tuple[Gaussians, dict[str, str]]:
+    """Load Gaussians written by :func:`save_safetensors`.
+
+    Args:
+        path: a .safetensors file holding every tensor of :data:`~splatsearch.gaussians.params.PARAM_NAMES`.
+
+    Returns:
+        The Gaussians (CPU tensors as stored) and the file's metadata (empty if none).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: a tensor is missing.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no Gaussian map at {path}")
@@ -42,6 +64,15 @@ def load_safetensors(path: str | os.PathLike) -> tuple[Gaussians, dict[str, str]
 
 
 def save_ply(path: str | os.PathLike, gaussians: Gaussians) -> Path:
+    """Save the Gaussians as a binary little-endian .ply in the Inria 3DGS layout (see the module docstring).
+
+    Args:
+        path: the file to write, atomically (parent folders are made).
+        gaussians: N Gaussians, written as float32.
+
+    Returns:
+        The path written.
+    """
     g = {k: v.detach().float().cpu().numpy() for k, v in gaussians.tensors().items()}
     n = len(gaussians)
     data = np.concatenate([g["means"], np.zeros((n, 3), np.float32), (g["colors"] - 0.5) / SH_C0,
@@ -58,7 +89,18 @@ def save_ply(path: str | os.PathLike, gaussians: Gaussians) -> Path:
 
 
 def load_ply(path: str | os.PathLike) -> Gaussians:
-    """Read a .ply written by :func:`save_ply` or by the Inria code (higher SH bands are ignored)."""
+    """Read a .ply written by :func:`save_ply` or by the Inria code (higher SH bands are ignored).
+
+    Args:
+        path: a binary little-endian .ply with float vertex properties, at least those of the Inria layout.
+
+    Returns:
+        The N Gaussians as float32 CPU tensors (colour = 0.5 + SH_C0 * f_dc).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: not a .ply of that layout.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no .ply at {path}")

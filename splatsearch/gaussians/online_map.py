@@ -101,6 +101,17 @@ def densify_mask(opacity: Tensor, rendered_depth: Tensor, depth: Tensor, valid: 
 
     M = (O^ < tau_o) | ((D < D^) & (|D - D^| > tau_M)), restricted to ``valid`` observed depth; tau_M is
     ``depth_error_factor`` x the median |D - D^| over valid pixels with O^ >= tau_o (inf if none).
+
+    Args:
+        opacity: [H, W] float rendered opacity O^.
+        rendered_depth: [H, W] float rendered expected depth D^, metres.
+        depth: [H, W] float observed depth D, metres.
+        valid: [H, W] bool, where ``depth`` is valid.
+        tau_o: opacity threshold of Eq. 5.
+        depth_error_factor: tau_M / median depth error.
+
+    Returns:
+        The mask M [H, W] bool and tau_M (float, metres).
     """
     error = (depth - rendered_depth).abs()
     mapped = valid & (opacity >= tau_o)
@@ -110,7 +121,18 @@ def densify_mask(opacity: Tensor, rendered_depth: Tensor, depth: Tensor, valid: 
 
 
 def map_loss(rgb: Tensor, depth: Tensor, rgb_hat: Tensor, depth_hat: Tensor, depth_weight: float) -> Tensor:
-    """L_p + w L_g (Eq. 3-4) for images [C, H, W, 3] / [C, H, W]; depth 0 = invalid (masked out of L_g)."""
+    """L_p + w L_g (Eq. 3-4) for images [C, H, W, 3] / [C, H, W]; depth 0 = invalid (masked out of L_g).
+
+    Args:
+        rgb: [C, H, W, 3] float observed colour in [0, 1] (H, W >= 11 for SSIM).
+        depth: [C, H, W] float observed depth, metres; 0 = invalid.
+        rgb_hat: [C, H, W, 3] float rendered colour.
+        depth_hat: [C, H, W] float rendered expected depth, metres.
+        depth_weight: the weight w of L_g.
+
+    Returns:
+        [] differentiable scalar loss.
+    """
     valid = depth > 0
     l_p = (rgb - rgb_hat).abs().mean() + (1.0 - ssim(rgb, rgb_hat))
     l_g = (depth - depth_hat).abs()[valid].mean() if bool(valid.any()) else depth_hat.sum() * 0.0
@@ -122,7 +144,14 @@ class OnlineGaussianMap:
 
     def __init__(self, config: MapConfig | None = None, rasterizer: Rasterizer | None = None,
                  gaussians: Gaussians | None = None, device: torch.device | str | None = None) -> None:
-        """``rasterizer`` defaults to :func:`default_rasterizer` and ``device`` to CUDA when available."""
+        """``rasterizer`` defaults to :func:`default_rasterizer` and ``device`` to CUDA when available.
+
+        Args:
+            config: map hyperparameters (default :class:`MapConfig`).
+            rasterizer: the :class:`~splatsearch.gaussians.rasterizer.Rasterizer` backend.
+            gaussians: initial Gaussians, moved to ``device`` (default: none).
+            device: where the Gaussians live and the map is optimised.
+        """
         self.config = config or MapConfig()
         self.rasterizer = rasterizer or default_rasterizer()
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
@@ -142,7 +171,18 @@ class OnlineGaussianMap:
 
     @torch.no_grad()
     def render_views(self, poses_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
-        """Render C cameras (poses [C, 4, 4] OpenCV c2w, one K [3, 3]) in one rasterizer call: [C, ...]."""
+        """Render C cameras (poses [C, 4, 4] OpenCV c2w, one K [3, 3]) in one rasterizer call: [C, ...].
+
+        Args:
+            poses_c2w: [C, 4, 4] (or [4, 4] for C = 1) float OpenCV camera-to-world poses, metres.
+            K: [3, 3] float pinhole intrinsics shared by the cameras.
+            width: image width W, pixels.
+            height: image height H, pixels.
+
+        Returns:
+            :class:`MapRender`: rgb [C, H, W, 3] uint8, depth [C, H, W] float32 metres (0 = nothing),
+            opacity [C, H, W] float32.
+        """
         poses_c2w = np.asarray(poses_c2w, dtype=np.float64).reshape(-1, 4, 4)
         viewmats = self._tensor(np.stack([geometry.invert_pose(p) for p in poses_c2w]))
         Ks = self._tensor(K).expand(len(poses_c2w), 3, 3)
@@ -151,14 +191,38 @@ class OnlineGaussianMap:
         return MapRender(rgb_u8.cpu().numpy(), depth.cpu().numpy(), alpha.cpu().numpy())
 
     def render(self, pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
-        """Render one camera: rgb [H, W, 3] uint8, depth [H, W] metres, opacity [H, W]."""
+        """Render one camera: rgb [H, W, 3] uint8, depth [H, W] metres, opacity [H, W].
+
+        Args:
+            pose_c2w: [4, 4] float OpenCV camera-to-world pose, metres.
+            K: [3, 3] float pinhole intrinsics.
+            width: image width W, pixels.
+            height: image height H, pixels.
+
+        Returns:
+            :class:`MapRender` of one view: rgb [H, W, 3] uint8, depth [H, W] float32 metres (0 = nothing),
+            opacity [H, W] float32.
+        """
         r = self.render_views(np.asarray(pose_c2w)[None], K, width, height)
         return MapRender(r.rgb[0], r.depth[0], r.opacity[0])
 
     # ---- the update of Eq. 3-5 -----------------------------------------------------------------
     def update(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray) -> UpdateStats:
         """Integrate one RGB-D frame: rgb uint8 [H, W, 3], depth float32 metres [H, W] (0, NaN, inf
-        and values outside [min_depth, max_depth] are invalid and masked out), K [3, 3], pose [4, 4]."""
+        and values outside [min_depth, max_depth] are invalid and masked out), K [3, 3], pose [4, 4].
+
+        Args:
+            rgb: [H, W, 3] uint8 colour; H and W at least 16 x ``config.downsample``.
+            depth: [H, W] float z-depth, metres.
+            K: [3, 3] float pinhole intrinsics of the full-resolution frame.
+            pose_c2w: [4, 4] float OpenCV camera-to-world pose, metres.
+
+        Returns:
+            :class:`UpdateStats` of this update.
+
+        Raises:
+            ValueError: inputs of the wrong shape or dtype, or a non-finite K or pose.
+        """
         t0 = time.perf_counter()
         cfg = self.config
         rgb_t, depth_t = self._check_frame(rgb, depth, K, pose_c2w)
@@ -280,13 +344,30 @@ class OnlineGaussianMap:
 
     # ---- persistence -----------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the Gaussians and the config to a .safetensors file (keyframes are not saved)."""
+        """Write the Gaussians and the config to a .safetensors file (keyframes are not saved).
+
+        Args:
+            path: the file to write, atomically.
+
+        Returns:
+            The path written.
+        """
         meta = {"config": json.dumps(to_dict(self.config)), "frames_seen": str(self.frames_seen)}
         return save_safetensors(path, self.gaussians, meta)
 
     @classmethod
     def load(cls, path: str | os.PathLike, rasterizer: Rasterizer | None = None,
              device: torch.device | str | None = None) -> OnlineGaussianMap:
+        """Load a map written by :meth:`save` (no keyframes: the next frames make new ones).
+
+        Args:
+            path: a .safetensors file from :meth:`save` (or :func:`~splatsearch.gaussians.io.save_safetensors`).
+            rasterizer: the backend, as in :meth:`__init__`.
+            device: as in :meth:`__init__`.
+
+        Returns:
+            The map, with its saved config (default :class:`MapConfig` if none) and frame count.
+        """
         gaussians, meta = load_safetensors(path)
         config = from_dict(MapConfig, json.loads(meta["config"])) if "config" in meta else MapConfig()
         m = cls(config, rasterizer, gaussians, device)

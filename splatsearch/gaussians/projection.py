@@ -50,6 +50,12 @@ def opacity_extent(opacities: Tensor) -> Tensor:
 
     A box of this half-width (in each axis' standard deviation) holds every pixel that can contribute,
     so tile binning with it is exact (gsplat's opacity-aware radius).
+
+    Args:
+        opacities: [...] float opacities o in [0, 1].
+
+    Returns:
+        [...] extent in standard deviations, the dtype of ``opacities``.
     """
     o = opacities.clamp_min(ALPHA_MIN)
     return torch.where(opacities < ALPHA_MIN, torch.zeros_like(o),
@@ -64,6 +70,20 @@ def may_be_visible(means: Tensor, scales: Tensor, viewmats: Tensor, Ks: Tensor, 
     Cheap culling before the full projection: row i of Sigma' = A A^T with A = J R R_q S has norm at
     most |J_i| max(S), and rotations keep norms, so sqrt(Sigma'_ii) <= sqrt(|J_i|^2 max(S)^2 + eps2d)
     bounds the screen box of :func:`project` from above (J clamped the same way, 1% slack for rounding).
+
+    Args:
+        means: [N, 3] float means, world metres.
+        scales: [N, 3] float scales, metres (only the largest per Gaussian is used).
+        viewmats: [C, 4, 4] float OpenCV world-to-camera matrices.
+        Ks: [C, 3, 3] float pinhole intrinsics.
+        width: image width, pixels.
+        height: image height, pixels.
+        extent: screen-box half-width in standard deviations, a scalar or [N] (:func:`opacity_extent`).
+        eps2d: low-pass filter added to the 2D covariance, px^2.
+        near_plane: metres; pairs with camera z at or below it are not visible.
+
+    Returns:
+        [C, N] bool, True where the Gaussian may be visible in the camera.
     """
     means_c = torch.einsum("cij,nj->cni", viewmats[:, :3, :3], means) + viewmats[:, None, :3, 3]
     x, y, z = means_c.unbind(-1)  # [C, N]
@@ -88,6 +108,23 @@ def project(means: Tensor, quats: Tensor, scales: Tensor, viewmats: Tensor, Ks: 
     world-to-camera (OpenCV), Ks [..., 3, 3]; ``extent`` (sigmas of the screen box) a scalar or [...].
     For N Gaussians in C cameras pass ``means[None]`` and ``viewmats[:, None]`` to get [C, N] outputs;
     for (camera, Gaussian) pairs gather both per pair.
+
+    Args:
+        means: [..., 3] float means, world metres.
+        quats: [..., 4] float quaternions [w, x, y, z] (normalised here).
+        scales: [..., 3] float scales, metres.
+        viewmats: [..., 4, 4] float OpenCV world-to-camera matrices.
+        Ks: [..., 3, 3] float pinhole intrinsics.
+        width: image width, pixels.
+        height: image height, pixels.
+        extent: screen-box half-width in standard deviations, a scalar or [...] (:func:`opacity_extent`).
+        eps2d: low-pass filter added to the diagonal of each 2D covariance, px^2.
+        near_plane: metres; Gaussians with camera z at or below it are culled.
+
+    Returns:
+        :class:`Projected`: means2d [..., 2] pixels (pixel centres at +0.5), conics [..., 3] (a, b, c) of
+        the inverse 2D covariance, depths [...] camera z in metres, radii [..., 2] int32 screen-box
+        half-widths in pixels (0 = culled). Differentiable except ``radii``.
     """
     R, t = viewmats[..., :3, :3], viewmats[..., :3, 3]  # [..., 3, 3], [..., 3]
     means_c = (R @ means[..., None])[..., 0] + t  # [..., 3]

@@ -32,11 +32,32 @@ RenderOutput = tuple[Tensor, Tensor, Tensor]  # rgb [C, H, W, 3], depth [C, H, W
 
 
 class Rasterizer(Protocol):
+    """Renders N Gaussians into C pinhole cameras: ``rasterizer(gaussians, viewmats, Ks, width, height)``.
+
+    Args:
+        gaussians: N Gaussians; the outputs are differentiable w.r.t. each of their tensors.
+        viewmats: [C, 4, 4] float OpenCV world-to-camera matrices.
+        Ks: [C, 3, 3] float pinhole intrinsics.
+        width: image width W, pixels.
+        height: image height H, pixels.
+
+    Returns:
+        rgb [C, H, W, 3] over a black background, expected z-depth [C, H, W] in metres (0 where
+        nothing was rendered) and alpha [C, H, W], the accumulated opacity O^; float32 in both backends.
+    """
+
     def __call__(self, gaussians: Gaussians, viewmats: Tensor, Ks: Tensor, width: int, height: int) -> RenderOutput: ...
 
 
 def check_cameras(viewmats: Tensor, Ks: Tensor, width: int, height: int) -> None:
-    """Raise ValueError for camera inputs of the wrong shape or size."""
+    """Raise ValueError for camera inputs of the wrong shape or size.
+
+    Args:
+        viewmats: [C, 4, 4] world-to-camera matrices, finite.
+        Ks: [C, 3, 3] intrinsics, finite.
+        width: image width, pixels (> 0).
+        height: image height, pixels (> 0).
+    """
     if viewmats.ndim != 3 or viewmats.shape[1:] != (4, 4):
         raise ValueError(f"viewmats must be [C, 4, 4] world-to-camera matrices, got {tuple(viewmats.shape)}")
     if Ks.shape != (viewmats.shape[0], 3, 3):
@@ -48,7 +69,15 @@ def check_cameras(viewmats: Tensor, Ks: Tensor, width: int, height: int) -> None
 
 
 def expected_depth(acc_depth: Tensor, alpha: Tensor) -> Tensor:
-    """Alpha-weighted depth -> expected depth (0 where alpha is 0)."""
+    """Alpha-weighted depth -> expected depth (0 where alpha is 0).
+
+    Args:
+        acc_depth: [...] alpha-weighted camera z, metres.
+        alpha: [...] accumulated opacity, the shape of ``acc_depth``.
+
+    Returns:
+        [...] expected z-depth, metres.
+    """
     return acc_depth / alpha.clamp_min(1e-10)
 
 
@@ -92,6 +121,7 @@ class CPURasterizer:
     """
 
     def __call__(self, gaussians: Gaussians, viewmats: Tensor, Ks: Tensor, width: int, height: int) -> RenderOutput:
+        """Render as :class:`Rasterizer` says (Args and Returns there); float32 CPU tensors."""
         check_cameras(viewmats, Ks, width, height)
         C, W, H = viewmats.shape[0], int(width), int(height)
         viewmats, Ks = viewmats.float(), Ks.float()
@@ -125,6 +155,7 @@ class CUDARasterizer:
         self._rasterization = gsplat.rasterization
 
     def __call__(self, gaussians: Gaussians, viewmats: Tensor, Ks: Tensor, width: int, height: int) -> RenderOutput:
+        """Render as :class:`Rasterizer` says (Args and Returns there); CUDA tensors."""
         check_cameras(viewmats, Ks, width, height)
         colors, alphas, _ = self._rasterization(
             gaussians.means, gaussians.quats, gaussians.scales, gaussians.opacities, gaussians.colors,

@@ -13,7 +13,15 @@ C1, C2 = 0.01 ** 2, 0.03 ** 2  #: stabilisers for data range 1
 
 
 def gaussian_window(size: int = 11, sigma: float = 1.5) -> Tensor:
-    """Normalised 1D Gaussian taps [size]."""
+    """Normalised 1D Gaussian taps [size].
+
+    Args:
+        size: number of taps.
+        sigma: standard deviation, in taps.
+
+    Returns:
+        [size] float64 taps summing to 1.
+    """
     x = torch.arange(size, dtype=torch.float64) - (size - 1) / 2
     w = torch.exp(-0.5 * (x / sigma) ** 2)
     return w / w.sum()
@@ -35,7 +43,17 @@ def _blur(x: Tensor, taps: Tensor) -> Tensor:
 
 def ssim_map(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
     """Per-pixel SSIM of images [..., H, W, C] in [0, 1], averaged over channels:
-    [..., H - size + 1, W - size + 1] (the pixels whose window lies inside the image). Differentiable."""
+    [..., H - size + 1, W - size + 1] (the pixels whose window lies inside the image). Differentiable.
+
+    Args:
+        img1: [..., H, W, C] float image in [0, 1], H and W at least ``size``.
+        img2: [..., H, W, C] float image in [0, 1], the shape of ``img1``.
+        size: window side, pixels.
+        sigma: standard deviation of the Gaussian window, pixels.
+
+    Returns:
+        [..., H - size + 1, W - size + 1] SSIM, the dtype of ``img1``.
+    """
     if img1.shape != img2.shape or img1.ndim < 3:
         raise ValueError(f"ssim needs two images [..., H, W, C] of equal shape, got {tuple(img1.shape)} and "
                          f"{tuple(img2.shape)}")
@@ -53,7 +71,18 @@ def weighted_ssim_map(img1: Tensor, img2: Tensor, weight: Tensor, size: int = 11
     """Per-pixel SSIM of images [H, W, C] in [0, 1] whose window statistics come from the pixels of
     ``weight`` [H, W] only: each Gaussian window is multiplied by ``weight`` and renormalised
     (normalised convolution, Knutsson & Westin 1993), mu_x = G*(w x) / G*w and so on for the second
-    moments. [H, W], channel mean; nan where the window holds no weight. Outside the image w = 0."""
+    moments. [H, W], channel mean; nan where the window holds no weight. Outside the image w = 0.
+
+    Args:
+        img1: [H, W, C] float image in [0, 1].
+        img2: [H, W, C] float image in [0, 1].
+        weight: [H, W] weight of each pixel (bool or float, >= 0).
+        size: window side, pixels.
+        sigma: standard deviation of the Gaussian window, pixels.
+
+    Returns:
+        [H, W] SSIM, the dtype of ``img1``; nan where the window holds no weight.
+    """
     if img1.shape != img2.shape or img1.ndim != 3 or weight.shape != img1.shape[:2]:
         raise ValueError(f"weighted ssim needs two images [H, W, C] and a weight [H, W], got {tuple(img1.shape)}, "
                          f"{tuple(img2.shape)} and {tuple(weight.shape)}")
@@ -75,5 +104,15 @@ def _ssim_of_moments(mu_x: Tensor, mu_y: Tensor, xx: Tensor, yy: Tensor, xy: Ten
 
 
 def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
-    """Mean SSIM of images [..., H, W, C] with values in [0, 1] (a differentiable scalar)."""
+    """Mean SSIM of images [..., H, W, C] with values in [0, 1] (a differentiable scalar).
+
+    Args:
+        img1: [..., H, W, C] float image in [0, 1], H and W at least ``size``.
+        img2: [..., H, W, C] float image in [0, 1], the shape of ``img1``.
+        size: window side, pixels.
+        sigma: standard deviation of the Gaussian window, pixels.
+
+    Returns:
+        [] scalar: the mean of :func:`ssim_map`.
+    """
     return ssim_map(img1, img2, size, sigma).mean()

@@ -24,7 +24,15 @@ class Bins(NamedTuple):
 
 
 def tile_grid(width: int, height: int) -> tuple[int, int]:
-    """(tiles_x, tiles_y) covering a width x height image."""
+    """(tiles_x, tiles_y) covering a width x height image.
+
+    Args:
+        width: image width, pixels.
+        height: image height, pixels.
+
+    Returns:
+        The number of :data:`TILE` x :data:`TILE` tiles per row and per column.
+    """
     return (width + TILE - 1) // TILE, (height + TILE - 1) // TILE
 
 
@@ -33,7 +41,18 @@ def bin_gaussians(means2d: Tensor, radii: Tensor, depths: Tensor, cams: Tensor, 
                   width: int, height: int) -> Bins:
     """Sort the intersections of P screen boxes with the tile grids of ``n_cams`` cameras.
 
-    means2d [P, 2] pixels, radii [P, 2] int (> 0), depths [P] metres, cams [P] camera index of each pair.
+    Args:
+        means2d: [P, 2] float screen-space means of the pairs, pixels (detached here).
+        radii: [P, 2] int half-widths (x, y) of the screen boxes, pixels (> 0).
+        depths: [P] float camera z of each pair, metres (sets the front-to-back order).
+        cams: [P] int camera index of each pair, in [0, n_cams).
+        n_cams: number of cameras C.
+        width: image width, pixels.
+        height: image height, pixels.
+
+    Returns:
+        :class:`Bins`: pair_ids [M] int32 pair index of each sorted intersection, tile_offsets
+        [C * tiles_y * tiles_x + 1] int64 (tile t's intersections are [off[t], off[t+1])), tiles_x, tiles_y.
     """
     P = depths.shape[0]
     tx, ty = tile_grid(width, height)

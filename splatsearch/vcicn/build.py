@@ -18,7 +18,18 @@ from splatsearch.vcicn.tokenizer import build_char_tokenizer
 
 
 def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
-    """The 9-channel motion UNet: from local SD-inpainting + MotionAdapter weights, or random."""
+    """The 9-channel motion UNet: from local SD-inpainting + MotionAdapter weights, or random.
+
+    Args:
+        cfg: the model config; ``sd_inpaint_path`` and ``motion_adapter_path`` both set (local diffusers
+            folders) or both None (random init of ``cfg.unet``).
+
+    Returns:
+        The ``UNetMotionModel`` (epsilon_theta) with Ref-KV installed as ``cfg.ref_kv`` says.
+
+    Raises:
+        ValueError: only one path set, or a UNet without 9 input channels.
+    """
     if (cfg.sd_inpaint_path is None) != (cfg.motion_adapter_path is None):
         raise ValueError("model config: set both sd_inpaint_path and motion_adapter_path (local diffusers "
                          f"folders) or neither; got {cfg.sd_inpaint_path!r} and {cfg.motion_adapter_path!r}")
@@ -37,13 +48,29 @@ def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
 
 
 def build_vae(cfg: VCICNModelConfig) -> AutoencoderKL:
+    """The VAE: from ``<sd_inpaint_path>/vae``, or random (``cfg.vae``).
+
+    Args:
+        cfg: the model config.
+
+    Returns:
+        The ``AutoencoderKL`` (RGB in and out).
+    """
     if cfg.sd_inpaint_path is not None:
         return AutoencoderKL.from_pretrained(_require_dir(cfg.sd_inpaint_path, "vae"))
     return AutoencoderKL(in_channels=3, out_channels=3, **cfg.vae)
 
 
 def build_text_encoder(cfg: VCICNModelConfig) -> tuple[CLIPTextModel, CLIPTokenizer]:
-    """CLIP text encoder tau_phi (Eq. 8) and its tokenizer."""
+    """CLIP text encoder tau_phi (Eq. 8) and its tokenizer.
+
+    Args:
+        cfg: the model config; without ``sd_inpaint_path`` a random ``cfg.text_encoder`` and the local
+            character-level tokenizer (:func:`~splatsearch.vcicn.tokenizer.build_char_tokenizer`).
+
+    Returns:
+        (text_encoder, tokenizer).
+    """
     if cfg.sd_inpaint_path is not None:
         return (CLIPTextModel.from_pretrained(_require_dir(cfg.sd_inpaint_path, "text_encoder")),
                 CLIPTokenizer.from_pretrained(_require_dir(cfg.sd_inpaint_path, "tokenizer")))
@@ -54,19 +81,40 @@ def build_text_encoder(cfg: VCICNModelConfig) -> tuple[CLIPTextModel, CLIPTokeni
 
 
 def build_scheduler(cfg: VCICNModelConfig) -> DDPMScheduler:
-    """Training noise schedule alpha_t of Eq. 6."""
+    """Training noise schedule alpha_t of Eq. 6.
+
+    Args:
+        cfg: the model config (``cfg.scheduler``: ``DDPMScheduler`` kwargs).
+
+    Returns:
+        The ``DDPMScheduler``.
+    """
     return DDPMScheduler(**cfg.scheduler)
 
 
 def build_components(cfg: VCICNModelConfig) -> dict:
-    """All pipeline components: unet, vae, text_encoder, tokenizer, scheduler."""
+    """All pipeline components: unet, vae, text_encoder, tokenizer, scheduler.
+
+    Args:
+        cfg: the model config.
+
+    Returns:
+        A dict of the five components by name (the keyword arguments of ``VCICNPipeline``).
+    """
     text_encoder, tokenizer = build_text_encoder(cfg)
     return {"unet": build_unet(cfg), "vae": build_vae(cfg), "text_encoder": text_encoder,
             "tokenizer": tokenizer, "scheduler": build_scheduler(cfg)}
 
 
 def count_parameters(cfg: VCICNModelConfig) -> dict[str, int]:
-    """Parameter counts of the architecture, built on the meta device (no memory, no weights)."""
+    """Parameter counts of the architecture, built on the meta device (no memory, no weights).
+
+    Args:
+        cfg: the model config (its weight paths are ignored).
+
+    Returns:
+        Counts by name: unet, unet_motion_modules, unet_spatial, vae, text_encoder.
+    """
     arch = VCICNModelConfig(**{**cfg.__dict__, "sd_inpaint_path": None, "motion_adapter_path": None})
     with torch.device("meta"):
         unet, vae = build_unet(arch), build_vae(arch)

@@ -17,20 +17,45 @@ from transformers import CLIPTextModel, CLIPTokenizer
 
 
 def force_reference_mask(masks: torch.Tensor) -> torch.Tensor:
-    """Masks (B, F, 1, H, W) with view 0's set to 0: the robot's observation is the reference (IV.D)."""
+    """Masks (B, F, 1, H, W) with view 0's set to 0: the robot's observation is the reference (IV.D).
+
+    Args:
+        masks: [B, F, 1, H, W] float masks, 1 = missing.
+
+    Returns:
+        [B, F, 1, H, W] a copy with ``[:, 0]`` zero.
+    """
     masks = masks.clone()
     masks[:, 0] = 0
     return masks
 
 
 def masked_views(views: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-    """I (1 - M) in pixel space: (B, F, 3, H, W) with missing pixels set to 0 (mid-grey in [-1, 1])."""
+    """I (1 - M) in pixel space: (B, F, 3, H, W) with missing pixels set to 0 (mid-grey in [-1, 1]).
+
+    Args:
+        views: [B, F, 3, H, W] float pixels in [-1, 1].
+        masks: [B, F, 1, H, W] float masks, >= 0.5 = missing.
+
+    Returns:
+        [B, F, 3, H, W] in the dtype of ``views``.
+    """
     return views * (masks < 0.5).to(views.dtype)
 
 
 def encode_views(vae: AutoencoderKL, views: torch.Tensor, generator: torch.Generator | None = None,
                  sample: bool = True) -> torch.Tensor:
-    """VAE latents z (B, F, 4, H/8, W/8), scaled; ``sample=False`` takes the posterior mode."""
+    """VAE latents z (B, F, 4, H/8, W/8), scaled; ``sample=False`` takes the posterior mode.
+
+    Args:
+        vae: the VAE (``views`` are cast to its dtype).
+        views: [B, F, 3, H, W] float pixels in [-1, 1].
+        generator: random generator of the posterior sample.
+        sample: sample the posterior (True) or take its mode.
+
+    Returns:
+        [B, F, 4, H/8, W/8] latents x ``vae.config.scaling_factor``, in the VAE's dtype.
+    """
     b, f = views.shape[:2]
     dist = vae.encode(views.flatten(0, 1).to(vae.dtype)).latent_dist
     z = dist.sample(generator) if sample else dist.mode()
@@ -38,18 +63,44 @@ def encode_views(vae: AutoencoderKL, views: torch.Tensor, generator: torch.Gener
 
 
 def latent_masks(masks: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Down-sampled masks M-hat (B, F, 1, h, w), nearest (as SD-inpainting and MVInpainter)."""
+    """Down-sampled masks M-hat (B, F, 1, h, w), nearest (as SD-inpainting and MVInpainter).
+
+    Args:
+        masks: [B, F, 1, H, W] float masks, 1 = missing.
+        size: (h, w) of the latents.
+
+    Returns:
+        [B, F, 1, h, w] in the dtype of ``masks``.
+    """
     return F.interpolate(masks.flatten(0, 1), size=size, mode="nearest").unflatten(0, masks.shape[:2])
 
 
 def unet_input(z_t: torch.Tensor, mask_latents: torch.Tensor, masked_latents: torch.Tensor) -> torch.Tensor:
-    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w)."""
+    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w).
+
+    Args:
+        z_t: [B, F, 4, h, w] noisy latents.
+        mask_latents: [B, F, 1, h, w] down-sampled masks M-hat (cast to the dtype of ``z_t``).
+        masked_latents: [B, F, 4, h, w] latents of the masked views (cast likewise).
+
+    Returns:
+        [B, F, 9, h, w] in the dtype of ``z_t``.
+    """
     return torch.cat([z_t, mask_latents.to(z_t.dtype), masked_latents.to(z_t.dtype)], dim=2)
 
 
 @torch.no_grad()
 def encode_prompts(tokenizer: CLIPTokenizer, text_encoder: CLIPTextModel, prompts: list[str]) -> torch.Tensor:
-    """tau_phi(c): CLIP last hidden states (B, 77, D), padded to the tokenizer's max length."""
+    """tau_phi(c): CLIP last hidden states (B, 77, D), padded to the tokenizer's max length.
+
+    Args:
+        tokenizer: the CLIP tokenizer (prompts are truncated to its ``model_max_length``, 77).
+        text_encoder: the CLIP text encoder.
+        prompts: B prompts.
+
+    Returns:
+        [B, 77, D] embeddings on the text encoder's device, in its dtype (no gradient).
+    """
     ids = tokenizer(prompts, padding="max_length", max_length=tokenizer.model_max_length, truncation=True,
                     return_tensors="pt").input_ids.to(text_encoder.device)
     return text_encoder(ids).last_hidden_state
@@ -57,7 +108,17 @@ def encode_prompts(tokenizer: CLIPTokenizer, text_encoder: CLIPTextModel, prompt
 
 def predict_noise(unet: UNetMotionModel, x_t: torch.Tensor, timesteps: torch.Tensor,
                   text_embeddings: torch.Tensor) -> torch.Tensor:
-    """epsilon_theta(x_t, tau_phi(c), t): x_t (B, F, 9, h, w), timesteps (B,), text (B, 77, D) -> (B, F, 4, h, w)."""
+    """epsilon_theta(x_t, tau_phi(c), t): x_t (B, F, 9, h, w), timesteps (B,), text (B, 77, D) -> (B, F, 4, h, w).
+
+    Args:
+        unet: the motion UNet (Ref-KV reads ``num_views`` = F).
+        x_t: [B, F, 9, h, w] UNet input (:func:`unet_input`).
+        timesteps: [B] int diffusion timestep of each sequence, shared by its views.
+        text_embeddings: [B, 77, D] prompt embeddings (:func:`encode_prompts`).
+
+    Returns:
+        [B, F, 4, h, w] predicted noise.
+    """
     num_views = x_t.shape[1]
     sample = x_t.permute(0, 2, 1, 3, 4)  # (B, 9, F, h, w): UNetMotionModel reads frames from dim 2
     context = text_embeddings.repeat_interleave(num_views, dim=0)  # (B*F, 77, D)

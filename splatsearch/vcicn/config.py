@@ -30,7 +30,15 @@ class VCICNModelConfig:
 
 
 def load_model_config(preset: str = "tiny", overrides: list[str] | tuple[str, ...] = ()) -> VCICNModelConfig:
-    """``configs/model/<preset>.yaml`` (or a YAML path) with ``key.sub=value`` overrides."""
+    """``configs/model/<preset>.yaml`` (or a YAML path) with ``key.sub=value`` overrides.
+
+    Args:
+        preset: a preset name (``tiny``, ``sd15``) or the path of a YAML file.
+        overrides: ``key.sub=value`` strings applied on top of the preset.
+
+    Returns:
+        The :class:`VCICNModelConfig`.
+    """
     from splatsearch.config import load_config
 
     return load_config(VCICNModelConfig, "model", preset, overrides)

@@ -37,6 +37,7 @@ class ConversionReport:
     dropped: dict[str, list[str]] = field(default_factory=dict)  # by reason
 
     def summary(self) -> str:
+        """The counts, then up to 20 missing and 20 unexpected keys, one per line."""
         lines = [f"loaded {self.loaded} tensors ({self.lora_merged} LoRA-merged)",
                  f"missing (kept from the base model): {len(self.missing)}",
                  f"unexpected (ignored): {len(self.unexpected)}"]
@@ -46,7 +47,18 @@ class ConversionReport:
 
 
 def load_mvinpainter_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
-    """Weights of an MVInpainter checkpoint folder (accelerate/DeepSpeed), ``.pt``/``.bin`` or ``.safetensors``."""
+    """Weights of an MVInpainter checkpoint folder (accelerate/DeepSpeed), ``.pt``/``.bin`` or ``.safetensors``.
+
+    Args:
+        path: the checkpoint folder (``pytorch_model/mp_rank_00_model_states.pt`` and the like) or file.
+
+    Returns:
+        The tensors by name, unwrapped from ``module`` / ``state_dict`` / ``model`` and without the
+        ``module.`` / ``unet.`` prefixes (non-tensor entries dropped).
+
+    Raises:
+        FileNotFoundError: no checkpoint at ``path``.
+    """
     p = Path(path)
     if p.is_dir():
         candidates = [p / "pytorch_model" / "mp_rank_00_model_states.pt", p / "mp_rank_00_model_states.pt",
@@ -74,7 +86,13 @@ def convert_state_dict(state: dict[str, torch.Tensor], lora_alpha: float | None 
                        ) -> tuple[dict[str, torch.Tensor], ConversionReport]:
     """MVInpainter/AnimateDiff names -> UNetMotionModel names (steps 1-3 of the module docstring).
 
-    ``lora_alpha``: LoRA alpha (scale alpha / r); None means alpha = r (scale 1).
+    Args:
+        state: the tensors by name (:func:`load_mvinpainter_state_dict`); not modified.
+        lora_alpha: LoRA alpha (scale alpha / r); None means alpha = r (scale 1).
+
+    Returns:
+        The converted tensors by UNetMotionModel name, and a :class:`ConversionReport` with
+        ``lora_merged`` and ``dropped`` filled.
     """
     report = ConversionReport(dropped={why: [] for why in DROPPED})
     state, report.lora_merged = _merge_lora(dict(state), lora_alpha)
@@ -92,7 +110,16 @@ def convert_state_dict(state: dict[str, torch.Tensor], lora_alpha: float | None 
 
 
 def load_into_unet(unet: torch.nn.Module, converted: dict[str, torch.Tensor], report: ConversionReport) -> None:
-    """Copy converted weights into ``unet`` (shapes checked); fills the report's missing / unexpected."""
+    """Copy converted weights into ``unet`` (shapes checked); fills the report's missing / unexpected.
+
+    Args:
+        unet: the ``UNetMotionModel`` to load into (in place, non-strict).
+        converted: tensors by name from :func:`convert_state_dict`.
+        report: its report; ``missing``, ``unexpected`` and ``loaded`` are set.
+
+    Raises:
+        ValueError: a tensor whose shape differs from the model's.
+    """
     own = unet.state_dict()
     bad_shape = [k for k in converted if k in own and own[k].shape != converted[k].shape]
     if bad_shape:
@@ -124,7 +151,20 @@ def _merge_lora(state: dict, lora_alpha: float | None) -> tuple[dict, int]:
 
 def convert_mvinpainter(checkpoint: str | Path, base, output_dir: str | Path,
                         lora_alpha: float | None = None) -> ConversionReport:
-    """Load ``checkpoint`` into the UNet of ``base`` (a VCICNPipeline) and save the pipeline to ``output_dir``."""
+    """Load ``checkpoint`` into the UNet of ``base`` (a VCICNPipeline) and save the pipeline to ``output_dir``.
+
+    Args:
+        checkpoint: the MVInpainter-O checkpoint folder or file (:func:`load_mvinpainter_state_dict`).
+        base: the ``VCICNPipeline`` whose UNet receives the weights (modified in place).
+        output_dir: where the pipeline and ``conversion_report.txt`` are written.
+        lora_alpha: LoRA alpha, as in :func:`convert_state_dict`.
+
+    Returns:
+        The :class:`ConversionReport`.
+
+    Raises:
+        ValueError: no tensor of the checkpoint matched the model.
+    """
     converted, report = convert_state_dict(load_mvinpainter_state_dict(checkpoint), lora_alpha)
     load_into_unet(base.unet, converted, report)
     if report.loaded == 0:

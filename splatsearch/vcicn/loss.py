@@ -19,7 +19,16 @@ from splatsearch.vcicn.conditioning import (
 
 
 def drop_prompts(prompts: list[str], p: float, generator: torch.Generator) -> list[str]:
-    """Replace each prompt by "" with probability ``p`` (classifier-free guidance training)."""
+    """Replace each prompt by "" with probability ``p`` (classifier-free guidance training).
+
+    Args:
+        prompts: B prompts.
+        p: drop probability in [0, 1].
+        generator: random generator (the draws are made on its device).
+
+    Returns:
+        B prompts, some replaced by "".
+    """
     keep = torch.rand(len(prompts), generator=generator, device=generator.device) >= p
     return [c if k else "" for c, k in zip(prompts, keep.tolist())]
 
@@ -33,6 +42,20 @@ def diffusion_loss(unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIP
     views that are masked to condition on; ``masks`` (B, F, 1, H, W), 1 = missing; ``prompts`` (B,).
     One timestep per sequence, shared by its views; the MSE covers all views, view 0 included.
     Latents and text embeddings are fp32 whatever the frozen models' dtype (autocast does the rest).
+
+    Args:
+        unet: the motion UNet epsilon_theta (trained).
+        vae: the frozen VAE.
+        text_encoder: the frozen CLIP text encoder tau_phi.
+        tokenizer: its tokenizer.
+        scheduler: the training noise schedule (Eq. 6).
+        batch: ``targets`` [B, F, 3, H, W], ``inputs`` [B, F, 3, H, W], ``masks`` [B, F, 1, H, W] and
+            ``prompts`` [B] as above (view 0's mask is forced to 0).
+        generator: random generator of the latents, noise, timesteps and prompt dropout.
+        prompt_dropout: probability of replacing a prompt by "" (:func:`drop_prompts`).
+
+    Returns:
+        [] fp32 scalar MSE between predicted and true noise.
     """
     targets, masks = batch["targets"], force_reference_mask(batch["masks"])
     with torch.no_grad():

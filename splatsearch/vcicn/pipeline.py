@@ -46,6 +46,16 @@ class VCICNPipeline(DiffusionPipeline):
 
     def __init__(self, unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIPTextModel,
                  tokenizer: CLIPTokenizer, scheduler: SchedulerMixin, ref_kv: bool = True):
+        """Register the components (as :func:`~splatsearch.vcicn.build.build_components` makes them).
+
+        Args:
+            unet: the 9-channel ``UNetMotionModel`` epsilon_theta.
+            vae: the ``AutoencoderKL``.
+            text_encoder: the CLIP text encoder tau_phi.
+            tokenizer: its tokenizer.
+            scheduler: the training noise schedule; each call makes a DDIM scheduler from its config.
+            ref_kv: install Ref-KV attention on the UNet (saved in the pipeline config).
+        """
         super().__init__()
         self.register_modules(unet=unet, vae=vae, text_encoder=text_encoder, tokenizer=tokenizer,
                               scheduler=scheduler)
@@ -54,6 +64,15 @@ class VCICNPipeline(DiffusionPipeline):
 
     @classmethod
     def from_pretrained(cls, pretrained_model_name_or_path, **kwargs) -> VCICNPipeline:
+        """Load a VCICN folder written by ``save_pretrained``, checked first (:func:`check_vcicn_folder`).
+
+        Args:
+            pretrained_model_name_or_path: the local folder.
+            **kwargs: passed to ``DiffusionPipeline.from_pretrained`` (``torch_dtype``, ...).
+
+        Returns:
+            The pipeline.
+        """
         check_vcicn_folder(pretrained_model_name_or_path)
         return super().from_pretrained(pretrained_model_name_or_path, **kwargs)
 
@@ -63,10 +82,19 @@ class VCICNPipeline(DiffusionPipeline):
                  generator: torch.Generator | None = None) -> VCICNPipelineOutput:
         """Complete B sequences of F views.
 
-        images: (B, F, 3, H, W) tensor in [-1, 1], or uint8 (B, F, H, W, 3) array / nested lists.
-        masks: (B, F, 1, H, W) or (B, F, H, W), tensor or array; nonzero = missing. View 0's is ignored.
-        prompt: one per sequence (or one for all). H and W must be multiples of 8.
-        Returns uint8 views whose known pixels are the input's (for tensor input: its uint8 rounding).
+        Args:
+            images: [B, F, 3, H, W] float tensor in [-1, 1], or [B, F, H, W, 3] uint8 array / nested lists;
+                H and W must be multiples of 8.
+            masks: [B, F, 1, H, W] or [B, F, H, W], tensor or array; nonzero = missing. View 0's is ignored.
+            prompt: one per sequence (or one for all).
+            num_inference_steps: DDIM steps (>= 1).
+            guidance_scale: classifier-free guidance weight (>= 0); guidance is used when > 1.
+            negative_prompt: the unconditional prompt of the guidance.
+            generator: (CPU) random generator of the initial noise.
+
+        Returns:
+            :class:`VCICNPipelineOutput` whose ``images`` [B, F, H, W, 3] uint8 keep the input's known pixels
+            (for tensor input: its uint8 rounding).
         """
         # 1. Check and normalise inputs
         views, known_u8, m = self._prepare_inputs(images, masks)
@@ -111,6 +139,14 @@ class VCICNPipeline(DiffusionPipeline):
 
     def check_inputs(self, views: torch.Tensor, prompts: list[str], num_inference_steps: int,
                      guidance_scale: float) -> None:
+        """Raise ValueError for inputs the pipeline cannot run.
+
+        Args:
+            views: [B, F, 3, H, W] views; H and W multiples of 8, F at most the motion modules' max length.
+            prompts: B prompts.
+            num_inference_steps: DDIM steps, >= 1.
+            guidance_scale: classifier-free guidance weight, >= 0.
+        """
         b, f, c, h, w = views.shape
         if c != 3 or h % 8 or w % 8:
             raise ValueError(f"images must be (B, F, 3, H, W) with H and W multiples of 8; got {tuple(views.shape)}")
@@ -150,7 +186,15 @@ def _to_uint8(x: torch.Tensor) -> np.ndarray:
 
 
 def check_vcicn_folder(path) -> None:
-    """Raise a clear error unless ``path`` is a VCICN diffusers folder (pipeline ``save_pretrained``)."""
+    """Raise a clear error unless ``path`` is a VCICN diffusers folder (pipeline ``save_pretrained``).
+
+    Args:
+        path: the folder: ``model_index.json`` naming ``VCICNPipeline`` and one subfolder per component.
+
+    Raises:
+        FileNotFoundError: no such folder, no ``model_index.json`` or a missing component.
+        ValueError: ``model_index.json`` names another pipeline class.
+    """
     root = Path(path)
     fix = "pass a folder written by VCICNPipeline.save_pretrained or train/finetune.py (its --output_dir)"
     if not root.is_dir():

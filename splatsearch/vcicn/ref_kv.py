@@ -23,11 +23,29 @@ class RefKVAttnProcessor:
     """
 
     def __init__(self, ref_kv: bool = True):
+        """A processor with Ref-KV on or off.
+
+        Args:
+            ref_kv: concatenate view 0's keys and values in self-attention (False: plain attention).
+        """
         self.ref_kv = ref_kv
 
     def __call__(self, attn: Attention, hidden_states: torch.Tensor,  # (B*F, L, C) or (B*F, C, h, w)
                  encoder_hidden_states: torch.Tensor | None = None, attention_mask: torch.Tensor | None = None,
                  temb: torch.Tensor | None = None, num_views: int | None = None) -> torch.Tensor:
+        """Run one diffusers ``Attention`` block: Ref-KV in self-attention when ``ref_kv`` and ``num_views``.
+
+        Args:
+            attn: the attention module (its projections and norms are used).
+            hidden_states: [B*F, L, C] tokens or [B*F, C, h, w] features; each sequence's F views adjacent.
+            encoder_hidden_states: [B*F, L', D] cross-attention context; None for self-attention.
+            attention_mask: optional attention mask, as diffusers' processors take it.
+            temb: unused (diffusers' processor signature).
+            num_views: F; None disables Ref-KV.
+
+        Returns:
+            The attention output, the shape of ``hidden_states``.
+        """
         residual = hidden_states
         spatial_shape = None
         if hidden_states.ndim == 4:
@@ -74,6 +92,10 @@ def set_ref_kv(unet: torch.nn.Module, enabled: bool = True) -> None:
     """Install Ref-KV on spatial ``attn1`` (``enabled``) and plain view-aware attention elsewhere.
 
     Motion-module attention keeps diffusers' default processor (it never gets ``num_views``).
+
+    Args:
+        unet: the ``UNetMotionModel`` (its processors are replaced in place).
+        enabled: Ref-KV on (True) or plain attention on the spatial ``attn1`` too (False).
     """
     processors = {}
     for name, proc in unet.attn_processors.items():

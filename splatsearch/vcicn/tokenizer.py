@@ -26,7 +26,14 @@ def _byte_alphabet() -> list[str]:
 
 
 def build_char_tokenizer(model_max_length: int = 77) -> CLIPTokenizer:
-    """Character-level ``CLIPTokenizer``: 514 ids (256 bytes, 256 word ends, BOS, EOS)."""
+    """Character-level ``CLIPTokenizer``: 514 ids (256 bytes, 256 word ends, BOS, EOS).
+
+    Args:
+        model_max_length: the padded / truncated sequence length (the text encoder's max positions).
+
+    Returns:
+        The tokenizer.
+    """
     chars = _byte_alphabet()
     tokens = chars + [c + "</w>" for c in chars] + [BOS, EOS]
     vocab = {t: i for i, t in enumerate(tokens)}
