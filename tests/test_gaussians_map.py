@@ -45,9 +45,9 @@ def test_densify_mask_is_eq5():
     rendered = torch.tensor([[2.0, 2.0, 2.0, 2.0], [2.0, 2.0, 2.0, 2.0]])
     observed = torch.tensor([[2.0, 1.0, 3.0, 2.01], [2.0, 2.02, 1.98, 0.0]])  # 0 = invalid
     valid = observed > 0
-    mask, tau_m = densify_mask(opacity, rendered, observed, valid, tau_o=0.5, depth_error_factor=1.0)
+    mask, tau_M = densify_mask(opacity, rendered, observed, valid, tau_o=0.5, depth_error_factor=1.0)
     errors = torch.tensor([1.0, 1.0, 0.01, 0.0, 0.02, 0.02])  # |D - D^| on the 6 valid, mapped pixels
-    assert tau_m == pytest.approx(float(errors.median()))
+    assert tau_M == pytest.approx(float(errors.median()))
     expected = torch.tensor([[True, True, False, False], [False, False, False, False]])
     assert torch.equal(mask, expected)  # low opacity; in front by > tau_M; never behind or invalid
 

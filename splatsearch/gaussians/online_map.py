@@ -80,7 +80,7 @@ class UpdateStats:
     added: int
     pruned: int
     gaussians: int
-    tau_m: float  # metres; inf when no pixel was mapped yet
+    depth_error_threshold: float  # tau_M of Eq. 5, metres (not FEM's tau_m); inf when no pixel was mapped yet
     loss: float
     seconds: float
 
@@ -115,9 +115,9 @@ def densify_mask(opacity: Tensor, rendered_depth: Tensor, depth: Tensor, valid: 
     """
     error = (depth - rendered_depth).abs()
     mapped = valid & (opacity >= tau_o)
-    tau_m = depth_error_factor * float(error[mapped].median()) if bool(mapped.any()) else math.inf
-    mask = (opacity < tau_o) | ((depth < rendered_depth) & (error > tau_m))
-    return mask & valid, tau_m
+    tau_M = depth_error_factor * float(error[mapped].median()) if bool(mapped.any()) else math.inf
+    mask = (opacity < tau_o) | ((depth < rendered_depth) & (error > tau_M))
+    return mask & valid, tau_M
 
 
 def map_loss(rgb: Tensor, depth: Tensor, rgb_hat: Tensor, depth_hat: Tensor, depth_weight: float) -> Tensor:
@@ -234,7 +234,7 @@ class OnlineGaussianMap:
         with torch.no_grad():
             _, depth_hat, opacity = self.rasterizer(self.gaussians, frame.viewmat[None], frame.K[None], w, h)
         # 2. densify where Eq. 5 holds
-        mask, tau_m = densify_mask(opacity[0], depth_hat[0], frame.depth, frame.depth > 0, cfg.tau_o,
+        mask, depth_error_threshold = densify_mask(opacity[0], depth_hat[0], frame.depth, frame.depth > 0, cfg.tau_o,
                                    cfg.depth_error_factor)
         added = self._densify(mask, frame, pose_c2w)
         # 3. optimise on the current frame and a window of earlier keyframes
@@ -247,7 +247,7 @@ class OnlineGaussianMap:
         if pruned:
             self.gaussians.prune(keep)
         self.frames_seen += 1
-        return UpdateStats(added, pruned, len(self), tau_m, loss, time.perf_counter() - t0)
+        return UpdateStats(added, pruned, len(self), depth_error_threshold, loss, time.perf_counter() - t0)
 
     def _check_frame(self, rgb, depth, K, pose_c2w) -> tuple[Tensor, Tensor]:
         """Validate one frame; returns rgb [H, W, 3] float in [0, 1] and depth [H, W] (0 = invalid)."""

@@ -17,6 +17,7 @@ from diffusers import AutoencoderKL, DDIMScheduler, DiffusionPipeline, Scheduler
 from diffusers.utils import BaseOutput
 from transformers import CLIPTextModel, CLIPTokenizer
 
+from splatsearch.errors import UserError
 from splatsearch.vcicn.conditioning import (
     encode_prompts,
     encode_views,
@@ -193,7 +194,7 @@ def check_vcicn_folder(path) -> None:
 
     Raises:
         FileNotFoundError: no such folder, no ``model_index.json`` or a missing component.
-        ValueError: ``model_index.json`` names another pipeline class.
+        UserError: ``model_index.json`` names another pipeline class.
     """
     root = Path(path)
     fix = "pass a folder written by VCICNPipeline.save_pretrained or train/finetune.py (its --output_dir)"
@@ -205,7 +206,7 @@ def check_vcicn_folder(path) -> None:
                                 " (an accelerate checkpoint-N folder is resumed with --resume_from_checkpoint)")
     name = json.loads(index.read_text()).get("_class_name")
     if name != VCICNPipeline.__name__:
-        raise ValueError(f"{root} holds a {name!r} pipeline, not a VCICNPipeline; {fix}, or convert an "
+        raise UserError(f"{root} holds a {name!r} pipeline, not a VCICNPipeline; {fix}, or convert an "
                          "MVInpainter-O checkpoint with `splatsearch vcicn convert`")
     missing = [c for c in COMPONENTS if not (root / c).is_dir()]
     if missing:
