@@ -21,7 +21,7 @@ def _harvest(out: Path, homes: str, steps: int, workers: int) -> tuple[float, di
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    from eval.report import print_table, write_json
+    from splatsearch.report import print_table, write_json
 
     with tempfile.TemporaryDirectory() as d:
         one_s, m1 = _harvest(Path(d) / "w1", f"0:{args.homes}", args.steps, 1)

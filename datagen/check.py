@@ -11,8 +11,7 @@ import tarfile
 from pathlib import Path
 
 from splatsearch.errors import UserError
-
-from .shards import BadShardError, decode_sample, iter_records, shard_samples
+from splatsearch.shards import BadShardError, decode_sample, iter_records, shard_samples
 
 _HOME_SHARD = re.compile(r"^shard-(\d+)\.tar$")
 

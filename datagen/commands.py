@@ -56,8 +56,9 @@ def export(args: argparse.Namespace) -> int:
 def import_multiview(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from splatsearch.shards import ShardWriter
+
     from .import_multiview import import_sequence
-    from .shards import ShardWriter
 
     root = Path(args.inp)
     if not root.is_dir():

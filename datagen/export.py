@@ -16,8 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .grids import sample_grid
-from .shards import HarvestedSample, SampleMeta, ShardWriter, expand_shards, iter_samples
+from splatsearch.grids import sample_grid
+from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter, expand_shards, iter_samples
 
 
 def export_webdataset(src: str, out: Path, samples_per_shard: int) -> int:

@@ -24,10 +24,9 @@ from splatsearch import __version__
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.atomic import atomic_write_text
 from splatsearch.perception import make_backends
+from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
 from splatsearch.task import prompt_for
-
-from .shards import HarvestedSample, SampleMeta, ShardWriter
 
 GENERATOR = f"splatsearch-harvest/{__version__}"
 

@@ -17,9 +17,8 @@ import cv2
 import numpy as np
 
 from splatsearch.errors import UserError
+from splatsearch.shards import HarvestedSample, SampleMeta
 from splatsearch.task import prompt_for
-
-from .shards import HarvestedSample, SampleMeta
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 

@@ -165,8 +165,7 @@ def bench(args: argparse.Namespace) -> int:
     from splatsearch.gaussians import CPURasterizer
     from splatsearch.gaussians._reference import reference_rasterize
     from splatsearch.gaussians.online_map import MapConfig
-
-    from .report import print_table, write_json
+    from splatsearch.report import print_table, write_json
 
     cfg = load_config(MapConfig, "gaussians", args.config, args.overrides)
     fast = CPURasterizer()

@@ -73,8 +73,7 @@ def measure(cfg, scene_id: str, seed: int, forward: int = 4) -> dict:
 def bench(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config
     from splatsearch.perception.config import PerceptionConfig
-
-    from .report import print_table, write_json
+    from splatsearch.report import print_table, write_json
 
     cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)
     res = measure(cfg, args.scene, args.seed, args.forward)
@@ -129,8 +128,7 @@ def calibrate(args: argparse.Namespace) -> int:
     from splatsearch.fem import calibrate_tau_m
     from splatsearch.perception import make_matcher
     from splatsearch.perception.config import PerceptionConfig
-
-    from .report import write_json
+    from splatsearch.report import write_json
 
     cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)
     matcher = make_matcher(cfg.backends.matcher, cfg.backends.matcher_path, cfg.backends)

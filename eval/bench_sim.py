@@ -65,11 +65,10 @@ def bench(args: argparse.Namespace) -> int:
     import numpy as np
 
     from splatsearch import geometry
+    from splatsearch.report import print_table, write_json
     from splatsearch.sim import Action, make_simulator
     from splatsearch.sim.episode_generation import generate_scene_episodes
     from splatsearch.sim.scene import build_scene
-
-    from .report import print_table, write_json
 
     t = time.perf_counter()
     for i in range(3):

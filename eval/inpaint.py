@@ -132,7 +132,7 @@ def _mean(xs) -> float:
 def grid(sample, completions: dict[str, np.ndarray], scores: dict[str, dict]) -> np.ndarray:
     """Rows: input (missing pixels magenta), mask, each method with its masked PSNR / SSIM, target;
     columns: views 1..N_R with their missing fraction."""
-    from datagen.grids import labelled_grid, masked_view
+    from splatsearch.grids import labelled_grid, masked_view
 
     masks = sample.masks[1:]
     rows = [[masked_view(r, m) for r, m in zip(sample.renders[1:], masks)],
@@ -176,7 +176,7 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
              limit: int | None = None, progress: bool = True) -> dict:
     from tqdm import tqdm
 
-    from datagen.shards import iter_samples
+    from splatsearch.shards import iter_samples
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "grids").mkdir(exist_ok=True)

@@ -37,8 +37,8 @@ def views_grid(goal: np.ndarray, rows: dict[str, np.ndarray], counts: dict[str, 
 def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
     """Run the agent ``factory(sim, episode)`` builds until ``max_calls`` NVSM calls on the goal
     instance (or the episode's end); per call its step and the rows and counts of :func:`views_grid`."""
-    from datagen.grids import masked_view
     from splatsearch.fem import object_score
+    from splatsearch.grids import masked_view
     from splatsearch.perception.oracle import OracleViews
 
     from .runner import matched_instance

@@ -130,7 +130,7 @@ def episode_picture(sim, episode, trajectory=None, agent_map: dict | None = None
                     scale: int = 3) -> np.ndarray:
     """:func:`topdown` with a title above it and, on its right, a legend of every marker and class shown
     and a scale bar."""
-    from datagen.grids import text_block, wrap
+    from splatsearch.grids import text_block, wrap
 
     img = topdown(sim, episode, trajectory, scale, agent_map)
     legend = _legend(sim, episode, trajectory, agent_map, scale / sim.nav.res)

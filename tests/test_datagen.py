@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from datagen.shards import iter_samples
 from splatsearch.cli import main
+from splatsearch.shards import iter_samples
 
 REPO = Path(__file__).resolve().parents[1]
 

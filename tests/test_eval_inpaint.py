@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from skimage.metrics import structural_similarity
 
-from datagen.shards import HarvestedSample, SampleMeta, ShardWriter
 from eval.inpaint import InpaintEvalConfig, complete
 from eval.metrics import psnr, ssim, view_consistency
 from splatsearch.cli import main
 from splatsearch.gaussians.ssim import C1
+from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 
 
 def test_psnr_of_a_known_error():

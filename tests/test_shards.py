@@ -6,7 +6,7 @@ import tarfile
 import numpy as np
 import pytest
 
-from datagen.shards import ShardWriter, decode_sample, encode_sample, expand_shards, iter_samples
+from splatsearch.shards import ShardWriter, decode_sample, encode_sample, expand_shards, iter_samples
 from train.synthetic import synthetic_sample
 
 

@@ -1,4 +1,4 @@
-"""Training loader: a webdataset pipeline over harvested shards (``datagen.shards`` format).
+"""Training loader: a webdataset pipeline over harvested shards (``splatsearch.shards`` format).
 
 shards (reshuffled per epoch) -> tar records -> shuffle buffer -> this worker's slice -> decode, resize,
 masks -> tensors. Every random choice is seeded by ``seed`` and the sample's position in the stream,
@@ -20,8 +20,8 @@ import torch
 import webdataset as wds
 from torch.utils.data import DataLoader, get_worker_info
 
-from datagen.shards import BadShardError, HarvestedSample, decode_sample, expand_shards, shard_samples
 from splatsearch.errors import UserError
+from splatsearch.shards import BadShardError, HarvestedSample, decode_sample, expand_shards, shard_samples
 
 
 @dataclass

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from datagen.shards import HarvestedSample, SampleMeta, ShardWriter
+from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 from splatsearch.task import prompt_for
 
 CLASSES = ("chair", "sofa", "plant", "bed", "toilet", "tv_monitor")

@@ -29,7 +29,7 @@ def validation_loss(unet, components: dict, batches: list[dict], seed: int, devi
 def completion_grid(pipe: VCICNPipeline, batch: dict, steps: int, guidance: float, seed: int) -> np.ndarray:
     """uint8 labelled picture: per sequence a row of inputs (missing pixels magenta), VCICN's completions
     and the targets; one column per view, with its missing fraction."""
-    from datagen.grids import labelled_grid, masked_view
+    from splatsearch.grids import labelled_grid, masked_view
 
     masks = batch["masks"].clone()
     masks[:, 0] = 0

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 import webdataset as wds
 
-from splatsearch.errors import UserError
+from .errors import UserError
 
 FILES_PER_VIEW = ("render", "mask", "target")
 
