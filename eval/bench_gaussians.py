@@ -81,7 +81,7 @@ def trajectory(sim, rng, n_frames: int):
     from splatsearch.sim import Action
 
     obs = [sim.reset_to(sim.random_navigable_point(rng), float(rng.uniform(-math.pi, math.pi)))]
-    actions = [Action.TURN_LEFT] * int(round(360 / sim.cfg.turn_deg))
+    actions = [Action.TURN_LEFT] * int(round(360 / sim.turn_deg))
     while len(obs) < n_frames:
         a = actions.pop(0) if actions else Action.MOVE_FORWARD
         o = sim.step(a)

@@ -18,7 +18,7 @@ def _explore(sim, rng, forward: int):
     from splatsearch.sim import Action
 
     obs = [sim.reset_to(sim.random_navigable_point(rng), float(rng.uniform(-3, 3)))]
-    turns = round(360.0 / sim.cfg.turn_deg)
+    turns = round(360.0 / sim.turn_deg)
     obs += [sim.step(Action.TURN_LEFT) for _ in range(turns)]
     for _ in range(forward):
         o = sim.step(Action.MOVE_FORWARD)

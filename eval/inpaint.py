@@ -85,7 +85,7 @@ class SceneOracle:
         sim = self._sim(sample)
         if sim is None or int(sample.meta.object_id) < 1:
             return []
-        obj = sim.scene.object(int(sample.meta.object_id))
+        obj = sim.object(int(sample.meta.object_id))
         gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=self.cfg.goal_images), "val_hard",
                                np.random.default_rng([self.cfg.seed, int(sample.meta.object_id)]))
         imgs = [sim.render(g.pose_c2w(), g.intrinsics(), (g.image_dimensions[1], g.image_dimensions[0])).rgb

@@ -135,7 +135,7 @@ def explore_home(job) -> Path:
     goals = []
     kernel = np.ones((2 * cfg.fem.goal_mask_dilate_px + 1,) * 2, np.uint8)
     for ep in generate_scene_episodes(scene_id, "val_hard", per_scene, seed):
-        obj = sim.scene.object(int(ep.goal_object_id))
+        obj = sim.object(int(ep.goal_object_id))
         ig = ep.image_goal
         r = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0]))
         m = r.instance == obj.object_id

@@ -54,13 +54,13 @@ class OracleAgent:
         return self.sim.nav.geodesic_distance(xz, self.ends) < self.success_distance
 
     def _search(self, xz: np.ndarray, yaw: float) -> list[Action]:
-        nav, step = self.sim.nav, self.sim.cfg.forward_step_m
-        turn = math.radians(self.sim.cfg.turn_deg)
+        nav, step = self.sim.nav, self.sim.forward_step_m
+        turn = math.radians(self.sim.turn_deg)
         n_head = int(round(2 * math.pi / turn))
 
         def h(p):
             r, c = nav.to_cell(p)
-            d = self.field[r, c] if nav._in(r, c) else math.inf
+            d = self.field[r, c] if nav.inside(r, c) else math.inf
             return max(d - self.success_distance, 0.0) / step
 
         start = (xz, 0)
@@ -102,6 +102,6 @@ class OracleAgent:
             pos = self.sim.forward_target(pos, yaw)
         elif a in (Action.TURN_LEFT, Action.TURN_RIGHT):
             sign = 1.0 if a == Action.TURN_LEFT else -1.0
-            yaw = geometry.wrap_angle(yaw + sign * math.radians(self.sim.cfg.turn_deg))
+            yaw = geometry.wrap_angle(yaw + sign * math.radians(self.sim.turn_deg))
         self.expected = (tuple(np.round(pos, 6)), round(yaw, 6))
         return a

@@ -11,11 +11,14 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..task import Action, Observation
+
+if TYPE_CHECKING:
+    from .navgrid import NavGrid
 
 
 @dataclass(frozen=True)
@@ -98,8 +101,17 @@ class AgentState:
 
 
 class Simulator(Protocol):
+    """What the runner, the oracle agent and the evaluation use of a simulator. A habitat-sim adapter
+    implements the same: ``nav`` from the pathfinder's top-down view (``get_topdown_view``) with its
+    geodesic distances, ``objects`` from the semantic scene, ``ground_truth`` from the semantic sensor."""
+
     camera: CameraSpec
     turn_deg: float  # TURN_LEFT / TURN_RIGHT (habitat's TURN_ANGLE)
+    forward_step_m: float  # MOVE_FORWARD (habitat's FORWARD_STEP_SIZE)
+    #: the top-down navigability grid (:class:`~splatsearch.sim.navgrid.NavGrid`): ``navigable``,
+    #: ``to_cell``, ``inside``, ``segment_free``, ``distance_field`` and ``geodesic_distance``, for the
+    #: oracle agent, the metrics and the top-down pictures
+    nav: NavGrid
 
     def reset(self, episode) -> Observation: ...
 
@@ -116,3 +128,6 @@ class Simulator(Protocol):
     def geodesic_distance(self, a: Sequence[float], ends: np.ndarray) -> float: ...
 
     def objects(self) -> list[ObjectInfo]: ...
+
+    def object(self, object_id: int) -> ObjectInfo:
+        """The instance ``object_id`` (as rendered in ground truth's instance image)."""

@@ -95,6 +95,13 @@ class EmbeddedSimulator:
     def turn_deg(self) -> float:
         return self.cfg.turn_deg
 
+    @property
+    def forward_step_m(self) -> float:
+        return self.cfg.forward_step_m
+
+    def object(self, object_id: int) -> ObjectInfo:
+        return self.scene.object(object_id)
+
     def goal_observation(self, episode) -> Observation:
         """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
         from .episodes import goal_camera

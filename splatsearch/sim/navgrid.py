@@ -62,12 +62,12 @@ class NavGrid:
         r, c = rc
         return self.origin + (np.array([c, r], dtype=np.float64) + 0.5) * self.res
 
-    def _in(self, r, c) -> bool:
+    def inside(self, r, c) -> bool:
         return 0 <= r < self.shape[0] and 0 <= c < self.shape[1]
 
     def is_navigable(self, xz) -> bool:
         r, c = self.to_cell(xz)
-        return self._in(r, c) and bool(self.navigable[r, c])
+        return self.inside(r, c) and bool(self.navigable[r, c])
 
     def segment_free(self, a_xz, b_xz) -> bool:
         """Whether the robot can slide its centre from ``a`` to ``b`` without touching an obstacle."""
@@ -89,7 +89,7 @@ class NavGrid:
         hit = False
         for e in ends:
             r, c = self.to_cell(e)
-            if self._in(r, c) and self.navigable[r, c]:
+            if self.inside(r, c) and self.navigable[r, c]:
                 phi[r, c] = 0.0
                 hit = True
         if not hit:
