@@ -26,7 +26,7 @@ from splatsearch.atomic import atomic_write_text
 from splatsearch.perception import make_backends
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
-from splatsearch.task import prompt_for
+from splatsearch.task import nearest_instance, prompt_for
 
 GENERATOR = f"splatsearch-harvest/{__version__}"
 
@@ -42,8 +42,7 @@ class HarvestConfig:
 
 def _gt_object(sim: EmbeddedSimulator, category: str, centroid: np.ndarray):
     """The simulator object of this class nearest the SOIM centroid (metadata only; the agent never sees it)."""
-    same = [o for o in sim.objects() if o.category == category]
-    return min(same, key=lambda o: float(np.linalg.norm(np.asarray(o.center) - centroid)), default=None)
+    return nearest_instance(sim.objects(), category, centroid)
 
 
 def make_sample(sim: EmbeddedSimulator, key: str, entry, views,

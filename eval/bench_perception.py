@@ -112,7 +112,7 @@ def goal_pairs(scene_ids, split: str, seed: int, matcher, fem=None) -> tuple[lis
         for o in sim.objects():
             goals = gen.image_goals(o) if o.category in GOAL_CLASSES else []
             if len(goals) == 2:
-                rs = [sim.render(g.pose_c2w(), g.intrinsics(), g.image_dimensions[::-1]) for g in goals]
+                rs = [sim.render(*g.camera()) for g in goals]
                 images[o.object_id] = (o.category, [(r.rgb, r.instance == o.object_id) for r in rs])
         for oid, (cat, (a, b)) in images.items():
             rivals = [v[1][1] for k, v in images.items() if k != oid and v[0] == cat]

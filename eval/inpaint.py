@@ -88,8 +88,7 @@ class SceneOracle:
         obj = sim.object(int(sample.meta.object_id))
         gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=self.cfg.goal_images), "val_hard",
                                np.random.default_rng([self.cfg.seed, int(sample.meta.object_id)]))
-        imgs = [sim.render(g.pose_c2w(), g.intrinsics(), (g.image_dimensions[1], g.image_dimensions[0])).rgb
-                for g in gen.image_goals(obj)]
+        imgs = [sim.render(*g.camera()).rgb for g in gen.image_goals(obj)]
         self._goals[key] = imgs
         return imgs
 

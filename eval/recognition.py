@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from splatsearch.errors import UserError
+from splatsearch.task import nearest_instance
 
 SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
 RENDERED = ("map", "reprojection", "hybrid")
@@ -136,8 +137,7 @@ def explore_home(job) -> Path:
     kernel = np.ones((2 * cfg.fem.goal_mask_dilate_px + 1,) * 2, np.uint8)
     for ep in generate_scene_episodes(scene_id, "val_hard", per_scene, seed):
         obj = sim.object(int(ep.goal_object_id))
-        ig = ep.image_goal
-        r = sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0]))
+        r = sim.render(*ep.image_goal.camera())
         m = r.instance == obj.object_id
         goals.append(LabGoal(f"{ep.scene_id}#{ep.episode_id}", obj.category, np.asarray(obj.center), r.rgb,
                              cv2.dilate(m.astype(np.uint8), kernel).astype(bool) if m.any() else None))
@@ -211,7 +211,7 @@ def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0
     same = [o for o in objects if o.category == goal.category]
     if not same:
         return None, []
-    true = min(same, key=lambda o: float(np.linalg.norm(o.centroid - goal.center)))
+    true = nearest_instance(same, goal.category, goal.center, lambda o: o.centroid)
     if np.linalg.norm(true.centroid - goal.center) > max_distance:
         return None, same
     return true, same

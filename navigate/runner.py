@@ -17,7 +17,7 @@ import numpy as np
 
 from splatsearch.sim import SimConfig, make_simulator
 from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95, rate_ci95
-from splatsearch.task import Agent
+from splatsearch.task import Agent, nearest_instance
 
 from . import metrics
 
@@ -74,8 +74,7 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig) -> dict:
 def is_goal_instance(sim, episode, xz) -> bool:
     """Is the goal the instance of its class nearest to the world point ``xz`` (x, z)? Ground truth,
     for the report only (the agent never sees it)."""
-    same = [o for o in sim.objects() if o.category == episode.object_category]
-    nearest = min(same, key=lambda o: float(np.hypot(o.center[0] - xz[0], o.center[2] - xz[1])), default=None)
+    nearest = nearest_instance(sim.objects(), episode.object_category, xz, lambda o: (o.center[0], o.center[2]))
     return nearest is not None and str(nearest.object_id) == str(episode.goal_object_id)
 
 

@@ -68,6 +68,15 @@ CLASS_ID = {name: i for i, name in enumerate(CLASSES)}
 GOAL_CLASSES = ("tv", "sofa", "chair", "table", "plant", "monitor")
 
 
+def nearest_instance(instances, category: str, point, position=lambda o: o.center):
+    """The instance of ``category`` among ``instances`` (anything with a ``category``) whose ``position(o)``
+    is nearest ``point`` (Euclidean, in the dimensions given: (x, y, z), or (x, z) with a matching
+    ``position``); None when there is none of that class."""
+    p = np.asarray(point, np.float64)
+    return min((o for o in instances if o.category == category), default=None,
+               key=lambda o: float(np.linalg.norm(np.asarray(position(o), np.float64) - p)))
+
+
 def prompt_for(category: str) -> str:
     """Text prompt for VCICN's CLIP conditioning (the goal object's class)."""
     return f"a photo of a {category}"

@@ -16,6 +16,7 @@ from splatsearch.mapping import OccupancyMap
 from splatsearch.perception.oracle import OracleDetector, OracleSegmenter
 from splatsearch.planner import FMMPlanner
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
+from splatsearch.sim.episodes import render_goal_image
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +28,7 @@ def home():
 
 
 def _goal(sim, ep):
-    ig = ep.image_goal
-    return sim.render(ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])).rgb
+    return render_goal_image(sim, ep)
 
 
 def test_agent_finds_the_goal_in_a_small_home(home):

@@ -62,7 +62,7 @@ def test_episodes_are_paired_by_id_not_by_order():
     assert p["spl"]["mean"] == pytest.approx(0.45)  # (0.8 - 0) and (0.6 - 0.5)
 
 
-def test_report_tables_and_doc_region(tmp_path):
+def test_report_tables_and_doc_region(tmp_path, capsys):
     base = [_row("s/0", i, s, 0.5 * s, matched="none") for i, s in enumerate([1, 0, 0, 1])]
     mine = [_row("s/0", 0, 1, 0.9, matched="goal"), _row("s/0", 1, 1, 0.8, matched="goal"),
             _row("s/0", 2, 0, 0.0, 0.03, matched="goal", stopped=False),  # matched, never stopped, 3 cm away
@@ -93,8 +93,8 @@ def test_report_tables_and_doc_region(tmp_path):
     assert (tmp_path / "nav" / "table.md").read_text() == table  # another baseline never overwrites it
     assert "| frontier_greedy | val | 4 | +0.000 [" in (tmp_path / "nav" / "table_vs_splatsearch.md").read_text()
     doc.write_text("no markers here\n")
-    with pytest.raises(SystemExit, match="bench:begin"):
-        main(args)
+    capsys.readouterr()
+    assert main(args) == 2 and "needs the lines <!-- bench:begin -->" in capsys.readouterr().err  # a UserError
 
 
 def test_report_pools_a_second_episode_set_pairing_within_each(tmp_path, capsys):

@@ -61,7 +61,7 @@ def test_val_hard_goal_images_show_their_object(dataset):
     for ep in eps:
         sim = sims.setdefault(ep.scene_id, EmbeddedSimulator(ep.scene_id))
         for ig in ep.goal.image_goals:
-            r = sim.render(ig.pose_c2w(), ig.intrinsics(), tuple(ig.image_dimensions[::-1]))
+            r = sim.render(*ig.camera())
             frac = (r.instance == ep.goal.object_id).mean()
             assert frac >= 0.03, (ep.episode_id, frac)
             assert 1.0 <= ig.position[1] <= 2.0  # the paper's elevated goal cameras

@@ -104,9 +104,7 @@ class EmbeddedSimulator:
 
     def goal_observation(self, episode) -> Observation:
         """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
-        from .episodes import goal_camera
-
-        pose, K, size = goal_camera(episode)
+        pose, K, size = episode.image_goal.camera()
         r = self.render(pose, K, size)
         return self._truth.record(Observation(r.rgb, r.depth, pose, K, 0, False),
                                   GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))

@@ -37,6 +37,10 @@ class ImageGoal:
         h, w = self.image_dimensions
         return geometry.intrinsics_from_hfov(w, h, self.hfov)
 
+    def camera(self) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+        """What ``Simulator.render`` takes: pose c2w (4, 4), K (3, 3) and (width, height)."""
+        return self.pose_c2w(), self.intrinsics(), (self.image_dimensions[1], self.image_dimensions[0])
+
 
 @dataclass
 class Goal:
@@ -80,12 +84,6 @@ class Episode:
 def render_goal_image(sim, episode: Episode):
     """The episode's goal image I^g: ``sim`` renders its image-goal camera (uint8 [H, W, 3])."""
     return sim.goal_observation(episode).rgb
-
-
-def goal_camera(episode: Episode) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
-    """The image-goal camera of ``episode``: pose c2w (4, 4), K (3, 3) and (width, height)."""
-    ig = episode.image_goal
-    return ig.pose_c2w(), ig.intrinsics(), (ig.image_dimensions[1], ig.image_dimensions[0])
 
 
 def scene_basename(scene_id: str) -> str:
