@@ -47,3 +47,25 @@ def test_the_agent_presets_stand_on_the_perception_preset(tmp_path, monkeypatch)
     assert load_agent_config("no_nvsm").soim.f_O == 5
     assert load_agent_config("splatsearch").fem.tau_m == 10  # configs/agent/splatsearch.yaml sets it
     assert load_agent_config("splatsearch", ["soim.f_O=2"]).soim.f_O == 2
+
+
+def _flat(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from _flat(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def test_agent_presets_state_only_what_differs_from_the_layer_below():
+    import yaml
+
+    from splatsearch.agent import AgentConfig
+    from splatsearch.config import load_config, to_dict
+
+    below = dict(_flat(to_dict(load_config(AgentConfig, "agent", [ROOT / "configs" / "perception" / "default.yaml"]))))
+    full = dict(_flat(to_dict(load_agent_config("splatsearch"))))
+    for path in sorted((ROOT / "configs" / "agent").glob("*.yaml")):
+        base = below if path.stem == "splatsearch" else full
+        same = [k for k, v in _flat(yaml.safe_load(path.read_text()) or {}) if base.get(k) == v]
+        assert not same, f"{path.name} restates {same}: drop them (the layer below already says so)"

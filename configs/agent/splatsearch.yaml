@@ -1,12 +1,7 @@
-# The full SplatSearch agent (paper IV). Values the paper does not give are ours, marked so.
-recognition: nvsm
-use_nvsm: true
-use_vcicn: true          # needs --checkpoint (a VCICN diffusers folder); without one it runs as no_vcicn and says so
-use_scs: true
-use_vcs: true
-use_gaussian_map: true
-tau_succ: 1.0            # paper
-map_every: 1
+# The full SplatSearch agent (paper IV): what it sets beyond the dataclass defaults of splatsearch/agent.py
+# and configs/perception/default.yaml (every module on, tau_succ = 1 m, N_R = 8, r_v = 1.5 m; VCICN needs
+# --checkpoint, and without one it runs as no_vcicn and says so). Values the paper does not give are ours,
+# marked so. tests/test_packaging.py keeps the presets minimal: a key that restates its default fails.
 # NVSM's view source. The paper renders the 3DGS map ("map"); that stays the path to use on a GPU with
 # gsplat at full resolution. Ours, the default here: "hybrid" = the object's RGB-D keyframes reprojected
 # into NVSM's cameras, the 3DGS map only filling their holes. The recognition lab picked it
@@ -16,14 +11,6 @@ nvsm_views: hybrid
 # due (every f_O new viewpoints). The paper scores NVSM's views only; on the bench's val_hard set A this lifted
 # SR from 0.64 to 0.70 (docs/bench.md, round 3)
 score_frames: true
-utility:                 # Eq. 9-10 weights: the paper gives no numbers (ours)
-  alpha: 1.0
-  beta: 1.0
-  delta: 1.0
-  C: 1.0
-nvsm:
-  n_views: 8             # N_R, paper
-  radius_m: 1.5          # r_v, ours (the paper ablates 0.5 and 2.0)
 backends:
   # FEM stands in for Efficient LoFTR with SIFT; ours: ASIFT (OpenCV AffineFeature) on the goal image, once
   # per episode, ranked the goal first most often in the recognition lab (docs/recognition.md)
@@ -39,7 +26,3 @@ fem:
   # views, FPR unchanged (docs/recognition.md, round 4)
   appearance_view0: true
   tau_m: 10              # ours, for ASIFT with the gate: chosen in the recognition lab (docs/recognition.md)
-vcicn:
-  num_inference_steps: 20  # ours on CPU; MVInpainter uses 50
-  guidance_scale: 1.0
-  asynchronous: true     # VCICN beside the main loop, as in the paper
