@@ -240,7 +240,7 @@ def iter_samples(paths: str | os.PathLike | Iterable[str | os.PathLike]) -> Iter
         yield decode_sample(record)
 
 
-class BadShardError(ValueError):
+class BadShardError(UserError):
     """A shard that cannot be read or decoded; the message names it and the fix (:meth:`of`).
 
     torch re-raises an error from a DataLoader worker with the worker's whole traceback as its message;

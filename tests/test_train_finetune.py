@@ -2,7 +2,9 @@
 final pipeline folder, LoRA, 2 processes, overfitting four samples."""
 
 import json
+import logging
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -157,19 +159,24 @@ def _run_main(args, capsys):
     return rc, capsys.readouterr()
 
 
-def test_banner_and_final_line(tmp_path, shards, capsys):
+def test_banner_and_final_line(tmp_path, shards, capsys, caplog):
+    """diffusers' run banner and the final line, through Python logging at INFO."""
+    caplog.set_level(logging.INFO)
     rc, io = _run_main(["--train_data", shards[0], "--output_dir", str(tmp_path / "run"), "--max_train_steps", "2",
                         "--train_batch_size", "2", "--gradient_accumulation_steps", "2",
                         "--dataloader_num_workers", "0"], capsys)
     assert rc == 0
-    lines = [ln for ln in io.out.splitlines() if ln.strip()]
-    first = next(ln for ln in lines if ln.startswith("training VCICN"))
-    assert "8 samples in" in first and "effective batch 4 (2 per process x 2 accumulation x 1 processes)" in first
-    assert "2 steps" in first and str((tmp_path / "run").resolve()) in first
+    lines = [re.sub(r"^\[RANK \d+\] ", "", r.getMessage()) for r in caplog.records if r.name == "train.finetune"]
+    at = lines.index("***** Running training *****")
+    assert lines[at + 1].startswith("  Num examples = 8 (in ")
+    assert lines[at + 2:at + 6] == ["  Instantaneous batch size per device = 2",
+                                    "  Total train batch size (w. parallel, distributed & accumulation) = 4",
+                                    "  Gradient Accumulation steps = 2", "  Total optimization steps = 2"]
+    assert lines[at + 6] == f"  Output dir = {(tmp_path / 'run').resolve()}"
     assert lines[-1].startswith("saved the VCICN pipeline after 2 steps to " + str((tmp_path / "run").resolve()))
 
 
-def test_truncated_shard_is_one_error_or_skipped_with_a_warning(tmp_path, shards, capsys):
+def test_truncated_shard_is_one_error_or_skipped_with_a_warning(tmp_path, shards, capsys, caplog):
     data, bad = _copy_with(shards[0], tmp_path / "cut", lambda b: b[: len(b) // 2])
     rc, io = _run_main(["--train_data", data, "--output_dir", str(tmp_path / "a"), "--max_train_steps", "1",
                         "--dataloader_num_workers", "0"], capsys)
@@ -179,7 +186,7 @@ def test_truncated_shard_is_one_error_or_skipped_with_a_warning(tmp_path, shards
     assert "Traceback" not in io.err
     rc, io = _run_main(["--train_data", data, "--output_dir", str(tmp_path / "b"), "--max_train_steps", "1",
                         "--dataloader_num_workers", "0", "--bad_shards", "skip"], capsys)
-    assert rc == 0 and "left out 1 of" in io.err and bad.name in io.err
+    assert rc == 0 and "left out 1 of" in caplog.text and bad.name in caplog.text
 
 
 def test_unreadable_sample_in_a_worker_is_one_error(tmp_path, shards, capsys):

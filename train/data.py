@@ -9,9 +9,9 @@ batches it had consumed without decoding them.
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 import random
-import sys
 from dataclasses import dataclass
 
 import cv2
@@ -22,6 +22,8 @@ from torch.utils.data import DataLoader, get_worker_info
 
 from splatsearch.errors import UserError
 from splatsearch.shards import BadShardError, HarvestedSample, decode_sample, expand_shards, shard_samples
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -90,8 +92,7 @@ class ShardErrors:
         if self.policy == "fail" or not isinstance(exn, BadShardError):
             raise exn
         self.skipped += 1
-        print(f"warning: skipped unreadable data ({self.skipped} so far in this loader): {exn.problem}",
-              file=sys.stderr)
+        logger.warning(f"skipped unreadable data ({self.skipped} so far in this loader): {exn.problem}")
         return True
 
 
@@ -107,8 +108,7 @@ def readable_shards(spec: str | list[str], policy: str = "fail") -> tuple[list[s
         except BadShardError as e:
             errors.decoded(e)
     if len(kept) < len(paths):
-        print(f"warning: left out {len(paths) - len(kept)} of {len(paths)} shards (--bad_shards skip)",
-              file=sys.stderr)
+        logger.warning(f"left out {len(paths) - len(kept)} of {len(paths)} shards (--bad_shards skip)")
     if not kept:
         raise BadShardError(f"no readable shard in {spec}; run `splatsearch datagen check` on its folder")
     return kept, samples

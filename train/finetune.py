@@ -9,14 +9,16 @@ folders, ``--resume_from_checkpoint latest``, validation and early stopping, a f
 ``VCICNPipeline.save_pretrained(output_dir)``. Every process draws its noise from a generator seeded
 by (seed, micro-step, process), and the loader is seeded too, so a resumed run continues exactly.
 Writes ``config.yaml`` and ``losses.jsonl`` (one line per optimiser step, with the seconds since the
-first batch was asked for, and one per validation). Prints a banner (samples, effective batch, steps,
-output folder) and, at the end, where the pipeline was saved. An unreadable shard is one error naming
+first batch was asked for, and one per validation). Logs (Python ``logging``, INFO) diffusers' run
+banner (samples, batch sizes, accumulation, steps, output folder) and, at the end, where the pipeline
+was saved. An unreadable shard is one error naming
 it (``--bad_shards skip`` trains without it); Ctrl-C prints one line and exits 130.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 import sys
 import time
@@ -29,6 +31,7 @@ if __package__ in (None, ""):  # `accelerate launch train/finetune.py` runs this
 import numpy as np
 import torch
 from accelerate import Accelerator
+from accelerate.logging import get_logger
 from accelerate.utils import ProjectConfiguration, set_seed
 from diffusers.optimization import get_scheduler
 from tqdm.auto import tqdm
@@ -44,6 +47,7 @@ from train.setup import configure_trainable, load_components, make_ema, merged_u
 from train.vae import pretrained_vae
 from train.validation import completion_grid, save_grid, validation_loss
 
+logger = get_logger(__name__, log_level="INFO")
 WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
 
 
@@ -102,10 +106,10 @@ def resume(run: Run) -> int:
     path = resolve_resume(run.cfg.output_dir, run.cfg.resume_from_checkpoint)
     if path is None:
         if run.cfg.resume_from_checkpoint is not None:
-            run.accelerator.print(f"no checkpoint in {run.cfg.output_dir}: starting a new run")
+            logger.info(f"no checkpoint in {run.cfg.output_dir}: starting a new run")
         _truncate_log(run.log_path, 0, run.accelerator)
         return 0
-    run.accelerator.print(f"resuming from {path}")
+    logger.info(f"resuming from {path}")
     run.accelerator.load_state(str(path))
     step = checkpoint_step(path)
     _truncate_log(run.log_path, step, run.accelerator)
@@ -208,8 +212,8 @@ def train(run: Run, start_step: int) -> int:
             if step % cfg.checkpointing_steps == 0:
                 save_checkpoint(acc, cfg.output_dir, step, cfg.checkpoints_total_limit)
             if cfg.validation_data and step % cfg.validation_steps == 0 and validate(run, val_batches, step):
-                acc.print(f"early stopping at step {step}: best validation loss {run.stopper.best:.4f} "
-                          f"at step {run.stopper.best_step}")
+                logger.info(f"early stopping at step {step}: best validation loss {run.stopper.best:.4f} "
+                            f"at step {run.stopper.best_step}")
                 break
     finally:  # the bar's line ends before any error is printed
         bar.close()
@@ -232,8 +236,8 @@ def save_final(run: Run, step: int) -> None:
         summary = {"steps": step, "best_validation_loss": None if math.isinf(run.stopper.best) else run.stopper.best,
                    "best_validation_step": run.stopper.best_step, "num_processes": acc.num_processes}
         (Path(run.cfg.output_dir) / "training_summary.json").write_text(json.dumps(summary, indent=2))
-    acc.print(f"saved the VCICN pipeline after {step} steps to {Path(run.cfg.output_dir).resolve()} "
-              "(load it with VCICNPipeline.from_pretrained, or pass it as --checkpoint)")
+    logger.info(f"saved the VCICN pipeline after {step} steps to {Path(run.cfg.output_dir).resolve()} "
+                "(load it with VCICNPipeline.from_pretrained, or pass it as --checkpoint)")
     acc.end_training()
 
 
@@ -254,28 +258,35 @@ def save_pipeline(pipe, out: Path) -> None:
     partial.rmdir()
 
 
-def banner(run: Run, start_step: int) -> str:
-    """What the run is about to do: data, effective batch, steps, where it writes."""
+def banner(run: Run, start_step: int) -> list[str]:
+    """What the run is about to do, as diffusers' training examples log it."""
     cfg, acc = run.cfg, run.accelerator
-    per_step = cfg.train_batch_size * cfg.gradient_accumulation_steps * acc.num_processes
-    start = f"resuming at step {start_step}, " if start_step else ""
-    return (f"training VCICN on {run.train_samples} samples in {len(run.train_shards)} shards; effective batch "
-            f"{per_step} ({cfg.train_batch_size} per process x {cfg.gradient_accumulation_steps} accumulation x "
-            f"{acc.num_processes} processes); {start}{cfg.max_train_steps} steps; output "
-            f"{Path(cfg.output_dir).resolve()}")
+    total = cfg.train_batch_size * cfg.gradient_accumulation_steps * acc.num_processes
+    return ["***** Running training *****",
+            f"  Num examples = {run.train_samples} (in {len(run.train_shards)} shards)",
+            f"  Instantaneous batch size per device = {cfg.train_batch_size}",
+            f"  Total train batch size (w. parallel, distributed & accumulation) = {total}",
+            f"  Gradient Accumulation steps = {cfg.gradient_accumulation_steps}",
+            f"  Total optimization steps = {cfg.max_train_steps}"
+            + (f", resuming at step {start_step}" if start_step else ""),
+            f"  Output dir = {Path(cfg.output_dir).resolve()}"]
 
 
 def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(format="%(asctime)s - %(levelname)s - %(name)s - %(message)s", datefmt="%m/%d/%Y %H:%M:%S",
+                        level=logging.INFO)
     try:
         cfg = parse_args(argv)
         run = setup(cfg)
+        logger.info(run.accelerator.state, main_process_only=False)
         if run.accelerator.is_main_process:
             save_config(cfg, cfg.output_dir)
             run.accelerator.init_trackers("vcicn", config=_flat(to_dict(cfg)))
         start = resume(run)
-        run.accelerator.print(banner(run, start))
+        for line in banner(run, start):
+            logger.info(line)
         save_final(run, train(run, start))
-    except (ValueError, FileNotFoundError) as e:  # bad data or settings: one clear line, no traceback
+    except (UserError, FileNotFoundError) as e:  # bad data or settings: one clear line, no traceback
         print(f"finetune: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -13,7 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+from accelerate.logging import get_logger
 from diffusers import AutoencoderKL
+
+logger = get_logger(__name__, log_level="INFO")
 
 
 def vae_folder(output_dir: str) -> Path:
@@ -60,7 +63,7 @@ def pretrained_vae(components: dict, cfg, accelerator, make_loader) -> None:
         components["vae"].save_pretrained(tmp)
         (tmp / "losses.txt").write_text("\n".join(f"{v:.5f}" for v in losses) + "\n")
         tmp.rename(folder)
-        accelerator.print(f"VAE pretrained for {len(losses)} steps: reconstruction loss {losses[0]:.4f} -> "
-                          f"{losses[-1]:.4f}, scaling_factor {components['vae'].config.scaling_factor:.4f}")
+        logger.info(f"VAE pretrained for {len(losses)} steps: reconstruction loss {losses[0]:.4f} -> "
+                    f"{losses[-1]:.4f}, scaling_factor {components['vae'].config.scaling_factor:.4f}")
     accelerator.wait_for_everyone()
     components["vae"] = AutoencoderKL.from_pretrained(folder)
