@@ -178,7 +178,8 @@ def render_home(job) -> Path:
         entry = ObjectEntry(o.index, o.category, o.points, np.zeros(0, np.int64), o.centroid, True, [], o.reference)
         try:
             nv = synthesize_views(entry, gmap, None, nv_cfg, lambda p: camera_in_free_space(
-                state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m))  # noqa: B023 (called here)
+                state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m),  # noqa: B023
+                floor_y=float(o.reference.pose_c2w[1, 3]) - cfg.camera_height_m)  # the floor, as the agent's
         except ValueError:
             continue  # no camera stays above the floor: the agent falls back to its frame too
         reproj = state["keyframes"].views(o.index, o.centroid)

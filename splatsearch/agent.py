@@ -63,6 +63,7 @@ class AgentConfig:
     use_scs: bool = True  # False = "w/o SCS": delta = 0
     use_vcs: bool = True  # False = "w/o VCS": beta = 0
     use_gaussian_map: bool = True
+    camera_height_m: float = 0.88  # the camera above the floor (habitat IIN); AgentFactory checks the simulator's
     look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / planner.turn_deg - 1 turns
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
     frontier_min_cells: int = 8
@@ -151,6 +152,7 @@ class SplatSearchAgent:
         self.classes = [category] if category else list(GOAL_CLASSES)
         cfg = self.cfg
         self.occupancy = self.value_map = self.planner = None  # built around the first observation
+        self.floor_y: float | None = None  # world height of the floor under the robot, set by each act
         self.gmap = OnlineGaussianMap(cfg.gaussians) if cfg.use_gaussian_map else None
         self.db = ObjectDatabase(cfg.soim)
         self.keyframes = KeyframeStore(cfg.reprojection) if cfg.nvsm_views in ("reprojection", "hybrid") else None
@@ -183,6 +185,7 @@ class SplatSearchAgent:
         t0, vcicn0 = time.perf_counter(), self.module_seconds["vcicn"]
         self.steps += 1
         pose = obs.pose_c2w
+        self.floor_y = float(pose[1, 3]) - self.cfg.camera_height_m  # the floor under the robot, from its camera
         xz, yaw = pose[:3, 3][[0, 2]], geometry.yaw_from_pose(pose)
         if self.occupancy is None:  # maps are centred on where the robot starts
             self.occupancy = OccupancyMap(self.cfg.occupancy, xz)
@@ -210,7 +213,7 @@ class SplatSearchAgent:
     # ---- MGM ----------------------------------------------------------------------------------
     def _mgm(self, obs: Observation) -> None:
         with self._timer("mgm_occupancy"):
-            self.occupancy.update(obs.depth, obs.K, obs.pose_c2w)
+            self.occupancy.update(obs.depth, obs.K, obs.pose_c2w, self.floor_y)
         if self.gmap is not None and (self.steps - 1) % self.cfg.map_every == 0:
             with self._timer("mgm_gaussians"):
                 self.gmap.update(obs.rgb, obs.depth, obs.K, obs.pose_c2w)
@@ -277,7 +280,8 @@ class SplatSearchAgent:
             try:
                 with self._timer("nvsm"):
                     views = synthesize_views(entry, self._nvsm_source(entry), self.backends.matcher, self.cfg.nvsm,
-                                             lambda pose: self._camera_free(pose, entry))  # noqa: B023 (called here)
+                                             lambda pose: self._camera_free(pose, entry),  # noqa: B023 (called here)
+                                             floor_y=self.floor_y)
             except ValueError as e:  # the paper's fallback: match the robot's own view
                 if self.goal_image is not None:
                     self._score_frame(entry, obs, mask, f"fallback:nvsm:{e}")

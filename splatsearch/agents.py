@@ -59,6 +59,10 @@ class AgentFactory:
         from .agent import SplatSearchAgent
         from .errors import UserError
 
+        if sim.camera.height_m != self.agent_cfg.camera_height_m:
+            raise UserError(f"the simulator's camera is {sim.camera.height_m} m above the floor and agent "
+                            f"{self.name!r} assumes {self.agent_cfg.camera_height_m}: set --agent-set "
+                            f"camera_height_m={sim.camera.height_m}")
         if sim.turn_deg != self.agent_cfg.planner.turn_deg:
             raise UserError(f"the simulator turns {sim.turn_deg} deg per action and agent {self.name!r} plans with "
                             f"{self.agent_cfg.planner.turn_deg}: set --agent-set planner.turn_deg={sim.turn_deg}")

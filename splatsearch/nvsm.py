@@ -91,14 +91,16 @@ def view_radius(entry: ObjectEntry, cfg: NVSMConfig) -> float:
     return float(np.clip(cfg.radius_per_extent * float((hi - lo).max()), cfg.min_radius_m, cfg.max_radius_m))
 
 
-def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None = None) -> float:
+def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None = None,
+                   floor_y: float = 0.0) -> float:
     """``cfg.elevation_deg``, raised so that every camera at ``radius_m`` (default ``cfg.radius_m``) is
     ``min_camera_height_m`` above the floor.
 
     Args:
         centroid: [3] float object centroid, world metres (y up).
-        cfg: the NVSM config (``elevation_deg``, ``floor_y``, ``min_camera_height_m``).
+        cfg: the NVSM config (``elevation_deg``, ``min_camera_height_m``).
         radius_m: camera distance from the centroid, metres (default ``cfg.radius_m``).
+        floor_y: world height of the floor, metres (the agent's: its camera's height minus camera_height_m).
 
     Returns:
         The elevation, degrees.
@@ -107,10 +109,10 @@ def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None
         ValueError: no camera at ``radius_m`` can stay that high above the floor.
     """
     r = cfg.radius_m if radius_m is None else radius_m
-    lowest = cfg.floor_y + cfg.min_camera_height_m - float(centroid[1])
+    lowest = floor_y + cfg.min_camera_height_m - float(centroid[1])
     if lowest > r:
         raise ValueError(f"centroid at height {centroid[1]:.2f} m: no camera at r_v={r:.2f} m stays "
-                         f"{cfg.min_camera_height_m} m above the floor (y={cfg.floor_y}); raise nvsm.radius_m")
+                         f"{cfg.min_camera_height_m} m above the floor (y={floor_y}); raise nvsm.radius_m")
     return max(cfg.elevation_deg, math.degrees(math.asin(max(lowest / r, -1.0))))
 
 
@@ -179,7 +181,7 @@ def object_masks(points: np.ndarray, poses_c2w: np.ndarray, K: np.ndarray, size:
 
 
 def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMConfig | None = None,
-                     camera_free: Callable[[np.ndarray], bool] | None = None) -> NovelViews:
+                     camera_free: Callable[[np.ndarray], bool] | None = None, floor_y: float = 0.0) -> NovelViews:
     """Render N_R views of ``entry`` from ``source`` as IV.C describes. ``source`` has the map's
     ``render_views`` / ``render``: the 3DGS map (the paper), :mod:`splatsearch.reprojection`'s keyframe
     sources (ours), or the simulator (the ``oracle_nvsm`` diagnostic).
@@ -196,6 +198,7 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
         matcher: E of the occlusion check (correspondences to the previous kept view).
         config: the NVSM config (default :class:`~splatsearch.perception.config.NVSMConfig`; ``n_views`` >= 2).
         camera_free: optional test of a [4, 4] OpenCV camera-to-world pose, e.g. :func:`camera_in_free_space`.
+        floor_y: world height of the floor, metres (see :func:`view_elevation`).
 
     Returns:
         :class:`NovelViews` of N_R = ``n_views`` views of ``image_size`` x ``image_size`` pixels.
@@ -208,7 +211,7 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
         raise ValueError(f"nvsm.n_views must be >= 2 (view 0 + renders), got {cfg.n_views}")
     c, size = np.asarray(entry.centroid, np.float64), cfg.image_size
     radius = view_radius(entry, cfg)
-    elevation = view_elevation(c, cfg, radius)
+    elevation = view_elevation(c, cfg, radius, floor_y)
     K = geometry.intrinsics_from_hfov(size, size, cfg.hfov_deg)
     image0, K0, mask0 = reference_crop(entry.reference, size, cfg.crop_margin)
     robot = entry.reference.pose_c2w[:3, 3] - c
@@ -230,7 +233,7 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
         for t_az, t_rad in tries:
             if ok:
                 break
-            t_pose = hemisphere_poses(c, [t_az], t_rad, view_elevation(c, cfg, t_rad))[0]
+            t_pose = hemisphere_poses(c, [t_az], t_rad, view_elevation(c, cfg, t_rad, floor_y))[0]
             if not _free(camera_free, t_pose):
                 continue
             az, pose, r = t_az, t_pose, source.render(t_pose, K, size, size)

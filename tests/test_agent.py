@@ -339,3 +339,24 @@ def test_the_initial_look_around_is_a_full_circle_and_the_factory_checks_the_tur
     factory = AgentFactory("frontier_greedy", agent_overrides=["planner.turn_deg=15"])
     with pytest.raises(UserError, match="planner.turn_deg=30.0"):
         factory(sim)
+    with pytest.raises(UserError, match="camera_height_m=0.88"):
+        AgentFactory("frontier_greedy", agent_overrides=["camera_height_m=1.2"])(sim)
+
+
+def test_the_floor_comes_from_the_camera_pose(home):
+    """The agent knows its camera's height above the floor, so the floor under it is the camera's y minus
+    that: 0 in the embedded homes, and 0.5 m up when the whole world is lifted by 0.5 m."""
+    from splatsearch.perception.factories import Backends, make_encoder, make_matcher
+
+    sim, eps = home
+    nothing = _Precomputed()  # sees no object: the lifted frame below is no simulator observation
+    agent = SplatSearchAgent(AgentConfig(recognition="frame", use_gaussian_map=False),
+                             Backends(nothing, nothing, make_encoder("color_histogram"), make_matcher("sift")))
+    obs = sim.reset(eps[0])
+    agent.reset(None, None)
+    agent.act(obs)
+    assert agent.floor_y == pytest.approx(0.0, abs=1e-9)
+    lifted = obs.pose_c2w.copy()
+    lifted[1, 3] += 0.5
+    agent.act(type(obs)(obs.rgb, obs.depth, lifted, obs.K, 1, False))
+    assert agent.floor_y == pytest.approx(0.5)

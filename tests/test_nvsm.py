@@ -75,7 +75,7 @@ def test_views_are_what_vcicn_consumes(entry):
     assert 0.0 < nv.masks[1:].mean() < 1.0
     eyes = nv.poses_c2w[1:, :3, 3]
     np.testing.assert_allclose(np.linalg.norm(eyes - entry.centroid, axis=1), cfg.radius_m)
-    assert (eyes[:, 1] >= cfg.floor_y + cfg.min_camera_height_m).all()
+    assert (eyes[:, 1] >= 0.0 + cfg.min_camera_height_m).all()  # the tiny home's floor is at y = 0
     steps = np.diff(np.unwrap(np.radians(nv.azimuths_deg)))
     np.testing.assert_allclose(np.degrees(steps), 360.0 / n)  # no view was occluded
     # each render is the map seen from its pose

@@ -40,7 +40,8 @@ class OccupancyMap:
         return self.explored & ~self.occupied
 
     def update(self, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray, floor_y: float = 0.0) -> None:
-        """Integrate one depth frame (metres, 0 = invalid) seen from ``pose_c2w``."""
+        """Integrate one depth frame (metres, 0 = invalid) seen from ``pose_c2w``; obstacle heights are
+        measured from ``floor_y`` (the agent's: its camera's height minus ``camera_height_m``)."""
         if depth.ndim != 2:
             raise ValueError(f"depth must be (H, W), got {depth.shape}")
         s = self.cfg.pixel_stride

@@ -58,7 +58,6 @@ class NVSMConfig:
     wall_clearance_m: float = 0.25  # ours: a camera this close to an occupied cell stands in a wall
     object_margin_m: float = 0.15  # ours: occupied cells this close to the object's points are the object
     elevation_deg: float = 20.0  # above the centroid's horizontal plane: the upper hemisphere
-    floor_y: float = 0.0  # world height of the floor (Habitat Y up)
     min_camera_height_m: float = 0.2  # cameras stay this far above the floor
     image_size: int = 256  # MVInpainter-O's 256x256
     hfov_deg: float = 60.0
