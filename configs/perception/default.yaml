@@ -30,7 +30,7 @@ nvsm:
   min_camera_height_m: 0.2   # ours
   image_size: 256            # MVInpainter-O's size (the paper's VCICN backbone)
   hfov_deg: 60.0             # ours
-  opacity_threshold: 0.5     # ours (same as the map's tau_o)
+  opacity_threshold: 0.5     # ours: VCICN's missing pixels; the same value as the map's tau_o (Eq. 5), another decision
   occlusion_check: true      # paper
   min_correspondences: 1     # paper: "no feature correspondences" with the previous view -> discarded
   replacement_step_deg: 15.0 # ours

@@ -61,7 +61,10 @@ class NVSMConfig:
     min_camera_height_m: float = 0.2  # cameras stay this far above the floor
     image_size: int = 256  # MVInpainter-O's 256x256
     hfov_deg: float = 60.0
-    opacity_threshold: float = 0.5  # mask = rendered opacity below this (1 = missing, to inpaint)
+    # VCICN's mask M_i: rendered opacity below this is missing (1 = to inpaint). The same 0.5 as the map's
+    # tau_o, but another decision, kept apart: tau_o (Eq. 5) says where the map densifies as it is built,
+    # this says which pixels of a finished view VCICN completes; either may be tuned without the other.
+    opacity_threshold: float = 0.5
     occlusion_check: bool = True  # the paper's check with the FEM matcher
     min_correspondences: int = 1  # fewer correspondences with the previous view -> occluded
     replacement_step_deg: float = 15.0  # a discarded view is replaced by the next angle, this far on
