@@ -106,11 +106,7 @@ def _ssim_of_moments(mu_x: Tensor, mu_y: Tensor, xx: Tensor, yy: Tensor, xy: Ten
 def ssim(img1: Tensor, img2: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
     """Mean SSIM of images [..., H, W, C] with values in [0, 1] (a differentiable scalar).
 
-    Args:
-        img1: [..., H, W, C] float image in [0, 1], H and W at least ``size``.
-        img2: [..., H, W, C] float image in [0, 1], the shape of ``img1``.
-        size: window side, pixels.
-        sigma: standard deviation of the Gaussian window, pixels.
+    Args: as :func:`ssim_map`.
 
     Returns:
         [] scalar: the mean of :func:`ssim_map`.
