@@ -69,3 +69,33 @@ def test_agent_presets_state_only_what_differs_from_the_layer_below():
         base = below if path.stem == "splatsearch" else full
         same = [k for k, v in _flat(yaml.safe_load(path.read_text()) or {}) if base.get(k) == v]
         assert not same, f"{path.name} restates {same}: drop them (the layer below already says so)"
+
+
+#: Each preset group and its dataclass. A group's ``default.yaml`` is the annotated defaults (every value
+#: with where it comes from) and must equal the dataclass; any other preset states only what differs.
+GROUPS = {"model": "splatsearch.vcicn.config:VCICNModelConfig", "train": "train.config:TrainConfig",
+          "navigate": "navigate.config:NavigateConfig", "datagen": "datagen.harvest:HarvestConfig",
+          "episodes": "datagen.episodes:EpisodesCommandConfig", "eval": "eval.inpaint:InpaintEvalConfig",
+          "gaussians": "splatsearch.gaussians.online_map:MapConfig", "sim": "splatsearch.sim.embedded:SimConfig",
+          "quickstart": "eval.quickstart:QuickstartConfig",
+          "perception": "splatsearch.perception.config:PerceptionConfig"}
+
+
+def test_default_presets_are_the_dataclasses_and_the_others_state_only_what_differs():
+    import importlib
+
+    import yaml
+
+    from splatsearch.config import load_config, to_dict
+
+    assert {p.name for p in (ROOT / "configs").iterdir()} == {*GROUPS, "agent", "accelerate"}
+    for group, spec in GROUPS.items():
+        module, name = spec.split(":")
+        cls = getattr(importlib.import_module(module), name)
+        defaults = dict(_flat(to_dict(cls())))
+        for path in sorted((ROOT / "configs" / group).glob("*.yaml")):
+            if path.stem == "default":
+                assert load_config(cls, group, "default") == cls(), f"{path} differs from {spec}'s defaults"
+                continue
+            same = [k for k, v in _flat(yaml.safe_load(path.read_text()) or {}) if defaults.get(k) == v]
+            assert not same, f"{path} restates {same}: drop them ({spec} already says so)"

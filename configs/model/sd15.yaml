@@ -4,10 +4,8 @@
 # `splatsearch vcicn convert`); with both null the architecture is built with random weights.
 name: sd15
 resolution: 256           # MVInpainter-O 256x256
-num_views: 8              # N_R = 8
-ref_kv: true
-sd_inpaint_path: null     # e.g. /models/stable-diffusion-inpainting (unet/ vae/ text_encoder/ tokenizer/)
-motion_adapter_path: null # e.g. /models/animatediff-motion-adapter-v1-5-3
+# sd_inpaint_path: /models/stable-diffusion-inpainting (unet/ vae/ text_encoder/ tokenizer/)
+# motion_adapter_path: /models/animatediff-motion-adapter-v1-5-3
 unet:                     # SD1.5 UNet2DConditionModel config + AnimateDiff v3 MotionAdapter config
   block_out_channels: [320, 640, 1280, 1280]
   down_block_types: [CrossAttnDownBlockMotion, CrossAttnDownBlockMotion, CrossAttnDownBlockMotion, DownBlockMotion]

@@ -1,10 +1,6 @@
 # VCICN tiny preset: random init, trains on a 2-core CPU in minutes. NOT from the paper: a scaled-down
 # copy of the sd15 architecture (same blocks, channel order, Ref-KV, motion modules) for tests,
 # quickstarts and CI. Sizes from notes/vcicn-diffusers.md.
-name: tiny
-resolution: 64            # paper/MVInpainter-O: 256
-num_views: 8              # N_R = 8 (paper IV.C)
-ref_kv: true
 unet:                     # UNetMotionModel (~1.7 M parameters)
   block_out_channels: [32, 64]
   down_block_types: [CrossAttnDownBlockMotion, DownBlockMotion]

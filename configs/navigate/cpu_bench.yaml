@@ -4,4 +4,3 @@ sim:
     width: 160        # ours: the paper's Habitat camera is 640x480; 320x240 costs twice the 3DGS map time
     height: 120
   max_steps: 400      # ours: habitat's IIN budget is 1000 steps; the embedded homes are 3-5 rooms
-success_distance: 0.1 # habitat-lab's Success

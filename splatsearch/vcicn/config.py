@@ -17,7 +17,7 @@ LATENT_CHANNELS = 4
 @dataclass
 class VCICNModelConfig:
     name: str = "tiny"
-    resolution: int = 64                      # pixels, square; latents are resolution / 8
+    resolution: int = 64                      # pixels, square; latents are resolution / 8 (MVInpainter-O: 256)
     num_views: int = 8                        # N_R
     ref_kv: bool = True                       # MVInpainter's Ref-KV in spatial self-attention
     unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels is forced to 9)
