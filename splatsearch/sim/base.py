@@ -112,6 +112,14 @@ class Simulator(Protocol):
     #: ``to_cell``, ``inside``, ``segment_free``, ``distance_field`` and ``geodesic_distance``, for the
     #: oracle agent, the metrics and the top-down pictures
     nav: NavGrid
+    #: the episode so far, for the metrics: the agent's floor position and trajectory, steps taken, and
+    #: whether STOP was called (``episode_over``: STOP or the step budget spent)
+    state: AgentState
+    steps: int
+    stopped: bool
+
+    @property
+    def episode_over(self) -> bool: ...
 
     def reset(self, episode) -> Observation: ...
 
@@ -131,3 +139,5 @@ class Simulator(Protocol):
 
     def object(self, object_id: int) -> ObjectInfo:
         """The instance ``object_id`` (as rendered in ground truth's instance image)."""
+
+    def close(self) -> None: ...
