@@ -38,8 +38,8 @@ class EmbeddedSimulator:
         self.camera = self.cfg.camera
         self.scene = scene or build_scene(scene_id)
         self.scene_id = self.scene.scene_id
-        self.nav = NavGrid(self.scene.parts, self.scene.bounds_lo, self.scene.bounds_hi, self.cfg.agent_radius,
-                           self.cfg.agent_height, self.cfg.grid_resolution)
+        self.nav = NavGrid.from_parts(self.scene.parts, self.scene.bounds_lo, self.scene.bounds_hi,
+                                      self.cfg.agent_radius, self.cfg.agent_height, self.cfg.grid_resolution)
         self.renderer = SceneRenderer(self.scene.parts, self.scene.part_instance, self.scene.textures)
         self.K = geometry.intrinsics_from_hfov(self.camera.width, self.camera.height, self.camera.hfov_deg)
         self._inst2class = np.zeros(len(self.scene.objects) + 1, np.int32)

@@ -18,39 +18,46 @@ from .objects import Part
 
 
 class NavGrid:
-    def __init__(self, parts: list[Part], bounds_lo, bounds_hi, agent_radius: float, agent_height: float,
-                 resolution: float = 0.05):
+    """Top-down navigability: cells (row, col) = (z, x) of ``resolution`` metres from ``origin`` (world
+    (x, z) of cell (0, 0)'s corner), with FMM geodesics. Built from a scene's parts
+    (:meth:`from_parts`, the embedded homes) or from a navigable mask (habitat's ``get_topdown_view``)."""
+
+    def __init__(self, navigable: np.ndarray, origin, resolution: float, occupied: np.ndarray | None = None):
         self.res = float(resolution)
-        self.origin = np.asarray(bounds_lo, dtype=np.float64)  # world (x, z) of cell (0, 0)'s corner
-        size = np.asarray(bounds_hi, dtype=np.float64) - self.origin
-        self.shape = (int(math.ceil(size[1] / self.res)), int(math.ceil(size[0] / self.res)))
-        occ = np.zeros(self.shape, np.uint8)
-        centres_x = self.origin[0] + (np.arange(self.shape[1]) + 0.5) * self.res
-        centres_z = self.origin[1] + (np.arange(self.shape[0]) + 0.5) * self.res
-        for p in parts:
-            if p.hi[1] <= 0.02 or p.lo[1] >= agent_height:  # floor, ceiling, things above the robot
-                continue
-            cols = np.nonzero((centres_x >= p.lo[0]) & (centres_x <= p.hi[0]))[0]
-            rows = np.nonzero((centres_z >= p.lo[2]) & (centres_z <= p.hi[2]))[0]
-            if len(cols) == 0 or len(rows) == 0:  # thinner than a cell: mark the cells it crosses
-                cols = np.arange(*np.clip(self._span(p.lo[0], p.hi[0], 0), 0, self.shape[1]))
-                rows = np.arange(*np.clip(self._span(p.lo[2], p.hi[2], 1), 0, self.shape[0]))
-            occ[rows[:, None], cols[None, :]] = 1
-        occ[[0, -1], :] = 1
-        occ[:, [0, -1]] = 1
-        self.occupied = occ.astype(bool)
-        # navigable: the robot's disk around the cell centre touches no occupied cell centre
-        clearance = cv2.distanceTransform((occ == 0).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        self.navigable = clearance * self.res > agent_radius + 0.5 * self.res
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.navigable = np.asarray(navigable, bool)
+        self.shape = self.navigable.shape
+        self.occupied = ~self.navigable if occupied is None else np.asarray(occupied, bool)
         n, labels = cv2.connectedComponents(self.navigable.astype(np.uint8), connectivity=8)
         counts = np.bincount(labels.ravel())
         counts[0] = 0
         self.reachable = labels == int(np.argmax(counts)) if n > 1 else self.navigable
         self._fields: dict[bytes, np.ndarray] = {}
 
-    def _span(self, lo: float, hi: float, axis: int) -> tuple[int, int]:
-        a = int(np.floor((lo - self.origin[axis]) / self.res))
-        return a, max(a + 1, int(np.ceil((hi - self.origin[axis]) / self.res)))
+    @classmethod
+    def from_parts(cls, parts: list[Part], bounds_lo, bounds_hi, agent_radius: float, agent_height: float,
+                   resolution: float = 0.05) -> NavGrid:
+        """Occupied: the cells under any part between the floor and the robot's height; navigable: the
+        robot's disk around the cell centre touches no occupied cell centre."""
+        res, origin = float(resolution), np.asarray(bounds_lo, dtype=np.float64)
+        size = np.asarray(bounds_hi, dtype=np.float64) - origin
+        shape = (int(math.ceil(size[1] / res)), int(math.ceil(size[0] / res)))
+        occ = np.zeros(shape, np.uint8)
+        centres_x = origin[0] + (np.arange(shape[1]) + 0.5) * res
+        centres_z = origin[1] + (np.arange(shape[0]) + 0.5) * res
+        for p in parts:
+            if p.hi[1] <= 0.02 or p.lo[1] >= agent_height:  # floor, ceiling, things above the robot
+                continue
+            cols = np.nonzero((centres_x >= p.lo[0]) & (centres_x <= p.hi[0]))[0]
+            rows = np.nonzero((centres_z >= p.lo[2]) & (centres_z <= p.hi[2]))[0]
+            if len(cols) == 0 or len(rows) == 0:  # thinner than a cell: mark the cells it crosses
+                cols = np.arange(*np.clip(_span(p.lo[0], p.hi[0], origin[0], res), 0, shape[1]))
+                rows = np.arange(*np.clip(_span(p.lo[2], p.hi[2], origin[1], res), 0, shape[0]))
+            occ[rows[:, None], cols[None, :]] = 1
+        occ[[0, -1], :] = 1
+        occ[:, [0, -1]] = 1
+        clearance = cv2.distanceTransform((occ == 0).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        return cls(clearance * res > agent_radius + 0.5 * res, origin, res, occ.astype(bool))
 
     # --- coordinates -------------------------------------------------------------------------
     def to_cell(self, xz) -> tuple[int, int]:
@@ -129,3 +136,8 @@ class NavGrid:
         cells = np.argwhere(self.reachable)
         r, c = cells[rng.integers(0, len(cells))]
         return self.to_world((r, c)) + rng.uniform(-0.5, 0.5, size=2) * self.res * 0.9
+
+
+def _span(lo: float, hi: float, origin: float, res: float) -> tuple[int, int]:
+    a = int(np.floor((lo - origin) / res))
+    return a, max(a + 1, int(np.ceil((hi - origin) / res)))
