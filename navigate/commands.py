@@ -9,10 +9,20 @@ from pathlib import Path
 from splatsearch.agents import AgentFactory, preset_names
 from splatsearch.cli import add_config_args, parse_shard
 from splatsearch.errors import UserError
+from splatsearch.sim import SIMULATORS
 
 from . import views
 from .config import NavigateConfig
 from .metrics import NEAR_GOAL_M
+
+
+def _navigate_config(args: argparse.Namespace) -> NavigateConfig:
+    from splatsearch.config import load_config
+
+    cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    if args.sim is not None:
+        cfg.simulator = args.sim
+    return cfg
 
 
 def agent_names() -> list[str]:
@@ -46,7 +56,8 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpo
     save_config(cfg, out)
     if isinstance(factory, AgentFactory):
         save_config(factory.agent_cfg, out, "agent_config.yaml")
-    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance), num_workers=num_workers)
+    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance, cfg.simulator),
+                        num_workers=num_workers)
     if pictures or animation:
         from .visualize import save_episode_pictures
 
@@ -55,10 +66,9 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpo
 
 
 def run(args: argparse.Namespace) -> int:
-    from splatsearch.config import load_config
     from splatsearch.sim.episodes import load_episodes
 
-    cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    cfg = _navigate_config(args)
     episodes = select(load_episodes(args.episodes, args.split), args.shard, args.limit)
     s = run_agent(args.agent, episodes, Path(args.out), cfg, args.checkpoint, args.agent_overrides, args.pictures,
                   args.num_workers, args.animation)
@@ -69,10 +79,9 @@ def run(args: argparse.Namespace) -> int:
 
 def bench(args: argparse.Namespace) -> int:
     """The paper's Table II/III layout: SR and SPL per agent and split, with 95% intervals."""
-    from splatsearch.config import load_config
     from splatsearch.sim.episodes import load_episodes
 
-    cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    cfg = _navigate_config(args)
     agents, splits = args.agents.split(","), args.splits.split(",")
     for split in splits:
         episodes = select(load_episodes(args.episodes, split), args.shard, args.limit)
@@ -214,6 +223,9 @@ def _common(p) -> None:
     p.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
     p.add_argument("--limit", type=int, default=None, help="at most N episodes per split (after sharding)")
     p.add_argument("--num-workers", type=int, default=1, help="episodes run in parallel processes")
+    p.add_argument("--sim", choices=SIMULATORS, default=None,
+                   help="embedded (the default) or habitat: the episodes' HM3D scenes through habitat-sim 0.3.4, "
+                        "scene paths as the episodes name them, relative to the current folder")
     p.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
     add_config_args(p, "navigate", "default", "navigate.config:NavigateConfig")

@@ -13,3 +13,4 @@ from .metrics import SUCCESS_DISTANCE
 class NavigateConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     success_distance: float = SUCCESS_DISTANCE
+    simulator: str = "embedded"  # or "habitat": HM3D scenes through habitat-sim (splatsearch.sim.habitat)

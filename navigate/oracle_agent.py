@@ -99,7 +99,7 @@ class OracleAgent:
         # where the plan expects the agent after this action, to detect drift and replan
         pos, yaw = s.position.copy(), s.yaw
         if a == Action.MOVE_FORWARD:
-            pos = self.sim.forward_target(pos, yaw)
+            pos = np.asarray(pos, np.float64) + self.sim.forward_step_m * geometry.yaw_forward(yaw)
         elif a in (Action.TURN_LEFT, Action.TURN_RIGHT):
             sign = 1.0 if a == Action.TURN_LEFT else -1.0
             yaw = geometry.wrap_angle(yaw + sign * math.radians(self.sim.turn_deg))

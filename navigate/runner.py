@@ -26,6 +26,7 @@ from . import metrics
 class RunConfig:
     sim: SimConfig
     success_distance: float = metrics.SUCCESS_DISTANCE
+    simulator: str = "embedded"  # make_simulator's kind
 
 
 def episode_key(ep) -> str:
@@ -123,7 +124,7 @@ def _run_scene(job) -> list[dict]:
         for ep in episodes:
             try:
                 if sim is None:
-                    sim = make_simulator(ep.scene_id, cfg.sim)
+                    sim = make_simulator(ep.scene_id, cfg.sim, cfg.simulator, ep.scene_dataset_config)
                 agent = make_agent(sim, ep)
                 try:
                     rec = run_episode(sim, agent, ep, cfg)

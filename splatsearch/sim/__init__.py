@@ -1,15 +1,29 @@
 """Simulators behind one protocol: the embedded procedural homes (default) and their episodes."""
 
+from ..errors import UserError
 from ..task import CLASSES, GOAL_CLASSES
 from .base import Action, CameraSpec, ObjectInfo, Observation, Render, Simulator
 from .embedded import EmbeddedSimulator, SimConfig
 from .scene import SPLITS, build_scene, parse_scene_id
 
 __all__ = ["Action", "CameraSpec", "ObjectInfo", "Observation", "Render", "Simulator", "EmbeddedSimulator",
-           "SimConfig", "CLASSES", "GOAL_CLASSES", "SPLITS", "build_scene", "parse_scene_id", "make_simulator"]
+           "SimConfig", "CLASSES", "GOAL_CLASSES", "SIMULATORS", "SPLITS", "build_scene", "parse_scene_id",
+           "make_simulator"]
 
 
-def make_simulator(scene_id: str, cfg: SimConfig | None = None) -> Simulator:
-    """The simulator for ``scene_id``: ``embedded/<split>/<index>`` homes are built from their seed."""
+#: The simulators ``make_simulator`` builds (``navigate run --sim``).
+SIMULATORS = ("embedded", "habitat")
+
+
+def make_simulator(scene_id: str, cfg: SimConfig | None = None, kind: str = "embedded",
+                   scene_dataset_config: str = "default") -> Simulator:
+    """The simulator for ``scene_id``: an embedded home (``embedded/<split>/<index>``, built from its seed),
+    or with ``kind="habitat"`` an HM3D scene through habitat-sim (:mod:`splatsearch.sim.habitat`)."""
+    if kind == "habitat":
+        from .habitat import HabitatSimulator
+
+        return HabitatSimulator(scene_id, cfg, scene_dataset_config)
+    if kind != "embedded":
+        raise UserError(f"unknown simulator {kind!r}; choose one of {SIMULATORS}")
     parse_scene_id(scene_id)  # raises a clear error for anything else
     return EmbeddedSimulator(scene_id, cfg)
