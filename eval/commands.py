@@ -10,7 +10,7 @@ from pathlib import Path
 from splatsearch.cli import add_config_args, parse_range
 from splatsearch.errors import UserError
 
-from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, quickstart, recognition
+from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, check_habitat, quickstart, recognition
 
 
 def inpaint(args: argparse.Namespace) -> int:
@@ -57,11 +57,22 @@ def register_eval(sub) -> None:
 
 
 def register_sim(sub) -> None:
-    p = sub.add_parser("sim", help="embedded simulator tools")
+    p = sub.add_parser("sim", help="simulator tools: the embedded bench, the habitat adapter's check")
     s = p.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
     b = s.add_parser("bench", help="renders/s, steps/s, scene build and episode generation time")
     b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     b.set_defaults(func=bench_sim.bench)
+    c = s.add_parser("check-habitat", help="on a machine with habitat-sim 0.3.4 and HM3D: frames, depth units, "
+                                           "actions, geodesics, the goal image and an oracle episode through "
+                                           "the habitat adapter, as a pass/fail table")
+    c.add_argument("--episodes", required=True, help="habitat-lab IIN episodes: dataset folder, split folder or "
+                                                     "content file")
+    c.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
+    c.add_argument("--index", type=int, default=0, help="the episode to check (default 0)")
+    c.add_argument("--scene", default=None, help="the scene's .glb (default: the episode's scene_id, relative to "
+                                                 "the current folder as habitat-lab resolves it)")
+    add_config_args(c, "navigate", "default", "navigate.config:NavigateConfig")
+    c.set_defaults(func=check_habitat.check_habitat)
 
 
 def register_perception(sub) -> None:

@@ -61,7 +61,7 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, checkpo
     if pictures or animation:
         from .visualize import save_episode_pictures
 
-        save_episode_pictures(rows, episodes, out / "pictures", animation, name)
+        save_episode_pictures(rows, episodes, out / "pictures", animation, name, cfg.simulator)
     return write_summary(rows, out, f"{name}")
 
 

@@ -45,7 +45,7 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig) -> dict:
     d0 = metrics.distance_to_goal(sim, sim.state.position, episode)
     metrics.spl(0.0, d0, 0.0)  # fails now, not after the agent's run, for an episode that starts at the goal
     t0 = time.perf_counter()
-    agent.reset(goal.rgb, episode.object_category, goal)
+    agent.reset(goal.rgb, sim.class_of(episode.object_category), goal)
     while not sim.episode_over:
         obs = sim.step(agent.act(obs))
     seconds = time.perf_counter() - t0
@@ -75,7 +75,8 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig) -> dict:
 def is_goal_instance(sim, episode, xz) -> bool:
     """Is the goal the instance of its class nearest to the world point ``xz`` (x, z)? Ground truth,
     for the report only (the agent never sees it)."""
-    nearest = nearest_instance(sim.objects(), episode.object_category, xz, lambda o: (o.center[0], o.center[2]))
+    nearest = nearest_instance(sim.objects(), sim.class_of(episode.object_category), xz,
+                               lambda o: (o.center[0], o.center[2]))
     return nearest is not None and str(nearest.object_id) == str(episode.goal_object_id)
 
 
@@ -92,7 +93,7 @@ def goal_scores(sim, episode, objects: list) -> dict:
     s_max of an entry that is the goal instance (None if the goal never entered D_O) and of the rivals."""
     goal, rivals = [], []
     for x, z, category, s_max in objects:
-        if category == episode.object_category:
+        if category == sim.class_of(episode.object_category):
             (goal if is_goal_instance(sim, episode, (x, z)) else rivals).append(s_max)
     return {"goal_s_max": max(goal) if goal else None, "rival_s_max": max(rivals, default=0)}
 

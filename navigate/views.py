@@ -65,7 +65,7 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
 
     agent.on_nvsm.append(on_nvsm)
     obs = sim.reset(episode)
-    agent.reset(goal, episode.object_category, goal_obs)
+    agent.reset(goal, sim.class_of(episode.object_category), goal_obs)
     try:
         while not sim.episode_over and len(calls) < max_calls:
             obs = sim.step(agent.act(obs))

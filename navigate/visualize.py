@@ -223,8 +223,10 @@ def episode_title(episode, row: dict | None = None, agent: str = "") -> list[str
     return lines
 
 
-def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: bool = False, agent: str = "") -> None:
-    """One labelled top-down picture per finished episode, with its trajectory (and a GIF with ``animation``)."""
+def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: bool = False, agent: str = "",
+                          simulator: str = "embedded") -> None:
+    """One labelled top-down picture per finished episode, with its trajectory (and a GIF with ``animation``);
+    ``simulator``: make_simulator's kind."""
     from pathlib import Path
 
     from splatsearch.sim import make_simulator
@@ -238,7 +240,8 @@ def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: b
         if ep is None or "trajectory" not in r:
             continue
         if ep.scene_id not in sims:  # one simulator per home, built once
-            sims[ep.scene_id] = make_simulator(ep.scene_id)
+            sims[ep.scene_id] = make_simulator(ep.scene_id, kind=simulator,
+                                               scene_dataset_config=ep.scene_dataset_config)
         sim = sims[ep.scene_id]
         traj = [[x, 0.0, z] for x, z in r["trajectory"]]
         stem = folder / f"{ep.scene_id.replace('/', '_')}_ep{ep.episode_id}"

@@ -117,7 +117,26 @@ def test_navigate_run_sim_habitat_runs_the_oracle_to_success_through_the_double(
 
     assert main(["navigate", "run", "--agent", "oracle", "--sim", "habitat", "--episodes", str(dataset),
                  "--split", "val", "--limit", "2", "--out", str(tmp_path), "--set", "sim.camera.width=96",
-                 "--set", "sim.camera.height=72"]) == 0
+                 "--set", "sim.camera.height=72", "--pictures"]) == 0
+    assert len(list((tmp_path / "pictures").glob("*.png"))) == 2
     rows = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and all("error" not in r for r in rows), rows
     assert [r["success"] for r in rows] == [1.0, 1.0]
+
+
+def test_check_habitat_passes_every_check_through_the_double(double, dataset, capsys):
+    assert main(["sim", "check-habitat", "--episodes", str(dataset), "--split", "val", "--set", "sim.camera.width=96",
+                 "--set", "sim.camera.height=72"]) == 0
+    out = capsys.readouterr().out
+    assert "8 of 8 checks pass" in out and "FAIL" not in out
+    assert "| PASS   | TURN_LEFT turned +30.00 deg" in out
+
+
+def test_check_habitat_fails_loudly_when_the_turn_is_wrong(double, dataset, capsys, monkeypatch):
+    """A check that can fail: an adapter whose turns went the other way."""
+    from splatsearch.sim import habitat
+
+    monkeypatch.setitem(habitat.ACTIONS, Action.TURN_LEFT, "turn_right")
+    assert main(["sim", "check-habitat", "--episodes", str(dataset), "--split", "val", "--set", "sim.camera.width=96",
+                 "--set", "sim.camera.height=72"]) == 1
+    assert "TURN_LEFT is +turn_deg" in capsys.readouterr().out

@@ -137,6 +137,10 @@ class Simulator(Protocol):
 
     def objects(self) -> list[ObjectInfo]: ...
 
+    def class_of(self, category: str) -> str:
+        """The task class (``splatsearch.task.CLASSES``) of an episode's ``object_category``, which is
+        named in the dataset's vocabulary (HM3D's "couch" is our "sofa")."""
+
     def object(self, object_id: int) -> ObjectInfo:
         """The instance ``object_id`` (as rendered in ground truth's instance image)."""
 

@@ -102,6 +102,9 @@ class EmbeddedSimulator:
     def object(self, object_id: int) -> ObjectInfo:
         return self.scene.object(object_id)
 
+    def class_of(self, category: str) -> str:
+        return category  # the embedded homes' episodes are written in the task's classes
+
     def goal_observation(self, episode) -> Observation:
         """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
         pose, K, size = episode.image_goal.camera()

@@ -115,6 +115,7 @@ class HabitatSimulator:
         self._read_semantic_scene()
         self.nav: NavGrid | None = None
         self._nav_floor: float | None = None
+        self._ensure_nav(float(self._sim.pathfinder.get_bounds()[0][1]))  # the lowest floor, until a reset
         self._truth = GroundTruthLog()
         self.state: AgentState | None = None
         self.steps, self.stopped = 0, False
@@ -220,6 +221,13 @@ class HabitatSimulator:
 
     def objects(self) -> list[ObjectInfo]:
         return list(self._objects.values())
+
+    def class_of(self, category: str) -> str:
+        found = class_of(category)
+        if found is None:
+            raise UserError(f"HM3D category {category!r} maps to none of our classes; add it to "
+                            "splatsearch.sim.habitat.HM3D_CLASSES")
+        return found
 
     def object(self, object_id: int) -> ObjectInfo:
         if int(object_id) not in self._objects:
