@@ -52,12 +52,9 @@ def generate(args: argparse.Namespace) -> int:
 def show(args: argparse.Namespace) -> int:
     from navigate.visualize import episode_picture, episode_title, save_rgb
     from splatsearch.sim import make_simulator
-    from splatsearch.sim.episodes import load_episodes, render_goal_image
+    from splatsearch.sim.episodes import episode_at, render_goal_image
 
-    eps = load_episodes(args.episodes, args.split)
-    if not 0 <= args.index < len(eps):
-        raise UserError(f"--index {args.index} out of range: {len(eps)} episodes")
-    ep = eps[args.index]
+    ep = episode_at(args.episodes, args.split, args.index)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     sim = make_simulator(ep.scene_id)

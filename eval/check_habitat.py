@@ -85,15 +85,11 @@ def checks(sim, episode, success_distance: float) -> list[tuple[str, bool, str]]
 def check_habitat(args: argparse.Namespace) -> int:
     from navigate.config import NavigateConfig
     from splatsearch.config import load_config
-    from splatsearch.errors import UserError
     from splatsearch.sim import make_simulator
-    from splatsearch.sim.episodes import load_episodes
+    from splatsearch.sim.episodes import episode_at
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
-    episodes = load_episodes(args.episodes, args.split)
-    if not 0 <= args.index < len(episodes):
-        raise UserError(f"--index {args.index} is outside the {len(episodes)} episodes of {args.episodes}")
-    ep = episodes[args.index]
+    ep = episode_at(args.episodes, args.split, args.index)
     sim = make_simulator(args.scene or ep.scene_id, cfg.sim, "habitat", ep.scene_dataset_config)
     try:
         rows = checks(sim, ep, cfg.success_distance)

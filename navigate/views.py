@@ -78,16 +78,13 @@ def views(args: argparse.Namespace) -> int:
     from splatsearch.agents import AgentFactory
     from splatsearch.config import load_config
     from splatsearch.sim import make_simulator
-    from splatsearch.sim.episodes import load_episodes
+    from splatsearch.sim.episodes import episode_at
 
     from .config import NavigateConfig
     from .visualize import save_rgb
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
-    episodes = load_episodes(args.episodes, args.split)
-    if not 0 <= args.index < len(episodes):
-        raise UserError(f"--index {args.index} is outside the {len(episodes)} episodes of {args.episodes}")
-    ep = episodes[args.index]
+    ep = episode_at(args.episodes, args.split, args.index)
     # a frame match would end the episode before NVSM pictures the goal: FEM scores NVSM's calls only
     # (--agent-set score_frames=true puts the frames back)
     factory = AgentFactory(args.agent, args.checkpoint, ["score_frames=false", *args.agent_overrides])

@@ -73,6 +73,23 @@ class GroundTruthLog:
                          "make_backends, or use a learned detector/segmenter (backends.detector=...)")
 
 
+class GroundTruthKeeper:
+    """What every simulator shares of the protocol once it has ``render`` and a :class:`GroundTruthLog`
+    ``_truth``: the goal camera, and the ground truth of what it returned."""
+
+    _truth: GroundTruthLog
+
+    def goal_observation(self, episode) -> Observation:
+        """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
+        pose, K, size = episode.image_goal.camera()
+        r = self.render(pose, K, size)
+        return self._truth.record(Observation(r.rgb, r.depth, pose, K, 0, False),
+                                  GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
+
+    def ground_truth(self, obs: Observation) -> GroundTruth:
+        return self._truth(obs)
+
+
 @dataclass(frozen=True)
 class ObjectInfo:
     """One object instance of a scene."""

@@ -10,7 +10,17 @@ import numpy as np
 from .. import geometry
 from ..errors import UserError
 from ..task import CLASS_ID
-from .base import Action, AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Observation, Render
+from .base import (
+    Action,
+    AgentState,
+    CameraSpec,
+    GroundTruth,
+    GroundTruthKeeper,
+    GroundTruthLog,
+    ObjectInfo,
+    Observation,
+    Render,
+)
 from .navgrid import NavGrid
 from .renderer import SceneRenderer
 from .scene import Scene, build_scene
@@ -30,7 +40,7 @@ class SimConfig:
     allow_sliding: bool = False  # Habitat's default for IIN is no sliding along walls
 
 
-class EmbeddedSimulator:
+class EmbeddedSimulator(GroundTruthKeeper):
     """Implements :class:`splatsearch.sim.base.Simulator` on :func:`splatsearch.sim.scene.build_scene`."""
 
     def __init__(self, scene_id: str, cfg: SimConfig | None = None, scene: Scene | None = None):
@@ -104,16 +114,6 @@ class EmbeddedSimulator:
 
     def class_of(self, category: str) -> str:
         return category  # the embedded homes' episodes are written in the task's classes
-
-    def goal_observation(self, episode) -> Observation:
-        """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
-        pose, K, size = episode.image_goal.camera()
-        r = self.render(pose, K, size)
-        return self._truth.record(Observation(r.rgb, r.depth, pose, K, 0, False),
-                                  GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
-
-    def ground_truth(self, obs: Observation) -> GroundTruth:
-        return self._truth(obs)
 
     def geodesic_distance(self, a, ends) -> float:
         ends = np.atleast_2d(np.asarray(ends, dtype=np.float64))

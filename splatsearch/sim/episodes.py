@@ -173,6 +173,14 @@ def load_episodes(root: str | os.PathLike, split: str | None = None) -> list[Epi
     return sorted(eps, key=lambda e: (e.scene_id, int(e.episode_id) if e.episode_id.isdigit() else e.episode_id))
 
 
+
+def episode_at(root: str | os.PathLike, split: str | None, index: int) -> Episode:
+    """Episode ``index`` of :func:`load_episodes` (``--index`` of the commands), or a UserError."""
+    episodes = load_episodes(root, split)
+    if not 0 <= index < len(episodes):
+        raise UserError(f"--index {index} is outside the {len(episodes)} episodes of {root}")
+    return episodes[index]
+
 def write_split_index(root: str | os.PathLike, split: str) -> None:
     """Habitat's ``<split>/<split>.json.gz`` with an empty episode list (episodes live in content/)."""
     p = Path(root) / split / f"{split}.json.gz"

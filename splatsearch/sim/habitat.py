@@ -30,7 +30,7 @@ import numpy as np
 from .. import geometry
 from ..errors import UserError
 from ..task import CLASS_ID, Action, Observation
-from .base import AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Render
+from .base import AgentState, CameraSpec, GroundTruth, GroundTruthKeeper, GroundTruthLog, ObjectInfo, Render
 from .embedded import SimConfig
 from .navgrid import NavGrid
 
@@ -100,7 +100,7 @@ def _yaw(rotation) -> float:
     return geometry.yaw_from_quat_xyzw([rotation.x, rotation.y, rotation.z, rotation.w])
 
 
-class HabitatSimulator:
+class HabitatSimulator(GroundTruthKeeper):
     """One HM3D scene (``scene_id``: its ``.glb``, as habitat-lab's episodes name it)."""
 
     def __init__(self, scene_id: str, cfg: SimConfig | None = None, scene_dataset_config: str = "default"):
@@ -166,15 +166,6 @@ class HabitatSimulator:
         self.state.yaw = _yaw(st.rotation)
         self.state.trajectory.append(self.state.position.copy())
         return self._observe(raw, collided)
-
-    def goal_observation(self, episode) -> Observation:
-        pose, K, size = episode.image_goal.camera()
-        r = self.render(pose, K, size)
-        return self._truth.record(Observation(r.rgb, r.depth, pose, K, 0, False),
-                                  GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
-
-    def ground_truth(self, obs: Observation) -> GroundTruth:
-        return self._truth(obs)
 
     def render(self, pose_c2w: np.ndarray, K: np.ndarray, size: tuple[int, int]) -> Render:
         """Any pinhole camera (centred principal point, square pixels), as habitat-lab renders the goal
