@@ -73,11 +73,24 @@ class GroundTruthLog:
                          "make_backends, or use a learned detector/segmenter (backends.detector=...)")
 
 
-class GroundTruthKeeper:
-    """What every simulator shares of the protocol once it has ``render`` and a :class:`GroundTruthLog`
-    ``_truth``: the goal camera, and the ground truth of what it returned."""
+class SimulatorBase:
+    """What every simulator shares of the protocol once it has a ``SimConfig`` ``cfg``, ``render``, and a
+    :class:`GroundTruthLog` ``_truth``: the action sizes, the episode's end, the goal camera, and the
+    ground truth of what it returned."""
 
     _truth: GroundTruthLog
+
+    @property
+    def turn_deg(self) -> float:
+        return self.cfg.turn_deg
+
+    @property
+    def forward_step_m(self) -> float:
+        return self.cfg.forward_step_m
+
+    @property
+    def episode_over(self) -> bool:
+        return self.stopped or self.steps >= self.cfg.max_steps
 
     def goal_observation(self, episode) -> Observation:
         """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""

@@ -15,11 +15,11 @@ from .base import (
     AgentState,
     CameraSpec,
     GroundTruth,
-    GroundTruthKeeper,
     GroundTruthLog,
     ObjectInfo,
     Observation,
     Render,
+    SimulatorBase,
 )
 from .navgrid import NavGrid
 from .renderer import SceneRenderer
@@ -40,7 +40,7 @@ class SimConfig:
     allow_sliding: bool = False  # Habitat's default for IIN is no sliding along walls
 
 
-class EmbeddedSimulator(GroundTruthKeeper):
+class EmbeddedSimulator(SimulatorBase):
     """Implements :class:`splatsearch.sim.base.Simulator` on :func:`splatsearch.sim.scene.build_scene`."""
 
     def __init__(self, scene_id: str, cfg: SimConfig | None = None, scene: Scene | None = None):
@@ -101,14 +101,6 @@ class EmbeddedSimulator(GroundTruthKeeper):
         depth[(depth > self.camera.max_depth) | (depth < self.camera.min_depth)] = 0.0
         return Render(rgb, depth, inst, self._inst2class[np.clip(inst, 0, len(self._inst2class) - 1)])
 
-    @property
-    def turn_deg(self) -> float:
-        return self.cfg.turn_deg
-
-    @property
-    def forward_step_m(self) -> float:
-        return self.cfg.forward_step_m
-
     def object(self, object_id: int) -> ObjectInfo:
         return self.scene.object(object_id)
 
@@ -123,10 +115,6 @@ class EmbeddedSimulator(GroundTruthKeeper):
         return list(self.scene.objects)
 
     # --- helpers -----------------------------------------------------------------------------
-    @property
-    def episode_over(self) -> bool:
-        return self.stopped or self.steps >= self.cfg.max_steps
-
     def camera_pose(self, position=None, yaw=None) -> np.ndarray:
         s = self.state
         return geometry.camera_pose(s.position if position is None else position, s.yaw if yaw is None else yaw,

@@ -30,7 +30,7 @@ import numpy as np
 from .. import geometry
 from ..errors import UserError
 from ..task import CLASS_ID, Action, Observation
-from .base import AgentState, CameraSpec, GroundTruth, GroundTruthKeeper, GroundTruthLog, ObjectInfo, Render
+from .base import AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Render, SimulatorBase
 from .embedded import SimConfig
 from .navgrid import NavGrid
 
@@ -100,7 +100,7 @@ def _yaw(rotation) -> float:
     return geometry.yaw_from_quat_xyzw([rotation.x, rotation.y, rotation.z, rotation.w])
 
 
-class HabitatSimulator(GroundTruthKeeper):
+class HabitatSimulator(SimulatorBase):
     """One HM3D scene (``scene_id``: its ``.glb``, as habitat-lab's episodes name it)."""
 
     def __init__(self, scene_id: str, cfg: SimConfig | None = None, scene_dataset_config: str = "default"):
@@ -121,18 +121,6 @@ class HabitatSimulator(GroundTruthKeeper):
         self.steps, self.stopped = 0, False
 
     # --- what the protocol reads -------------------------------------------------------------
-    @property
-    def turn_deg(self) -> float:
-        return self.cfg.turn_deg
-
-    @property
-    def forward_step_m(self) -> float:
-        return self.cfg.forward_step_m
-
-    @property
-    def episode_over(self) -> bool:
-        return self.stopped or self.steps >= self.cfg.max_steps
-
     def reset(self, episode) -> Observation:
         if str(getattr(episode, "scene_id", self.scene_id)) != self.scene_id:
             raise UserError(f"episode is in scene {episode.scene_id}, this simulator holds {self.scene_id}")
