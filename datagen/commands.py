@@ -8,6 +8,7 @@ from pathlib import Path
 
 from splatsearch.cli import add_config_args, parse_range, parse_shard
 from splatsearch.errors import UserError
+from splatsearch.sim import SIMULATORS
 
 from . import episodes
 
@@ -144,6 +145,15 @@ def register_episodes(sub) -> None:
     g.add_argument("--out", required=True, help="dataset folder (<out>/<split>/content/*.json.gz)")
     add_config_args(g, "episodes", "default", "datagen.episodes:EpisodesCommandConfig")
     g.set_defaults(func=episodes.generate)
+    h = s.add_parser("resample-hard", help="the paper's val-hard from val episodes (ours or habitat-lab's): the "
+                                           "same starts and goals, goal images re-sampled at 0.5-2.5 m, 1-2 m high")
+    h.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    h.add_argument("--split", default="val", help="split inside a dataset folder (default: val)")
+    h.add_argument("--sim", choices=SIMULATORS, default="embedded", help="the scenes' simulator (default: embedded)")
+    h.add_argument("--seed", type=int, default=0, help="seed of the goal cameras (default 0)")
+    h.add_argument("--out", required=True, help="dataset folder (<out>/val_hard/content/*.json.gz)")
+    add_config_args(h, "episodes", "default", "datagen.episodes:EpisodesCommandConfig")
+    h.set_defaults(func=episodes.resample_hard)
     w = s.add_parser("show", help="write an episode's goal image and a top-down map")
     w.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
     w.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")

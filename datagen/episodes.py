@@ -49,6 +49,42 @@ def generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def resample_hard(args: argparse.Namespace) -> int:
+    """The paper's val-hard from val episodes (ours or habitat-lab's), goal images re-sampled in each scene's
+    simulator (``--sim``): one content file per scene under ``<out>/val_hard``; resumes."""
+    from collections import defaultdict
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from splatsearch.config import load_config, save_config
+    from splatsearch.sim import make_simulator
+    from splatsearch.sim.episode_generation import resample_hard as resample
+    from splatsearch.sim.episodes import load_episodes, save_scene_episodes, scene_basename, write_split_index
+
+    cfg = load_config(EpisodesCommandConfig, "episodes", args.config, args.overrides)
+    root = Path(args.out)
+    save_config(cfg, root / "val_hard", "episodes_config.yaml")
+    write_split_index(root, "val_hard")
+    by_scene = defaultdict(list)
+    for ep in load_episodes(args.episodes, args.split):
+        by_scene[ep.scene_id].append(ep)
+    total = 0
+    for i, (scene_id, eps) in enumerate(tqdm(sorted(by_scene.items()), desc="scenes")):
+        path = root / "val_hard" / "content" / f"{scene_basename(scene_id)}.json.gz"
+        if path.exists():  # resume: a finished scene is kept
+            continue
+        sim = make_simulator(scene_id, cfg.sim, args.sim, eps[0].scene_dataset_config)
+        try:
+            hard = resample(sim, eps, cfg.episodes, np.random.default_rng([args.seed, i]))
+        finally:
+            sim.close()
+        save_scene_episodes(hard, path)
+        total += len(hard)
+    print(f"wrote {total} val_hard episodes to {root / 'val_hard'}")
+    return 0
+
+
 def show(args: argparse.Namespace) -> int:
     from navigate.visualize import episode_picture, episode_title, save_rgb
     from splatsearch.sim import make_simulator

@@ -140,3 +140,30 @@ def test_check_habitat_fails_loudly_when_the_turn_is_wrong(double, dataset, caps
     assert main(["sim", "check-habitat", "--episodes", str(dataset), "--split", "val", "--set", "sim.camera.width=96",
                  "--set", "sim.camera.height=72"]) == 1
     assert "TURN_LEFT is +turn_deg" in capsys.readouterr().out
+
+
+def test_val_hard_is_resampled_from_val_episodes_through_the_adapter(double, dataset, tmp_path):
+    """The paper's val-hard from val episodes: same starts and goals, goal cameras 0.5-2.5 m from the
+    object and 1-2 m above the floor (+-10 deg of jitter), each showing the goal object in >= 3% of I^g."""
+    from splatsearch.sim.episodes import load_episodes
+
+    assert main(["episodes", "resample-hard", "--episodes", str(dataset), "--split", "val", "--sim", "habitat",
+                 "--out", str(tmp_path), "--set", "sim.camera.width=96", "--set", "sim.camera.height=72"]) == 0
+    val = {e.episode_id: e for e in load_episodes(str(dataset), "val")}
+    hard = load_episodes(str(tmp_path), "val_hard")
+    assert hard and all(e.episode_id in val for e in hard)
+    sim = make_simulator(hard[0].scene_id, SimConfig(camera=CAMERA), kind="habitat")
+    try:
+        for ep in hard:
+            before = val[ep.episode_id]
+            assert (ep.start_position, ep.goal_object_id, ep.info["split"]) == \
+                (before.start_position, before.goal_object_id, "val_hard")
+            centre = np.asarray(sim.object(int(ep.goal_object_id)).center)
+            for g in ep.goal.image_goals:
+                eye = np.asarray(g.position)
+                assert 0.5 - 1e-6 <= np.linalg.norm((eye - centre)[[0, 2]]) <= 2.5 + 1e-6 and 1.0 <= eye[1] <= 2.0
+                assert g.frame_coverage >= 0.03 and g.object_coverage is None
+            goal = sim.goal_observation(ep)
+            assert (sim.ground_truth(goal).instance == int(ep.goal_object_id)).mean() >= 0.03
+    finally:
+        sim.close()

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -52,6 +53,33 @@ def _line_of_sight(blocked: np.ndarray, nav, points_xz: np.ndarray, target_xz: n
     r = np.clip(cells[..., 1], 0, blocked.shape[0] - 1)
     c = np.clip(cells[..., 0], 0, blocked.shape[1] - 1)
     return ~blocked[r, c].any(axis=1)
+
+
+def sample_goal_camera(center: np.ndarray, cfg: EpisodeConfig, rng: np.random.Generator, hard: bool,
+                       camera_height_m: float, floor_y: float = 0.0) -> np.ndarray:
+    """A goal camera (c2w, 4x4) looking at ``center`` with +-``hard_jitter_deg`` of yaw and pitch. ``hard``:
+    the paper's HM3D-val-hard, at ``hard_radius_m`` and ``hard_height_m`` above ``floor_y`` from the object;
+    otherwise robot-like, at ``easy_radius_m`` and the robot's camera height."""
+    c = np.asarray(center, np.float64)
+    if hard:
+        r = rng.uniform(*cfg.hard_radius_m)
+        theta = math.pi - rng.uniform(0.0, math.pi)  # (0, pi]
+        height = floor_y + rng.uniform(*cfg.hard_height_m)
+        eye = np.array([c[0] + r * math.cos(theta), height, c[2] + r * math.sin(theta)])
+        if rng.random() < 0.5:  # azimuth is measured from a random side of the object
+            eye[[0, 2]] = 2 * c[[0, 2]] - eye[[0, 2]]
+    else:
+        r = rng.uniform(*cfg.easy_radius_m)
+        a = rng.uniform(-math.pi, math.pi)
+        eye = np.array([c[0] + r * math.cos(a), floor_y + camera_height_m, c[2] + r * math.sin(a)])
+    pose = geometry.look_at(eye, c)
+    jitter = math.radians(cfg.hard_jitter_deg)
+    yaw, pitch = rng.uniform(-jitter, jitter, size=2)
+    rot = geometry.rotmat_from_quat_wxyz([math.cos(yaw / 2), 0, math.sin(yaw / 2), 0])  # about world up
+    R = rot @ pose[:3, :3]
+    tilt = geometry.rotmat_from_quat_wxyz([math.cos(pitch / 2), math.sin(pitch / 2), 0, 0])  # camera x
+    pose[:3, :3] = R @ tilt
+    return pose
 
 
 class EpisodeGenerator:
@@ -108,26 +136,8 @@ class EpisodeGenerator:
         return visible / float(size * size), visible / float(unoccluded)
 
     def _sample_camera(self, obj: ObjectInfo) -> np.ndarray:
-        c, cfg = np.asarray(obj.center), self.cfg
-        if self.split == "val_hard":
-            r = self.rng.uniform(*cfg.hard_radius_m)
-            theta = math.pi - self.rng.uniform(0.0, math.pi)  # (0, pi]
-            height = self.rng.uniform(*cfg.hard_height_m)
-            eye = np.array([c[0] + r * math.cos(theta), height, c[2] + r * math.sin(theta)])
-            if self.rng.random() < 0.5:  # azimuth is measured from a random side of the object
-                eye[[0, 2]] = 2 * c[[0, 2]] - eye[[0, 2]]
-        else:
-            r = self.rng.uniform(*cfg.easy_radius_m)
-            a = self.rng.uniform(-math.pi, math.pi)
-            eye = np.array([c[0] + r * math.cos(a), self.sim.camera.height_m, c[2] + r * math.sin(a)])
-        pose = geometry.look_at(eye, c)
-        jitter = math.radians(cfg.hard_jitter_deg)
-        yaw, pitch = self.rng.uniform(-jitter, jitter, size=2)
-        rot = geometry.rotmat_from_quat_wxyz([math.cos(yaw / 2), 0, math.sin(yaw / 2), 0])  # about world up
-        R = rot @ pose[:3, :3]
-        tilt = geometry.rotmat_from_quat_wxyz([math.cos(pitch / 2), math.sin(pitch / 2), 0, 0])  # camera x
-        pose[:3, :3] = R @ tilt
-        return pose
+        return sample_goal_camera(np.asarray(obj.center), self.cfg, self.rng, self.split == "val_hard",
+                                  self.sim.camera.height_m)
 
     def image_goals(self, obj: ObjectInfo) -> list[ImageGoal]:
         cfg, size = self.cfg, self.cfg.goal_image_size
@@ -218,3 +228,47 @@ def generate_scene_episodes(scene_id: str, split: str, per_scene: int, seed: int
         return EpisodeGenerator(sim, cfg or EpisodeConfig(), split, rng).generate(per_scene)
     finally:
         sim.close()
+
+
+def rendered_hard_goals(sim, obj: ObjectInfo, cfg: EpisodeConfig, rng: np.random.Generator,
+                        floor_y: float) -> list[ImageGoal]:
+    """val-hard goal cameras for any simulator (a habitat scene has no parts to test a camera against):
+    :func:`sample_goal_camera`'s distribution, kept when a render at the camera is not inside or against
+    a wall (half its depth valid, its 5th percentile >= 0.1 m) and the object covers ``min_frame_coverage``.
+    **Ours:** the object-coverage test of the embedded homes needs the object rendered alone, which
+    habitat cannot do, so it is left out (``object_coverage`` None)."""
+    size = cfg.goal_image_size
+    K = geometry.intrinsics_from_hfov(size, size, cfg.goal_hfov_deg)
+    out: list[ImageGoal] = []
+    for _ in range(cfg.camera_tries):
+        if len(out) >= cfg.images_per_goal:
+            break
+        pose = sample_goal_camera(np.asarray(obj.center), cfg, rng, True, sim.camera.height_m, floor_y)
+        r = sim.render(pose, K, (size, size))
+        valid = r.depth > 0
+        if valid.mean() < 0.5 or np.percentile(r.depth[valid], 5) < 0.1:
+            continue
+        coverage = float((r.instance == obj.object_id).mean())
+        if coverage < cfg.min_frame_coverage:
+            continue
+        pos, rot = geometry.c2w_to_habitat_camera(pose)
+        out.append(ImageGoal(pos, rot, cfg.goal_hfov_deg, [size, size], round(coverage, 4), None))
+    return out
+
+
+def resample_hard(sim, episodes: list[Episode], cfg: EpisodeConfig, rng: np.random.Generator) -> list[Episode]:
+    """The paper's val-hard from a scene's val episodes: the same starts and goals, each goal's images
+    re-sampled once (:func:`rendered_hard_goals`, shared by its episodes, as habitat's format keeps one
+    goal per object); an episode whose goal gets no image is dropped."""
+    images: dict[str, list[ImageGoal]] = {}
+    out = []
+    for ep in episodes:
+        key = str(ep.goal_object_id)
+        if key not in images:
+            images[key] = rendered_hard_goals(sim, sim.object(int(key)), cfg, rng, float(ep.start_position[1]))
+        if not images[key]:
+            continue
+        goal = dataclasses.replace(ep.goal, image_goals=images[key])
+        out.append(dataclasses.replace(ep, goals=[goal], goal_image_id=int(rng.integers(0, len(images[key]))),
+                                       info={**ep.info, "split": "val_hard"}))
+    return out
