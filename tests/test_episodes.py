@@ -54,6 +54,28 @@ def test_habitat_field_names_and_roundtrip(dataset, tmp_path):
     assert load_scene_episodes(out) == eps
 
 
+def test_a_habitat_lab_file_with_its_own_fields_loads_and_keeps_them(dataset, tmp_path):
+    """habitat-lab's classes carry fields our generator leaves out (Episode.additional_obj_config_paths,
+    NavigationEpisode.start_room / shortest_paths, ObjectGoal.object_name_id; coverage may be absent):
+    such a file loads, and saving it again keeps them."""
+    f = sorted((dataset / "val" / "content").glob("*.json.gz"))[0]
+    data = json.loads(gzip.open(f, "rt").read())
+    for ep in data["episodes"]:
+        ep.update(additional_obj_config_paths=[], start_room=None, shortest_paths=None)
+    for goal in data["goals"].values():
+        goal["object_name_id"] = 7
+        for ig in goal["image_goals"]:
+            del ig["frame_coverage"], ig["object_coverage"]
+    src = tmp_path / "habitat.json.gz"
+    with gzip.open(src, "wt") as out:
+        out.write(json.dumps(data))
+    eps = load_scene_episodes(src)
+    assert eps and eps[0].goal.object_name_id == 7 and eps[0].goal.image_goals[0].frame_coverage is None
+    again = json.loads(gzip.open(save_scene_episodes(eps, tmp_path / "again.json.gz"), "rt").read())
+    assert next(iter(again["goals"].values()))["object_name_id"] == 7
+    assert "start_room" not in again["episodes"][0]  # unset habitat-only fields are not written
+
+
 def test_val_hard_goal_images_show_their_object(dataset):
     eps = load_episodes(dataset, "val_hard")
     assert len(eps) == 6

@@ -27,8 +27,8 @@ class ImageGoal:
     rotation: list[float]  # [x, y, z, w] of the camera (Habitat: -Z forward, Y up)
     hfov: float  # degrees
     image_dimensions: list[int]  # [H, W]
-    frame_coverage: float
-    object_coverage: float
+    frame_coverage: float | None = None
+    object_coverage: float | None = None
 
     def pose_c2w(self) -> np.ndarray:
         return geometry.habitat_camera_to_c2w(self.position, self.rotation)
@@ -53,7 +53,8 @@ class Goal:
     room_name: str
     view_points: list[dict]  # [{"agent_state": {"position", "rotation"}, "iou"}]
     image_goals: list[ImageGoal]
-    object_surface_area: float
+    object_surface_area: float | None = None
+    object_name_id: int | None = None  # habitat-lab's ObjectGoal field; our episodes leave it out
 
     def view_point_positions(self) -> np.ndarray:
         return np.array([vp["agent_state"]["position"] for vp in self.view_points], dtype=np.float64)
@@ -71,6 +72,10 @@ class Episode:
     scene_dataset_config: str = "embedded"
     info: dict = field(default_factory=dict)
     goals: list[Goal] = field(default_factory=list)
+    # habitat-lab's Episode / NavigationEpisode fields, so that its files load as they ship; ours leave them out
+    additional_obj_config_paths: list = field(default_factory=list)
+    start_room: str | None = None
+    shortest_paths: list | None = None
 
     @property
     def goal(self) -> Goal:
@@ -94,8 +99,17 @@ def goal_key(scene_id: str, object_id) -> str:
     return f"{scene_basename(scene_id)}_{object_id}"
 
 
+#: habitat-lab fields written only when set (so that our files keep their bytes and their keys).
+_HABITAT_ONLY = {"additional_obj_config_paths": [], "start_room": None, "shortest_paths": None,
+                 "object_name_id": None}
+
+
+def _without_unset(d: dict) -> dict:
+    return {k: v for k, v in d.items() if not (k in _HABITAT_ONLY and v == _HABITAT_ONLY[k])}
+
+
 def _goal_to_json(g: Goal) -> dict:
-    d = asdict(g)
+    d = _without_unset(asdict(g))
     d["image_goals"] = [asdict(i) for i in g.image_goals]
     return d
 
@@ -116,7 +130,7 @@ def save_scene_episodes(episodes: list[Episode], path: str | os.PathLike) -> Pat
     goals, eps = {}, []
     for ep in episodes:
         goals[goal_key(ep.scene_id, ep.goal_object_id)] = _goal_to_json(ep.goal)
-        d = asdict(ep)
+        d = _without_unset(asdict(ep))
         d["goals"] = []
         eps.append(d)
 
