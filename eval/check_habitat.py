@@ -11,10 +11,11 @@ from collections.abc import Callable
 import numpy as np
 
 
-def checks(sim, episode, success_distance: float) -> list[tuple[str, bool, str]]:
-    """(check, passed, detail) rows for ``sim`` (a HabitatSimulator, or any Simulator) on ``episode``."""
+def checks(sim, episode, run_cfg) -> list[tuple[str, bool, str]]:
+    """(check, passed, detail) rows for ``sim`` (a HabitatSimulator, or any Simulator) on ``episode``;
+    ``run_cfg``: the runner's :class:`~navigate.runner.RunConfig` (success distance)."""
     from navigate.oracle_agent import OracleAgent
-    from navigate.runner import RunConfig, run_episode
+    from navigate.runner import run_episode
     from splatsearch import geometry
     from splatsearch.task import Action
 
@@ -70,8 +71,7 @@ def checks(sim, episode, success_distance: float) -> list[tuple[str, bool, str]]
         return seen > 0, f"goal object {episode.goal_object_id} covers {seen} px of I^g"
 
     def oracle():
-        r = run_episode(sim, OracleAgent(sim, episode, success_distance), episode,
-                        RunConfig(sim.cfg, success_distance))
+        r = run_episode(sim, OracleAgent(sim, episode, run_cfg.success_distance), episode, run_cfg)
         return r["success"] == 1.0, f"success {r['success']:.0f} in {r['steps']} steps, {r['distance_to_goal']:.2f} m"
 
     for name, test in (("frames: shapes and dtypes", frames), ("depth in metres", depth_units),
@@ -84,6 +84,7 @@ def checks(sim, episode, success_distance: float) -> list[tuple[str, bool, str]]
 
 def check_habitat(args: argparse.Namespace) -> int:
     from navigate.config import NavigateConfig
+    from navigate.runner import RunConfig
     from splatsearch.config import load_config
     from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import episode_at
@@ -92,7 +93,7 @@ def check_habitat(args: argparse.Namespace) -> int:
     ep = episode_at(args.episodes, args.split, args.index)
     sim = make_simulator(args.scene or ep.scene_id, cfg.sim, "habitat", ep.scene_dataset_config)
     try:
-        rows = checks(sim, ep, cfg.success_distance)
+        rows = checks(sim, ep, RunConfig(cfg.sim, cfg.success_distance, "habitat"))
     finally:
         sim.close()
     width = max(len(r[0]) for r in rows)
