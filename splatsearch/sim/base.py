@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from ..errors import UserError
 from ..task import Action, Observation
 
 if TYPE_CHECKING:
@@ -91,6 +92,21 @@ class SimulatorBase:
     @property
     def episode_over(self) -> bool:
         return self.stopped or self.steps >= self.cfg.max_steps
+
+    def _check_scene(self, episode) -> None:
+        if getattr(episode, "scene_id", self.scene_id) != self.scene_id:
+            raise UserError(f"episode is in scene {episode.scene_id}, this simulator holds {self.scene_id}")
+
+    def _begin_step(self, action) -> Action:
+        """The checks and the count every ``step`` starts with; STOP ends the episode here."""
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        if self.episode_over:
+            raise RuntimeError("episode is over (STOP called or step budget spent); call reset()")
+        action = Action(action)
+        self.steps += 1
+        self.stopped = action == Action.STOP
+        return action
 
     def goal_observation(self, episode) -> Observation:
         """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""

@@ -63,8 +63,7 @@ class EmbeddedSimulator(SimulatorBase):
     # --- Simulator protocol ------------------------------------------------------------------
     def reset(self, episode) -> Observation:
         """Place the agent at an episode's ``start_position`` / ``start_rotation`` ([x, y, z, w])."""
-        if getattr(episode, "scene_id", self.scene_id) != self.scene_id:
-            raise UserError(f"episode is in scene {episode.scene_id}, this simulator holds {self.scene_id}")
+        self._check_scene(episode)
         return self.reset_to(episode.start_position, geometry.yaw_from_quat_xyzw(episode.start_rotation))
 
     def reset_to(self, position, yaw: float) -> Observation:
@@ -76,16 +75,9 @@ class EmbeddedSimulator(SimulatorBase):
         return self._observe(False)
 
     def step(self, action: Action) -> Observation:
-        if self.state is None:
-            raise RuntimeError("call reset() before step()")
-        if self.stopped or self.steps >= self.cfg.max_steps:
-            raise RuntimeError("episode is over (STOP called or step budget spent); call reset()")
-        action = Action(action)
-        self.steps += 1
+        action = self._begin_step(action)
         collided = False
-        if action == Action.STOP:
-            self.stopped = True
-        elif action == Action.MOVE_FORWARD:
+        if action == Action.MOVE_FORWARD:
             collided = not self._move_forward()
         else:
             sign = 1.0 if action == Action.TURN_LEFT else -1.0

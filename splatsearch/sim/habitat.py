@@ -122,8 +122,7 @@ class HabitatSimulator(SimulatorBase):
 
     # --- what the protocol reads -------------------------------------------------------------
     def reset(self, episode) -> Observation:
-        if str(getattr(episode, "scene_id", self.scene_id)) != self.scene_id:
-            raise UserError(f"episode is in scene {episode.scene_id}, this simulator holds {self.scene_id}")
+        self._check_scene(episode)
         agent = self._sim.get_agent(0)
         state = agent.get_state()
         state.position = np.asarray(episode.start_position, np.float32)
@@ -137,14 +136,8 @@ class HabitatSimulator(SimulatorBase):
         return self._observe(self._sim.get_sensor_observations(), False)
 
     def step(self, action: Action) -> Observation:
-        if self.state is None:
-            raise RuntimeError("call reset() before step()")
-        if self.episode_over:
-            raise RuntimeError("episode is over (STOP called or step budget spent); call reset()")
-        action = Action(action)
-        self.steps += 1
+        action = self._begin_step(action)
         if action == Action.STOP:  # habitat-sim has no stop action: habitat-lab only marks the call
-            self.stopped = True
             raw, collided = self._sim.get_sensor_observations(), False
         else:
             raw = self._sim.step(ACTIONS[action])
