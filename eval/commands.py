@@ -15,9 +15,8 @@ from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, check_h
 
 def inpaint(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config, save_config
-    from splatsearch.perception.sift import SiftMatcher
 
-    from .inpaint import METHODS, InpaintEvalConfig, evaluate, summary_markdown
+    from .inpaint import METHODS, GoalScorer, InpaintEvalConfig, evaluate, summary_markdown
 
     methods = args.methods.split(",")
     unknown = [m for m in methods if m not in METHODS]
@@ -35,7 +34,7 @@ def inpaint(args: argparse.Namespace) -> int:
     data = str(Path(args.data) / "shard-*.tar") if Path(args.data).is_dir() else args.data
     out = Path(args.out)
     save_config(cfg, out)
-    summary = evaluate(data, out, methods, pipe, cfg, SiftMatcher(), args.limit)
+    summary = evaluate(data, out, methods, pipe, cfg, GoalScorer(cfg.fem_agent), args.limit)
     print(summary_markdown(summary, methods))
     print(f"-> {out / 'summary.json'}, grids in {out / 'grids'}")
     return 0

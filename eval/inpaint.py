@@ -1,14 +1,20 @@
 """Offline inpainting evaluation: does a VCICN checkpoint complete sparse 3DGS renders better than
-classical inpainting or none?
+classical inpainting or none, and does it change what FEM decides?
 
 For each held-out harvested sample, views 1..N_R are completed by each method (``vcicn``: the
 checkpoint's pipeline; ``telea`` / ``ns``: OpenCV's Telea and Navier-Stokes inpainting; ``none``: the
 raw render). Against the simulator target: PSNR and SSIM on the masked pixels and on the whole image
 (masked SSIM takes its window statistics from masked pixels only). Multi-view consistency: how well
 each completed pixel agrees with the neighbouring view's pixel of the same surface point, found with
-the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`, dB). The task metric:
-E(I^g, v_i) between the object's goal images (rendered from val_hard viewpoints) and the completed
-views, max over views (what FEM uses), averaged over goal images.
+the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`, dB).
+
+The task metrics are FEM's (paper IV.E), with the matcher, colour gate and tau_m of an agent preset
+(``fem_agent``, the full agent's by default): s_max = max_i E(I^g, v_i) over views 0..N_R (view 0 the
+observation, as harvested; 1..N_R completed), each view's E read inside the object's true mask.
+``goal_matches`` is s_max against the object's own goal images, rendered from val_hard viewpoints
+(mean over them) and ``goal_matched`` the share of those with s_max >= tau_m; ``rival_*`` the same against
+the goal images of the nearest other instance of the object's class in its home (a completion that
+raises those makes false positives). :func:`paired_with` compares each method with ``none`` sample by sample.
 """
 
 from __future__ import annotations
@@ -22,12 +28,14 @@ import cv2
 import numpy as np
 
 from splatsearch.errors import UserError
-from splatsearch.stats import format_ci, mean_ci95
+from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95
 
 from .metrics import psnr, ssim, view_consistency
 
 METHODS = ("vcicn", "telea", "ns", "none")
-METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches")
+METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches", "goal_matched",
+           "rival_matches", "rival_matched")
+PAIRED = ("goal_matches", "goal_matched", "rival_matches", "rival_matched")  # compared with "none", sample by sample
 
 
 @dataclass
@@ -36,6 +44,7 @@ class InpaintEvalConfig:
     guidance_scale: float = 1.0
     inpaint_radius: int = 3  # OpenCV inpainting radius, pixels
     goal_images: int = 2  # val_hard goal images rendered per object
+    fem_agent: str = "splatsearch"  # the agent preset whose FEM (matcher, colour gate, tau_m) scores the views
     grid_samples: int = 4
     seed: int = 0
 
@@ -60,9 +69,18 @@ def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
     raise UserError(f"unknown method {method!r}; choose from {METHODS}")
 
 
+@dataclass
+class GoalImage:
+    """One goal image I^g of an object with its true mask, as the simulator renders it."""
+
+    rgb: np.ndarray   # (H, W, 3) uint8
+    mask: np.ndarray  # (H, W) bool: the object
+
+
 class SceneOracle:
-    """What the simulator knows of a harvested sample's embedded home: the goal images of its object,
-    rendered from val_hard viewpoints, and the true depth of its views (for the consistency metric)."""
+    """What the simulator knows of a harvested sample's embedded home: goal images of its object and of
+    the nearest other instance of its class, rendered from val_hard viewpoints, and the true depth and
+    object mask of its views."""
 
     def __init__(self, cfg: InpaintEvalConfig):
         self.cfg, self._sims, self._goals = cfg, {}, {}
@@ -76,50 +94,101 @@ class SceneOracle:
             self._sims[sample.meta.scene_id] = make_simulator(sample.meta.scene_id)
         return self._sims[sample.meta.scene_id]
 
-    def goal_images(self, sample) -> list[np.ndarray]:
+    def goal_images(self, sample, object_id: int | None = None) -> list[GoalImage]:
+        """Goal images of ``object_id`` (default: the sample's object) in the sample's home."""
         from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
-        key = (sample.meta.scene_id, sample.meta.object_id)
-        if key in self._goals:
-            return self._goals[key]
+        sim = self._sim(sample)
+        object_id = int(sample.meta.object_id) if object_id is None else object_id
+        key = (sample.meta.scene_id, object_id)
+        if key not in self._goals:
+            imgs = []
+            if sim is not None and object_id >= 1:
+                gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=self.cfg.goal_images), "val_hard",
+                                       np.random.default_rng([self.cfg.seed, object_id]))
+                renders = [sim.render(*g.camera()) for g in gen.image_goals(sim.object(object_id))]
+                imgs = [GoalImage(r.rgb, r.instance == object_id) for r in renders]
+            self._goals[key] = imgs
+        return self._goals[key]
+
+    def rival(self, sample) -> int | None:
+        """The nearest other instance of the sample's class in its home (None: there is none)."""
         sim = self._sim(sample)
         if sim is None or int(sample.meta.object_id) < 1:
-            return []
-        obj = sim.object(int(sample.meta.object_id))
-        gen = EpisodeGenerator(sim, EpisodeConfig(images_per_goal=self.cfg.goal_images), "val_hard",
-                               np.random.default_rng([self.cfg.seed, int(sample.meta.object_id)]))
-        imgs = [sim.render(*g.camera()).rgb for g in gen.image_goals(obj)]
-        self._goals[key] = imgs
-        return imgs
+            return None
+        me = sim.object(int(sample.meta.object_id))
+        others = [o for o in sim.objects() if o.category == me.category and o.object_id != me.object_id]
+        if not others:
+            return None
+        return min(others, key=lambda o: float(np.linalg.norm(np.subtract(o.center, me.center)))).object_id
 
-    def depths(self, sample) -> np.ndarray | None:
-        """z-depth (N_R - 1, H, W) of views 1..N_R, None outside the embedded homes. Raises if the
-        simulator no longer renders the sample's targets (the home changed since the harvest)."""
+    def views(self, sample) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+        """z-depth (N_R, H, W) and the object's mask (N_R, H, W) in views 0..N_R; (None, None) outside the
+        embedded homes. Raises if the simulator no longer renders the sample's targets (the home changed
+        since the harvest)."""
         sim = self._sim(sample)
         if sim is None:
-            return None
+            return None, None
         h, w = sample.targets.shape[1:3]
-        renders = [sim.render(pose, sample.meta.K, (w, h)) for pose in sample.meta.poses[1:]]
-        if not all(np.array_equal(r.rgb, t) for r, t in zip(renders, sample.targets[1:])):
+        renders = [sim.render(pose, sample.meta.K, (w, h)) for pose in sample.meta.poses]
+        if not all(np.array_equal(r.rgb, t) for r, t in zip(renders[1:], sample.targets[1:])):
             raise UserError(f"sample {sample.key}: the simulator's views of {sample.meta.scene_id} differ from the "
                              f"sample's targets (harvested by {sample.meta.generator_version}); re-harvest it")
-        return np.stack([r.depth for r in renders])
+        return (np.stack([r.depth for r in renders]),
+                np.stack([r.instance == int(sample.meta.object_id) for r in renders]))
 
     def close(self) -> None:
         for s in self._sims.values():
             s.close()
 
 
-def score(views: np.ndarray, sample, goals: list[np.ndarray], depths: np.ndarray | None, matcher) -> dict:
-    """The metrics of one method on one sample (views 1..N_R); consistency is nan without ``depths``."""
+class GoalScorer:
+    """FEM's s_max (paper IV.E) of an object's views against goal images, with an agent preset's matcher,
+    colour gate and tau_m; each goal's features are computed once."""
+
+    def __init__(self, agent_preset: str = "splatsearch"):
+        from splatsearch.agents import load_agent_config
+        from splatsearch.perception.factories import make_matcher
+
+        agent = load_agent_config(agent_preset)
+        self.fem, self.dilate_px = agent.fem, agent.nvsm.object_mask_dilate_px
+        self.matcher = make_matcher(agent.backends.matcher, agent.backends.matcher_path, agent.backends)
+        self._prepared: dict[int, tuple] = {}
+
+    def s_max(self, goals: list[GoalImage], views, object_masks) -> list[int]:
+        """s_max of ``views`` (N, H, W, 3) uint8 against each goal; ``object_masks`` (N, H, W) bool, grown
+        as the agent grows NVSM's projected masks."""
+        from splatsearch.fem import goal_features, object_appearance, object_score
+        from splatsearch.perception.base import dilate_mask
+
+        masks = [dilate_mask(m, self.dilate_px) for m in object_masks]
+        out = []
+        for g in goals:
+            if id(g) not in self._prepared:
+                self._prepared[id(g)] = (g, goal_features(g.rgb, self.matcher, g.mask if self.fem.on_object else None),
+                                         object_appearance(g.rgb, g.mask) if self.fem.appearance_min > 0 else None)
+            _, features, appearance = self._prepared[id(g)]
+            out.append(object_score(g.rgb, views, self.matcher, self.fem, masks, features, appearance).s_max)
+        return out
+
+
+def score(views: np.ndarray, sample, truth: tuple, goals: tuple[list, list], scorer: GoalScorer | None) -> dict:
+    """The metrics of one method on one sample: ``views`` its views 1..N_R; ``truth`` the depth and object
+    masks of views 0..N_R (or Nones); ``goals`` the object's and its rival's goal images. Consistency and
+    the FEM metrics are nan where the truth or the goals are missing."""
     targets, masks = sample.targets[1:], sample.masks[1:]
+    depths, object_masks = truth
     m = {"psnr_masked": _mean([psnr(v, t, k) for v, t, k in zip(views, targets, masks)]),
          "ssim_masked": _mean([ssim(v, t, k) for v, t, k in zip(views, targets, masks)]),
          "psnr_full": _mean([psnr(v, t) for v, t in zip(views, targets)]),
          "ssim_full": _mean([ssim(v, t) for v, t in zip(views, targets)]),
-         "consistency": (view_consistency(views, masks, depths, sample.meta.poses[1:], sample.meta.K)
+         "consistency": (view_consistency(views, masks, depths[1:], sample.meta.poses[1:], sample.meta.K)
                          if depths is not None else math.nan)}
-    m["goal_matches"] = _mean([max(matcher.correspondences(g, v) for v in views) for g in goals]) if goals else math.nan
+    fem_views = np.concatenate([sample.renders[:1], views])
+    for name, g in zip(("goal", "rival"), goals):
+        s = scorer.s_max(g, fem_views, object_masks) if g and scorer is not None and object_masks is not None else []
+        m[f"{name}_matches"] = _mean(s)
+        m[f"{name}_matched"] = _mean([x >= scorer.fem.tau_m for x in s])
     return m
 
 
@@ -154,6 +223,25 @@ def summarize(rows: list[dict], methods: list[str]) -> dict:
         for k in METRICS:
             mean, *ci = mean_ci95(r[k] for r in mine)
             out["methods"][m][k], out["methods"][m][f"{k}_ci95"] = mean, ci
+    if "none" in methods:
+        out["paired_with_none"] = {m: paired_with(rows, m) for m in methods if m != "none"}
+    return out
+
+
+def paired_with(rows: list[dict], method: str, baseline: str = "none") -> dict:
+    """``method`` against ``baseline`` on the samples where both have a value, for each of :data:`PAIRED`:
+    the mean difference with its paired-bootstrap 95% interval, the number of pairs, and the shares of
+    pairs that ``method`` raises and lowers."""
+    by = {(r["key"], r["method"]): r for r in rows}
+    out = {}
+    for k in PAIRED:
+        pairs = [(by[key, method][k], by[key, baseline][k]) for key, m in by if m == method and (key, baseline) in by]
+        pairs = np.array([p for p in pairs if np.isfinite(p).all()], np.float64).reshape(-1, 2)
+        d = paired_difference_ci95(pairs[:, 0], pairs[:, 1])
+        n = len(pairs)
+        out[k] = {"difference": d.mean, "ci95": [d.low, d.high], "n": n,
+                  "raised": float(np.mean(pairs[:, 0] > pairs[:, 1])) if n else math.nan,
+                  "lowered": float(np.mean(pairs[:, 0] < pairs[:, 1])) if n else math.nan}
     return out
 
 
@@ -165,13 +253,23 @@ def summary_markdown(summary: dict, methods: list[str]) -> str:
         lines.append(f"| {m} | " + " | ".join(format_ci(s[k], s[k + '_ci95']) for k in METRICS) + " |")
     lines += ["", "Masked metrics use only the missing pixels of views 1..N_R (masked SSIM: window statistics from "
               "missing pixels only). consistency (dB): PSNR between each completed pixel and the neighbouring "
-              "view's pixel of the same surface point (known poses, simulator depth). goal_matches: SIFT "
-              "correspondences with val_hard goal images, max over views. [low, high]: 95% BCa bootstrap "
-              "interval over samples."]
+              "view's pixel of the same surface point (known poses, simulator depth). goal_matches: FEM's s_max "
+              "(the agent preset's matcher and colour gate, max over views 0..N_R) against the object's val_hard "
+              "goal images; goal_matched: the share of them with s_max >= tau_m; rival_*: the same against the "
+              "goal images of the nearest other instance of its class. [low, high]: 95% BCa bootstrap interval "
+              "over samples."]
+    if "paired_with_none" in summary:
+        lines += ["", "Against `none`, sample by sample: the mean difference with its paired-bootstrap 95% interval, "
+                  "and the shares of samples where the method raises and lowers the value.", "",
+                  "| method | metric | difference | n | raised | lowered |", "|---|---|---|---|---|---|"]
+        for m, paired in summary["paired_with_none"].items():
+            for k, d in paired.items():
+                lines.append(f"| {m} | {k} | {format_ci(d['difference'], d['ci95'])} | {d['n']} | "
+                             f"{d['raised']:.3f} | {d['lowered']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
-def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalConfig, matcher,
+def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalConfig, scorer: GoalScorer | None,
              limit: int | None = None, progress: bool = True) -> dict:
     from tqdm import tqdm
 
@@ -185,9 +283,11 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
         for n, sample in enumerate(tqdm(iter_samples(data), desc="samples", total=limit, disable=not progress)):
             if limit is not None and n >= limit:
                 break
-            g, depths = oracle.goal_images(sample), oracle.depths(sample)
+            rival = oracle.rival(sample)
+            goals = (oracle.goal_images(sample), oracle.goal_images(sample, rival) if rival is not None else [])
+            truth = oracle.views(sample)
             completions = {m: complete(m, sample, pipe, cfg) for m in methods}
-            scores = {m: score(views, sample, g, depths, matcher) for m, views in completions.items()}
+            scores = {m: score(views, sample, truth, goals, scorer) for m, views in completions.items()}
             rows += [{"key": sample.key, "method": m, **s} for m, s in scores.items()]
             if n < cfg.grid_samples:
                 cv2.imwrite(str(out / "grids" / f"{sample.key}.png"), grid(sample, completions, scores)[..., ::-1])

@@ -165,3 +165,44 @@ def test_clear_errors(tmp_path, capsys):
     assert "target" in capsys.readouterr().err
     assert main(["eval", "inpaint", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "o3")]) == 2
     assert "--checkpoint" in capsys.readouterr().err
+
+
+def test_paired_with_none_by_hand():
+    from eval.inpaint import paired_with
+
+    def row(key, method, goal, rival):
+        return {"key": key, "method": method, "goal_matches": goal, "goal_matched": float(goal >= 10),
+                "rival_matches": rival, "rival_matched": float(rival >= 10) if np.isfinite(rival) else math.nan}
+
+    rows = [row("a", "vcicn", 12, math.nan), row("a", "none", 10, math.nan),
+            row("b", "vcicn", 5, 2), row("b", "none", 5, 0),
+            row("c", "vcicn", 3, 0), row("c", "none", 7, 0)]
+    p = paired_with(rows, "vcicn")
+    assert p["goal_matches"]["difference"] == pytest.approx(-2 / 3) and p["goal_matches"]["n"] == 3
+    assert p["goal_matches"]["raised"] == pytest.approx(1 / 3) and p["goal_matches"]["lowered"] == pytest.approx(1 / 3)
+    assert p["goal_matched"]["difference"] == pytest.approx(0.0)  # a: 1 - 1; b, c: 0 - 0
+    assert p["rival_matches"]["n"] == 2 and p["rival_matches"]["difference"] == pytest.approx(1.0)
+    assert p["rival_matches"]["raised"] == 0.5 and p["rival_matches"]["lowered"] == 0.0
+    lo, hi = p["goal_matches"]["ci95"]
+    assert lo <= -2 / 3 <= hi
+
+
+def test_goal_scorer_is_the_presets_fem():
+    """The full agent's FEM (ASIFT on the goal, colour gate, tau_m) matches a view that is the goal image
+    and not an unrelated texture; a grey-on-colour view fails the colour gate whatever it shows."""
+    import cv2
+
+    from eval.inpaint import GoalImage, GoalScorer
+
+    rng = np.random.default_rng(3)
+    tex = cv2.resize(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8), (128, 128), interpolation=cv2.INTER_NEAREST)
+    tex = cv2.GaussianBlur(tex, (3, 3), 0)
+    mask = np.ones((128, 128), bool)
+    scorer = GoalScorer("splatsearch")
+    other = cv2.GaussianBlur(cv2.resize(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8), (128, 128),
+                                        interpolation=cv2.INTER_NEAREST), (3, 3), 0)
+    same, unrelated = scorer.s_max([GoalImage(tex, mask)], np.stack([tex, other]), np.stack([mask, mask])), \
+        scorer.s_max([GoalImage(tex, mask)], np.stack([other, other]), np.stack([mask, mask]))
+    assert same[0] >= scorer.fem.tau_m > unrelated[0]
+    grey = np.repeat(cv2.cvtColor(tex, cv2.COLOR_RGB2GRAY)[..., None], 3, axis=2)
+    assert scorer.fem.appearance_min > 0 and scorer.s_max([GoalImage(tex, mask)], grey[None], mask[None]) == [0]

@@ -3,5 +3,6 @@ num_inference_steps: 20   # ours on CPU; MVInpainter runs 50 DDIM steps
 guidance_scale: 1.0       # ours for the tiny model; MVInpainter uses 7.5 for novel views
 inpaint_radius: 3         # OpenCV Telea / Navier-Stokes radius, pixels
 goal_images: 2            # val_hard goal images rendered per object for goal_matches
+fem_agent: splatsearch    # the agent preset whose FEM (matcher, colour gate, tau_m) scores the views
 grid_samples: 4
 seed: 0
