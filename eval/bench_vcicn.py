@@ -3,7 +3,9 @@
 The bench measures, on this machine and in one run: a tiny-preset training step through
 ``train/finetune.py`` (loader, accelerate, logging included) against the same model and batch size
 stepped bare (loss, backward, AdamW), the loader's throughput with 2 workers, a tiny 8-view 20-step
-inference, and the parameter counts of both presets (built on the meta device: no weights needed).
+inference, the parameter counts of both presets (built on the meta device: no weights needed) and the
+seconds of one 8-view call of a checkpoint (default: the shipped one) at its resolution, per DDIM step
+count, with the agent's guidance scale (what ``navigate`` runs).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from splatsearch.agents import shipped_vcicn
 from splatsearch.errors import UserError
 
 TRAIN_BATCH, TRAIN_RES, VIEWS = 2, 32, 8  # configs/train/tiny.yaml
@@ -44,6 +47,11 @@ def bench(args: argparse.Namespace) -> int:
     results["loader_to_consumption_ratio"] = results["loader_samples_per_s"] / results["train_samples_per_s_consumed"]
     results["inference_s_tiny_8views_20steps"] = inference_seconds(args.seed)
     results.update(parameter_counts())
+    checkpoint = args.checkpoint or shipped_vcicn()
+    if checkpoint is not None:
+        results["checkpoint"] = str(checkpoint)
+        steps = [int(x) for x in args.inference_steps.split(",")]
+        results.update(checkpoint_inference_seconds(checkpoint, steps, args.seed))
     _print_table(results)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -127,6 +135,35 @@ def inference_seconds(seed: int) -> float:
     pipe(images, masks, "a photo of a chair", num_inference_steps=20, guidance_scale=7.5,
          generator=torch.Generator().manual_seed(seed))
     return time.perf_counter() - t0
+
+
+def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, repeats: int = 3) -> dict:
+    """Fastest of ``repeats`` 8-view calls of the pipeline in ``folder``, at its resolution, for each DDIM
+    step count, with the agent's guidance scale; keyed ``inference_s_checkpoint_<res>px_<n>steps``."""
+    import numpy as np
+    import torch
+
+    from splatsearch.agent import VCICNRunConfig
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    pipe = VCICNPipeline.from_pretrained(folder)
+    pipe.set_progress_bar_config(disable=True)
+    res = pipe.unet.config.sample_size * 8
+    guidance = VCICNRunConfig().guidance_scale
+    rng = np.random.default_rng(seed)
+    images = rng.integers(0, 256, (1, VIEWS, res, res, 3), dtype=np.uint8)
+    masks = rng.random((1, VIEWS, res, res)) > 0.5
+    pipe(images, masks, "a photo of a chair", num_inference_steps=1, guidance_scale=guidance)  # warm-up
+    out = {"checkpoint_guidance_scale": guidance}
+    for n in steps:
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            pipe(images, masks, "a photo of a chair", num_inference_steps=n, guidance_scale=guidance,
+                 generator=torch.Generator().manual_seed(seed))
+            times.append(time.perf_counter() - t0)
+        out[f"inference_s_checkpoint_{res}px_{n}steps"] = min(times)
+    return out
 
 
 def parameter_counts() -> dict:

@@ -31,6 +31,10 @@ def inpaint(args: argparse.Namespace) -> int:
         from splatsearch.vcicn.pipeline import VCICNPipeline
 
         pipe = VCICNPipeline.from_pretrained(args.checkpoint)
+        if cfg.ref_kv is not None:
+            from splatsearch.vcicn.ref_kv import set_ref_kv
+
+            set_ref_kv(pipe.unet, cfg.ref_kv)
     data = str(Path(args.data) / "shard-*.tar") if Path(args.data).is_dir() else args.data
     out = Path(args.out)
     save_config(cfg, out)
@@ -143,6 +147,10 @@ def register_vcicn(subparsers) -> None:
     bench.add_argument("--seed", type=int, default=0, help="seed of the random model and data (default 0)")
     bench.add_argument("--threads", type=int, default=None,
                        help="torch intra-op threads (default: torch's); 1 is steadier on a CPU shared with other jobs")
+    bench.add_argument("--checkpoint", default=None,
+                       help="VCICN folder whose 8-view inference is timed (default: the shipped one)")
+    bench.add_argument("--inference-steps", default="20,10,5",
+                       help="DDIM step counts timed on the checkpoint (default: 20,10,5)")
     bench.set_defaults(func=bench_vcicn.bench)
     convert = sub.add_parser("convert", help="MVInpainter-O checkpoint -> VCICN diffusers folder")
     convert.add_argument("--checkpoint", required=True, help="MVInpainter-O checkpoint folder or .pt/.safetensors")

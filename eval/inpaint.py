@@ -45,6 +45,7 @@ class InpaintEvalConfig:
     inpaint_radius: int = 3  # OpenCV inpainting radius, pixels
     goal_images: int = 2  # val_hard goal images rendered per object
     fem_agent: str = "splatsearch"  # the agent preset whose FEM (matcher, colour gate, tau_m) scores the views
+    ref_kv: bool | None = None  # None: as the checkpoint was saved; false: Ref-KV off (does VCICN copy view 0?)
     grid_samples: int = 4
     seed: int = 0
 

@@ -54,30 +54,6 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "splatsearch.cli", *args]
 
 
-def loss_curve(losses_jsonl: Path, png: Path) -> float | None:
-    """Plot the training loss of ``losses.jsonl``; returns the last logged loss."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [json.loads(x) for x in losses_jsonl.read_text().splitlines() if x.strip()]
-    train = [(r["step"], r["loss"]) for r in rows if r.get("split") == "train"]
-    val = [(r["step"], r["loss"]) for r in rows if r.get("split") == "validation"]
-    fig, ax = plt.subplots(figsize=(5, 3))
-    if train:
-        ax.plot(*zip(*train), label="train", lw=0.8)
-    if val:
-        ax.plot(*zip(*val), "o-", label="validation")
-    ax.set_xlabel("step")
-    ax.set_ylabel("L_D (Eq. 8)")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
-    return train[-1][1] if train else None
-
-
 def quickstart(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config, save_config
 
@@ -130,6 +106,8 @@ def quickstart(args: argparse.Namespace) -> int:
 
 def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float, log: list[str]) -> str:
     manifest = json.loads((out / "data" / "train" / "manifest.json").read_text())
+    from train.validation import loss_curve
+
     last = loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
     inpaint = (out / "eval" / "summary.md").read_text().split("\n", 2)[2].strip()
     methods = json.loads((out / "eval" / "summary.json").read_text())["methods"]

@@ -219,7 +219,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
 def _common(p) -> None:
     p.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
     p.add_argument("--out", required=True, help="run folder (episodes.jsonl, summary.json, summary.md); resumes")
-    p.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (from train/finetune.py)")
+    p.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (from train/finetune.py); default: "
+                                                      "the one shipped in splatsearch/models/vcicn_embedded")
     p.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
     p.add_argument("--limit", type=int, default=None, help="at most N episodes per split (after sharding)")
     p.add_argument("--num-workers", type=int, default=1, help="episodes run in parallel processes")

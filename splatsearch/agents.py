@@ -4,6 +4,9 @@ A preset is layered: the dataclass defaults of :class:`~splatsearch.agent.AgentC
 preset ``configs/perception/default.yaml`` (SOIM, NVSM, FEM and the backends, which
 ``perception calibrate`` and the recognition lab read too) <- ``configs/agent/splatsearch.yaml`` <- the
 named ablation, which lists only what differs <- ``key=value`` overrides.
+
+An agent that uses VCICN and is given no checkpoint takes the one shipped with the package
+(:data:`~splatsearch.layout.SHIPPED_VCICN`, trained on the embedded homes), and says so.
 """
 
 from __future__ import annotations
@@ -28,6 +31,13 @@ def load_agent_config(name: str, overrides=()):
     return load_config(AgentConfig, "agent", presets if name == "splatsearch" else [*presets, name], overrides)
 
 
+def shipped_vcicn() -> str | None:
+    """The VCICN folder shipped with the package, or None where this installation has none."""
+    from .layout import SHIPPED_VCICN
+
+    return str(SHIPPED_VCICN) if (SHIPPED_VCICN / "model_index.json").is_file() else None
+
+
 class AgentFactory:
     """``(sim, episode) -> SplatSearchAgent`` for an agent preset; picklable, so that worker processes
     build their own. The VCICN pipeline and the backends are loaded once per process, on first use; the
@@ -39,9 +49,14 @@ class AgentFactory:
         self.name, self.checkpoint = name, checkpoint
         self.agent_cfg = load_agent_config(name, agent_overrides)
         if self.agent_cfg.use_vcicn and checkpoint is None:
-            print(f"{name}: no --checkpoint given, so VCICN is off and FEM scores the raw NVSM renders "
-                  "(the no_vcicn ablation)", file=sys.stderr)
-            self.agent_cfg.use_vcicn = False
+            checkpoint = self.checkpoint = shipped_vcicn()
+            if checkpoint is None:
+                print(f"{name}: no --checkpoint given and none shipped, so VCICN is off and FEM scores the raw "
+                      "NVSM renders (the no_vcicn ablation)", file=sys.stderr)
+                self.agent_cfg.use_vcicn = False
+            else:
+                print(f"{name}: no --checkpoint given: VCICN is the shipped checkpoint {checkpoint} (trained on "
+                      "the embedded homes; its MODEL_CARD.md says how)", file=sys.stderr)
         if self.agent_cfg.use_vcicn:
             from .vcicn.pipeline import check_vcicn_folder
 

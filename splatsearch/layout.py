@@ -22,6 +22,10 @@ APPLICATIONS = _WHEEL_APPS if _WHEEL_APPS.is_dir() else _PACKAGE.parent
 CONFIGS = Path(os.environ.get("SPLATSEARCH_CONFIGS") or (
     _PACKAGE / "configs" if (_PACKAGE / "configs").is_dir() else _PACKAGE.parent / "configs"))
 
+#: The VCICN pipeline trained on the embedded homes, shipped in the package (its MODEL_CARD.md: data,
+#: commands, numbers); agents that use VCICN take it when no checkpoint is given.
+SHIPPED_VCICN = _PACKAGE / "models" / "vcicn_embedded"
+
 
 def use_applications() -> None:
     """Make ``import datagen`` (and train, eval, navigate) find this installation's applications."""

@@ -84,8 +84,17 @@ def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards
     assert sorted(p.name for p in out.glob("checkpoint-*")) == ["checkpoint-2"]
     assert (out / "checkpoint-2" / "unet" / "config.json").is_file() and (out / "checkpoint-2" / "unet_ema").is_dir()
     assert (out / "validation" / "step-000002.png").is_file() and (out / "config.yaml").is_file()
+    assert (out / "loss_curve.png").is_file()
+    from diffusers import UNetMotionModel
+
     from splatsearch.vcicn.pipeline import VCICNPipeline
     VCICNPipeline.from_pretrained(out)
+    # the lowest validation loss (step 1) is kept as a pipeline of its own, its weights the EMA's of that step
+    best = json.loads((out / "best" / "step.json").read_text())
+    assert best["step"] == 1 and best["validation_loss"] == pytest.approx(_losses(out, "validation")[1])
+    a, b = (UNetMotionModel.from_pretrained(p / "unet").state_dict() for p in (out / "best", out))
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # one step later the weights differ
+    VCICNPipeline.from_pretrained(out / "best")
     AcceleratorState._reset_state(True)
     assert main(["--config", "tiny", "--train_data", shards[0], "--output_dir", str(out), "--report_to", "none",
                  "--resume_from_checkpoint", "checkpoint-99"]) == 2

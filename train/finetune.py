@@ -17,6 +17,7 @@ it (``--bad_shards skip`` trains without it); Ctrl-C prints one line and exits 1
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import math
@@ -45,7 +46,7 @@ from train.config import TrainConfig, parse_args
 from train.data import SequenceTransform, make_train_loader, make_validation_batches, readable_shards, to_device
 from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
 from train.vae import pretrained_vae
-from train.validation import completion_grid, save_grid, validation_loss
+from train.validation import completion_grid, loss_curve, save_grid, validation_loss
 
 logger = get_logger(__name__, log_level="INFO")
 WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
@@ -133,9 +134,14 @@ def train_micro_step(run: Run, batch: dict, micro_step: int) -> torch.Tensor:
     return loss.detach()
 
 
+BEST = "best"  # output_dir/best: the pipeline at the lowest validation loss so far, with its step.json
+
+
 def validate(run: Run, batches: list[dict], step: int) -> bool:
-    """Validation loss + completion grid (main process); returns True if early stopping says stop."""
+    """Validation loss + completion grid (main process); the pipeline at a new lowest loss goes to
+    ``output_dir/best``. Returns True if early stopping says stop."""
     acc, unet = run.accelerator, run.accelerator.unwrap_model(run.unet)
+    out = Path(run.cfg.output_dir)
     stop = torch.zeros((), device=acc.device)
     if acc.is_main_process:
         if run.ema is not None:
@@ -145,14 +151,19 @@ def validate(run: Run, batches: list[dict], step: int) -> bool:
         loss = validation_loss(unet, run.components, batches, run.cfg.seed, acc.device)
         grid = completion_grid(_pipeline(run, unet), batches[0], run.cfg.validation_inference_steps,
                                run.cfg.validation_guidance_scale, run.cfg.seed)
+        stop += run.stopper.update(loss, step)
+        if run.stopper.best_step == step:  # LoRA is merged into a copy: training goes on with the adapters
+            best = copy.deepcopy(unet) if getattr(unet, "peft_config", None) else unet
+            save_pipeline(_pipeline(run, merged_unet(best)), out / BEST)
+            (out / BEST / "step.json").write_text(json.dumps({"step": step, "validation_loss": loss}) + "\n")
         unet.train()
         if run.ema is not None:
             run.ema.restore(unet.parameters())
-        save_grid(grid, run.cfg.output_dir, step)
+        save_grid(grid, out, step)
         acc.log({"validation_loss": loss}, step=step)
         _log_images(acc, grid, step)
         _append_log(run.log_path, {"step": step, "split": "validation", "loss": loss})
-        stop += run.stopper.update(loss, step)
+        loss_curve(run.log_path, out / "loss_curve.png")
     acc.wait_for_everyone()
     return bool(acc.reduce(stop, reduction="sum").item() > 0)
 
@@ -229,10 +240,8 @@ def save_final(run: Run, step: int) -> None:
         if run.ema is not None:
             run.ema.copy_to(unet.parameters())
         pipe = _pipeline(run, merged_unet(unet).eval())
-        if acc.mixed_precision != "no":  # save the frozen models in full precision
-            pipe.vae.to(dtype=torch.float32)
-            pipe.text_encoder.to(dtype=torch.float32)
         save_pipeline(pipe, Path(run.cfg.output_dir))
+        loss_curve(run.log_path, Path(run.cfg.output_dir) / "loss_curve.png")
         summary = {"steps": step, "best_validation_loss": None if math.isinf(run.stopper.best) else run.stopper.best,
                    "best_validation_step": run.stopper.best_step, "num_processes": acc.num_processes}
         (Path(run.cfg.output_dir) / "training_summary.json").write_text(json.dumps(summary, indent=2))
@@ -243,13 +252,19 @@ def save_final(run: Run, step: int) -> None:
 
 def save_pipeline(pipe, out: Path) -> None:
     """``save_pretrained`` into a temporary folder, then move each part into ``out`` (checkpoints and logs
-    stay), ``model_index.json`` last: an interrupted save leaves no index beside missing parts."""
+    stay), ``model_index.json`` last: an interrupted save leaves no index beside missing parts. The frozen
+    VAE and text encoder are saved in full precision, and then put back in the dtype they ran in."""
     import shutil
 
     partial = out / ".pipeline.tmp"
     if partial.exists():
         shutil.rmtree(partial)
+    dtypes = pipe.vae.dtype, pipe.text_encoder.dtype
+    pipe.vae.to(dtype=torch.float32)
+    pipe.text_encoder.to(dtype=torch.float32)
     pipe.save_pretrained(partial)
+    pipe.vae.to(dtype=dtypes[0])
+    pipe.text_encoder.to(dtype=dtypes[1])
     for part in sorted(partial.iterdir(), key=lambda p: p.name == "model_index.json"):  # the index last
         target = out / part.name
         if target.is_dir():

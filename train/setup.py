@@ -21,7 +21,8 @@ def load_components(cfg: TrainConfig) -> dict:
 
         pipe = VCICNPipeline.from_pretrained(cfg.pretrained_model_name_or_path)
         return {name: getattr(pipe, name) for name in ("unet", "vae", "text_encoder", "tokenizer", "scheduler")}
-    return build_components(load_model_config(cfg.model))
+    # the training resolution is the model's (its UNet's sample_size says so in the saved config)
+    return build_components(load_model_config(cfg.model, [f"resolution={cfg.resolution}"] if cfg.resolution else []))
 
 
 def configure_trainable(unet: UNetMotionModel, cfg: TrainConfig) -> list[torch.nn.Parameter]:

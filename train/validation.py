@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -55,3 +56,28 @@ def save_grid(grid: np.ndarray, out_dir: str | Path, step: int) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), grid[..., ::-1])
     return path
+
+
+def loss_curve(losses_jsonl: Path, png: Path) -> float | None:
+    """Plot the training and validation loss of ``losses.jsonl`` (train/finetune.py) into ``png``;
+    returns the last logged training loss."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(x) for x in losses_jsonl.read_text().splitlines() if x.strip()]
+    train = [(r["step"], r["loss"]) for r in rows if r.get("split") == "train"]
+    val = [(r["step"], r["loss"]) for r in rows if r.get("split") == "validation"]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    if train:
+        ax.plot(*zip(*train), label="train", lw=0.8)
+    if val:
+        ax.plot(*zip(*val), "o-", label="validation")
+    ax.set_xlabel("step")
+    ax.set_ylabel("L_D (Eq. 8)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return train[-1][1] if train else None

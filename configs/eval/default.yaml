@@ -4,5 +4,6 @@ guidance_scale: 1.0       # ours for the tiny model; MVInpainter uses 7.5 for no
 inpaint_radius: 3         # OpenCV Telea / Navier-Stokes radius, pixels
 goal_images: 2            # val_hard goal images rendered per object for goal_matches
 fem_agent: splatsearch    # the agent preset whose FEM (matcher, colour gate, tau_m) scores the views
+ref_kv: null              # null: as the checkpoint was saved; false: Ref-KV off (does VCICN copy view 0's texture?)
 grid_samples: 4
 seed: 0
