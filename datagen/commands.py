@@ -43,7 +43,7 @@ def harvest(args: argparse.Namespace) -> int:
 
 
 def export(args: argparse.Namespace) -> int:
-    from .export import export_hf, export_webdataset
+    from .export import export_hf, export_webdataset, verify_hf
 
     src = str(Path(args.inp) / "shard-*.tar") if Path(args.inp).is_dir() else args.inp
     if args.format == "webdataset":
@@ -51,6 +51,11 @@ def export(args: argparse.Namespace) -> int:
     else:
         n = export_hf(src, Path(args.out))
     print(f"exported {n} samples to {args.out} ({args.format})")
+    if args.verify:
+        if args.format != "hf":
+            raise UserError("--verify reads back a Hugging Face export: use it with --format hf")
+        print(f"verified: all {verify_hf(src, Path(args.out))} samples read back equal to the source "
+              "(renders, masks, targets, metadata)")
     return 0
 
 
@@ -113,6 +118,8 @@ def register_datagen(sub) -> None:
     e.add_argument("--format", choices=("webdataset", "hf"), default="hf",
                    help="webdataset: reshard; hf: a Hugging Face dataset with a card (default: hf)")
     e.add_argument("--samples-per-shard", type=int, default=1000, help="webdataset shard size (default 1000)")
+    e.add_argument("--verify", action="store_true",
+                   help="read the Hugging Face export back and compare every sample with the source")
     e.set_defaults(func=export)
     m = s.add_parser("import-multiview", help="turn folders of multi-view images into samples with generated masks")
     m.add_argument("--in", dest="inp", required=True, help="FOLDER/<sequence>/*.png|jpg")

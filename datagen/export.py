@@ -16,8 +16,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from splatsearch.errors import UserError
 from splatsearch.grids import sample_grid
-from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter, expand_shards, iter_samples
+from splatsearch.shards import (
+    HarvestedSample,
+    SampleMeta,
+    ShardWriter,
+    expand_shards,
+    iter_samples,
+    shard_samples,
+)
 
 
 def export_webdataset(src: str, out: Path, samples_per_shard: int) -> int:
@@ -70,6 +78,26 @@ def export_hf(src: str, out: Path) -> int:
     shutil.rmtree(out, ignore_errors=True)
     tmp.rename(out)
     return len(ds)
+
+
+def verify_hf(src: str, out: Path) -> int:
+    """Read the exported dataset back and compare every sample with its source: key, renders, masks,
+    targets and metadata, exactly. Returns the number compared; raises :class:`UserError` naming the first
+    sample that differs."""
+    from datasets import load_from_disk
+
+    ds, paths = load_from_disk(str(out)), expand_shards(src)
+    expected = sum(shard_samples(p) for p in paths)
+    if len(ds) != expected:
+        raise UserError(f"{out} holds {len(ds)} samples but {src} a different number, {expected}; export it again")
+    n = 0
+    for n, (a, row) in enumerate(zip(iter_samples(paths), ds), 1):
+        b = sample_from_row(row)
+        same = (a.key == b.key and a.meta.to_json() == b.meta.to_json() and np.array_equal(a.renders, b.renders)
+                and np.array_equal(a.masks, b.masks) and np.array_equal(a.targets, b.targets))
+        if not same:
+            raise UserError(f"sample {a.key}: the exported row {n - 1} of {out} differs from the source; export again")
+    return n
 
 
 def dataset_card(ds, paths: list[str]) -> str:

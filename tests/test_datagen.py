@@ -121,7 +121,8 @@ def test_export_to_hf_roundtrips_the_arrays(harvested, tmp_path):
 
     from datagen.export import sample_from_row
 
-    assert main(["datagen", "export", "--in", str(harvested), "--out", str(tmp_path / "hf"), "--format", "hf"]) == 0
+    assert main(["datagen", "export", "--in", str(harvested), "--out", str(tmp_path / "hf"), "--format", "hf",
+                 "--verify"]) == 0
     ds = load_from_disk(str(tmp_path / "hf"))
     originals = list(iter_samples(str(harvested / "shard-*.tar")))
     assert len(ds) == len(originals)
@@ -132,6 +133,15 @@ def test_export_to_hf_roundtrips_the_arrays(harvested, tmp_path):
     assert main(["datagen", "export", "--in", str(harvested), "--out", str(tmp_path / "wds"), "--format",
                  "webdataset", "--samples-per-shard", "2"]) == 0
     assert len(list(iter_samples(str(tmp_path / "wds" / "shard-*.tar")))) == len(originals)
+    from datagen.export import verify_hf
+    from splatsearch.errors import UserError
+
+    ds.select(range(1, len(ds))).save_to_disk(str(tmp_path / "short"))  # one sample lost
+    with pytest.raises(UserError, match="different number"):
+        verify_hf(str(harvested / "shard-*.tar"), tmp_path / "short")
+    ds.select([1, 0, *range(2, len(ds))]).save_to_disk(str(tmp_path / "swapped"))
+    with pytest.raises(UserError, match="differs from the source"):
+        verify_hf(str(harvested / "shard-*.tar"), tmp_path / "swapped")
 
 
 def test_import_multiview(tmp_path):
