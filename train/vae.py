@@ -28,12 +28,17 @@ def _views(batch: dict) -> torch.Tensor:
     return batch["targets"].flatten(0, 1)
 
 
-def fit_vae(vae: AutoencoderKL, loader, steps: int, lr: float, kl_weight: float, seed: int) -> list[float]:
-    """Train ``vae`` in place for ``steps`` batches of ``loader``; returns the reconstruction losses."""
+def fit_vae(vae: AutoencoderKL, loader, steps: int, lr: float, kl_weight: float, seed: int,
+            progress: bool = True) -> list[float]:
+    """Train ``vae`` in place for ``steps`` batches of ``loader`` (with a progress bar); returns the
+    reconstruction losses."""
+    from tqdm import tqdm
+
     torch.manual_seed(seed)
     vae.train().requires_grad_(True)
     opt = torch.optim.AdamW(vae.parameters(), lr=lr)
     losses = []
+    bar = tqdm(total=steps, desc="VAE pretraining", disable=not progress)
     for step, batch in enumerate(loader):
         if step >= steps:
             break
@@ -46,6 +51,9 @@ def fit_vae(vae: AutoencoderKL, loader, steps: int, lr: float, kl_weight: float,
         loss.backward()
         opt.step()
         losses.append(float(loss_rec.detach()))
+        bar.update(1)
+        bar.set_postfix(reconstruction=f"{losses[-1]:.4f}")
+    bar.close()
     vae.eval().requires_grad_(False)
     with torch.no_grad():
         z = torch.cat([vae.encode(_views(b)).latent_dist.mode() for _, b in zip(range(4), loader)])
