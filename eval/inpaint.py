@@ -40,7 +40,7 @@ PAIRED = ("goal_matches", "goal_matched", "rival_matches", "rival_matched")  # c
 
 @dataclass
 class InpaintEvalConfig:
-    num_inference_steps: int = 20
+    num_inference_steps: int = 5  # the full agent's (configs/agent/splatsearch.yaml); MVInpainter runs 50
     guidance_scale: float = 1.0
     inpaint_radius: int = 3  # OpenCV inpainting radius, pixels
     goal_images: int = 2  # val_hard goal images rendered per object

@@ -26,3 +26,7 @@ fem:
   # views, FPR unchanged (docs/recognition.md, round 4)
   appearance_view0: true
   tau_m: 10              # ours, for ASIFT with the gate: chosen in the recognition lab (docs/recognition.md)
+vcicn:
+  # ours: 5 DDIM steps (the paper's MVInpainter runs 50) keep one 8-view call of the shipped tiny VCICN at 128 px
+  # under 1 s on a 2-core CPU; docs/vcicn.md measures what fewer steps cost
+  num_inference_steps: 5

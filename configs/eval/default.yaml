@@ -1,5 +1,5 @@
 # Offline inpainting evaluation.
-num_inference_steps: 20   # ours on CPU; MVInpainter runs 50 DDIM steps
+num_inference_steps: 5    # the full agent's (configs/agent/splatsearch.yaml); MVInpainter runs 50 DDIM steps
 guidance_scale: 1.0       # ours for the tiny model; MVInpainter uses 7.5 for novel views
 inpaint_radius: 3         # OpenCV Telea / Navier-Stokes radius, pixels
 goal_images: 2            # val_hard goal images rendered per object for goal_matches

@@ -5,7 +5,7 @@
 # run of under half an hour on this CPU (docs/vcicn.md says what was tried).
 resolution: 128                # the bench's NVSM views (agent nvsm.image_size=128)
 train_batch_size: 2
-max_train_steps: 2000
+max_train_steps: 1200         # the validation loss had flattened (0.1303 at 1000, 0.1294 at 1200)
 learning_rate: 1.0e-3          # a random-init tiny model needs more than the paper's 1e-4
 lr_warmup_steps: 100
 checkpointing_steps: 200
