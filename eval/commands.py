@@ -31,6 +31,7 @@ def inpaint(args: argparse.Namespace) -> int:
         from splatsearch.vcicn.pipeline import VCICNPipeline
 
         pipe = VCICNPipeline.from_pretrained(args.checkpoint)
+        pipe.set_progress_bar_config(disable=True)  # one bar: the samples'
         if cfg.ref_kv is not None:
             from splatsearch.vcicn.ref_kv import set_ref_kv
 
