@@ -1,0 +1,76 @@
+"""The VCICN checkpoint shipped in the package (splatsearch/models/vcicn_embedded): its size and files, its
+loading with stock diffusers / transformers classes, and one 8-view completion of a held-out harvested
+sample (tests/data/vcicn_heldout_sample.tar, a train home the checkpoint never saw) that fills the missing
+pixels closer to the simulator's views than the raw render does, keeping every known pixel."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from eval.metrics import psnr
+from splatsearch.layout import SHIPPED_VCICN
+from splatsearch.shards import iter_samples
+
+SAMPLE = Path(__file__).parent / "data" / "vcicn_heldout_sample.tar"
+
+
+def test_the_shipped_folder_is_small_safetensors_with_a_model_card():
+    files = [p for p in SHIPPED_VCICN.rglob("*") if p.is_file()]
+    assert sum(p.stat().st_size for p in files) <= 25 * 2 ** 20
+    weights = [p for p in files if p.suffix in (".safetensors", ".bin", ".pt", ".ckpt")]
+    assert {p.parent.name for p in weights} == {"unet", "vae", "text_encoder"}
+    assert all(p.suffix == ".safetensors" for p in weights)
+    card = (SHIPPED_VCICN / "MODEL_CARD.md").read_text()
+    assert "configs/train/embedded.yaml" in card and "eval inpaint" in card
+
+
+def test_stock_classes_load_it_and_it_completes_eight_views():
+    from diffusers import AutoencoderKL, DDPMScheduler, UNetMotionModel
+    from transformers import CLIPTextModel, CLIPTokenizer
+
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    index = json.loads((SHIPPED_VCICN / "model_index.json").read_text())
+    unet = UNetMotionModel.from_pretrained(SHIPPED_VCICN / "unet")
+    assert unet.config.in_channels == 9
+    pipe = VCICNPipeline(unet=unet, vae=AutoencoderKL.from_pretrained(SHIPPED_VCICN / "vae"),
+                         text_encoder=CLIPTextModel.from_pretrained(SHIPPED_VCICN / "text_encoder"),
+                         tokenizer=CLIPTokenizer.from_pretrained(SHIPPED_VCICN / "tokenizer"),
+                         scheduler=DDPMScheduler.from_pretrained(SHIPPED_VCICN / "scheduler"), ref_kv=index["ref_kv"])
+    pipe.set_progress_bar_config(disable=True)
+    (sample,) = list(iter_samples(str(SAMPLE)))
+    assert sample.renders.shape == (8, unet.config.sample_size * 8, unet.config.sample_size * 8, 3)
+    from splatsearch.agent import VCICNRunConfig
+
+    run = VCICNRunConfig()
+    out = pipe(sample.renders[None], sample.masks[None], sample.meta.prompt,
+               num_inference_steps=run.num_inference_steps,
+               guidance_scale=run.guidance_scale, generator=torch.Generator().manual_seed(0)).images[0]
+    assert out.shape == sample.renders.shape and out.dtype == np.uint8
+    known = ~sample.masks
+    np.testing.assert_array_equal(out[known], sample.renders[known])
+    filled = np.mean([psnr(o, t, m) for o, t, m in zip(out[1:], sample.targets[1:], sample.masks[1:])])
+    raw = np.mean([psnr(r, t, m) for r, t, m in zip(sample.renders[1:], sample.targets[1:], sample.masks[1:])])
+    assert filled > raw + 1.0, (filled, raw)
+
+
+def test_agents_take_the_shipped_checkpoint_when_none_is_given(capsys):
+    from splatsearch.agents import AgentFactory
+
+    factory = AgentFactory("splatsearch")
+    assert factory.checkpoint == str(SHIPPED_VCICN) and factory.agent_cfg.use_vcicn
+    assert "shipped checkpoint" in capsys.readouterr().err
+    assert AgentFactory("no_vcicn").checkpoint is None
+
+
+@pytest.mark.parametrize("name", ["unet", "vae", "text_encoder"])
+def test_weights_are_finite(name):
+    from safetensors.torch import load_file
+
+    (path,) = (SHIPPED_VCICN / name).glob("*.safetensors")
+    assert all(torch.isfinite(t).all() for t in load_file(path).values())
