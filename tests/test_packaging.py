@@ -33,6 +33,18 @@ def test_every_package_folder_is_in_the_wheel_and_only_splatsearch_is_top_level(
     assert {p.split(".")[0] for p in listed} == {"splatsearch"}
 
 
+def test_the_wheel_carries_every_file_of_the_shipped_vcicn():
+    from fnmatch import fnmatch
+
+    from splatsearch.layout import SHIPPED_VCICN
+
+    patterns = _setuptools()["package-data"]["splatsearch"]
+    files = [p.relative_to(ROOT / "splatsearch").as_posix() for p in SHIPPED_VCICN.rglob("*") if p.is_file()]
+    assert files and "models/vcicn_embedded/unet/diffusion_pytorch_model.safetensors" in files
+    missing = [f for f in files if not any(fnmatch(f, p) and f.count("/") == p.count("/") for p in patterns)]
+    assert not missing, f"add patterns for {missing} to [tool.setuptools.package-data] in pyproject.toml"
+
+
 def test_a_checkout_finds_its_applications_and_presets_beside_the_package():
     assert layout.APPLICATIONS == ROOT and layout.CONFIGS == ROOT / "configs"
     assert (layout.APPLICATIONS / "train" / "finetune.py").is_file()
