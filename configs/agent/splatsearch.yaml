@@ -1,6 +1,6 @@
 # The full SplatSearch agent (paper IV): what it sets beyond the dataclass defaults of splatsearch/agent.py
-# and configs/perception/default.yaml (every module on, tau_succ = 1 m, N_R = 8, r_v = 1.5 m; VCICN needs
-# --checkpoint, and without one it runs as no_vcicn and says so). Values the paper does not give are ours,
+# and configs/perception/default.yaml (every module on, tau_succ = 1 m, N_R = 8, r_v = 1.5 m; VCICN is
+# --checkpoint's, or without one the shipped splatsearch/models/vcicn_embedded). Values the paper does not give are ours,
 # marked so. tests/test_packaging.py keeps the presets minimal: a key that restates its default fails.
 # NVSM's view source. The paper renders the 3DGS map ("map"); that stays the path to use on a GPU with
 # gsplat at full resolution. Ours, the default here: "hybrid" = the object's RGB-D keyframes reprojected
