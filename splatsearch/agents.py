@@ -87,8 +87,13 @@ class AgentFactory:
 
             pipeline = None
             if self.agent_cfg.use_vcicn:
+                from diffusers.utils import logging as diffusers_logging
+                from transformers.utils import logging as transformers_logging
+
                 from .vcicn.pipeline import VCICNPipeline
 
+                for lib in (diffusers_logging, transformers_logging):  # no loading bars inside the episodes' bar
+                    lib.disable_progress_bar()
                 pipeline = VCICNPipeline.from_pretrained(self.checkpoint)
                 pipeline.set_progress_bar_config(disable=True)
             self._loaded = (make_backends(self.agent_cfg.backends, ground_truth=self._ground_truth), pipeline)
