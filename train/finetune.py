@@ -259,12 +259,13 @@ def save_pipeline(pipe, out: Path) -> None:
     partial = out / ".pipeline.tmp"
     if partial.exists():
         shutil.rmtree(partial)
-    dtypes = pipe.vae.dtype, pipe.text_encoder.dtype
-    pipe.vae.to(dtype=torch.float32)
-    pipe.text_encoder.to(dtype=torch.float32)
+    frozen = [m for m in (pipe.vae, pipe.text_encoder) if m.dtype != torch.float32]
+    dtypes = [m.dtype for m in frozen]
+    for m in frozen:
+        m.to(dtype=torch.float32)
     pipe.save_pretrained(partial)
-    pipe.vae.to(dtype=dtypes[0])
-    pipe.text_encoder.to(dtype=dtypes[1])
+    for m, dtype in zip(frozen, dtypes):
+        m.to(dtype=dtype)
     for part in sorted(partial.iterdir(), key=lambda p: p.name == "model_index.json"):  # the index last
         target = out / part.name
         if target.is_dir():
