@@ -115,54 +115,47 @@ def loader_samples_per_second(shards: str, seed: int, batches: int = 40) -> floa
     return batches * TRAIN_BATCH / (time.perf_counter() - t0)
 
 
-def inference_seconds(seed: int) -> float:
-    """One sequence of 8 views at the tiny preset's resolution, 20 DDIM steps, CFG 7.5."""
+def call_seconds(pipe, resolution: int, steps: int, guidance: float, seed: int, repeats: int = 1) -> float:
+    """Fastest of ``repeats`` calls of ``pipe`` on one sequence of 8 random views and masks at
+    ``resolution``, after a 1-step warm-up."""
     import numpy as np
     import torch
 
+    pipe.set_progress_bar_config(disable=True)
+    rng = np.random.default_rng(seed)
+    images = rng.integers(0, 256, (1, VIEWS, resolution, resolution, 3), dtype=np.uint8)
+    masks = rng.random((1, VIEWS, resolution, resolution)) > 0.5
+    pipe(images, masks, "a photo of a chair", num_inference_steps=1, guidance_scale=guidance)  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        pipe(images, masks, "a photo of a chair", num_inference_steps=steps, guidance_scale=guidance,
+             generator=torch.Generator().manual_seed(seed))
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def inference_seconds(seed: int) -> float:
+    """One sequence of 8 views at the tiny preset's resolution, 20 DDIM steps, CFG 7.5 (random weights)."""
     from splatsearch.vcicn.build import build_components
     from splatsearch.vcicn.config import load_model_config
     from splatsearch.vcicn.pipeline import VCICNPipeline
 
     cfg = load_model_config("tiny")
-    pipe = VCICNPipeline(**build_components(cfg))
-    pipe.set_progress_bar_config(disable=True)
-    rng = np.random.default_rng(seed)
-    images = rng.integers(0, 256, (1, VIEWS, cfg.resolution, cfg.resolution, 3), dtype=np.uint8)
-    masks = rng.random((1, VIEWS, cfg.resolution, cfg.resolution)) > 0.5
-    pipe(images, masks, "a photo of a chair", num_inference_steps=2)  # warm-up
-    t0 = time.perf_counter()
-    pipe(images, masks, "a photo of a chair", num_inference_steps=20, guidance_scale=7.5,
-         generator=torch.Generator().manual_seed(seed))
-    return time.perf_counter() - t0
+    return call_seconds(VCICNPipeline(**build_components(cfg)), cfg.resolution, 20, 7.5, seed)
 
 
 def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, repeats: int = 3) -> dict:
     """Fastest of ``repeats`` 8-view calls of the pipeline in ``folder``, at its resolution, for each DDIM
     step count, with the agent's guidance scale; keyed ``inference_s_checkpoint_<res>px_<n>steps``."""
-    import numpy as np
-    import torch
-
-    from splatsearch.agent import VCICNRunConfig
+    from splatsearch.agents import load_agent_config
     from splatsearch.vcicn.pipeline import VCICNPipeline
 
     pipe = VCICNPipeline.from_pretrained(folder)
-    pipe.set_progress_bar_config(disable=True)
-    res = pipe.unet.config.sample_size * 8
-    guidance = VCICNRunConfig().guidance_scale
-    rng = np.random.default_rng(seed)
-    images = rng.integers(0, 256, (1, VIEWS, res, res, 3), dtype=np.uint8)
-    masks = rng.random((1, VIEWS, res, res)) > 0.5
-    pipe(images, masks, "a photo of a chair", num_inference_steps=1, guidance_scale=guidance)  # warm-up
+    res, guidance = pipe.unet.config.sample_size * 8, load_agent_config("splatsearch").vcicn.guidance_scale
     out = {"checkpoint_guidance_scale": guidance}
     for n in steps:
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            pipe(images, masks, "a photo of a chair", num_inference_steps=n, guidance_scale=guidance,
-                 generator=torch.Generator().manual_seed(seed))
-            times.append(time.perf_counter() - t0)
-        out[f"inference_s_checkpoint_{res}px_{n}steps"] = min(times)
+        out[f"inference_s_checkpoint_{res}px_{n}steps"] = call_seconds(pipe, res, n, guidance, seed, repeats)
     return out
 
 

@@ -14,6 +14,7 @@ from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, check_h
 
 
 def inpaint(args: argparse.Namespace) -> int:
+    from splatsearch.agents import load_agent_config
     from splatsearch.config import load_config, save_config
 
     from .inpaint import METHODS, GoalScorer, InpaintEvalConfig, evaluate, summary_markdown
@@ -23,6 +24,9 @@ def inpaint(args: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"unknown method(s) {unknown}; choose from {','.join(METHODS)}")
     cfg = load_config(InpaintEvalConfig, "eval", args.config, args.overrides)
+    run = load_agent_config(cfg.agent).vcicn  # VCICN as the agent runs it, unless the config says otherwise
+    cfg.num_inference_steps = run.num_inference_steps if cfg.num_inference_steps is None else cfg.num_inference_steps
+    cfg.guidance_scale = run.guidance_scale if cfg.guidance_scale is None else cfg.guidance_scale
     pipe = None
     if "vcicn" in methods:
         if args.checkpoint is None:
@@ -39,7 +43,7 @@ def inpaint(args: argparse.Namespace) -> int:
     data = str(Path(args.data) / "shard-*.tar") if Path(args.data).is_dir() else args.data
     out = Path(args.out)
     save_config(cfg, out)
-    summary = evaluate(data, out, methods, pipe, cfg, GoalScorer(cfg.fem_agent), args.limit)
+    summary = evaluate(data, out, methods, pipe, cfg, GoalScorer(cfg.agent), args.limit)
     print(summary_markdown(summary, methods))
     print(f"-> {out / 'summary.json'}, grids in {out / 'grids'}")
     return 0

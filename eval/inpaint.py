@@ -9,7 +9,7 @@ each completed pixel agrees with the neighbouring view's pixel of the same surfa
 the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`, dB).
 
 The task metrics are FEM's (paper IV.E), with the matcher, colour gate and tau_m of an agent preset
-(``fem_agent``, the full agent's by default): s_max = max_i E(I^g, v_i) over views 0..N_R (view 0 the
+(``agent``, the full agent's by default): s_max = max_i E(I^g, v_i) over views 0..N_R (view 0 the
 observation, as harvested; 1..N_R completed), each view's E read inside the object's true mask.
 ``goal_matches`` is s_max against the object's own goal images, rendered from val_hard viewpoints
 (mean over them) and ``goal_matched`` the share of those with s_max >= tau_m; ``rival_*`` the same against
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -40,11 +40,11 @@ PAIRED = ("goal_matches", "goal_matched", "rival_matches", "rival_matched")  # c
 
 @dataclass
 class InpaintEvalConfig:
-    num_inference_steps: int = 5  # the full agent's (configs/agent/splatsearch.yaml); MVInpainter runs 50
-    guidance_scale: float = 1.0
+    agent: str = "splatsearch"  # the agent preset whose VCICN settings and FEM (matcher, colour gate, tau_m) are used
+    num_inference_steps: int | None = None  # None: the agent's (vcicn.num_inference_steps); MVInpainter runs 50
+    guidance_scale: float | None = None  # None: the agent's (vcicn.guidance_scale)
     inpaint_radius: int = 3  # OpenCV inpainting radius, pixels
     goal_images: int = 2  # val_hard goal images rendered per object
-    fem_agent: str = "splatsearch"  # the agent preset whose FEM (matcher, colour gate, tau_m) scores the views
     ref_kv: bool | None = None  # None: as the checkpoint was saved; false: Ref-KV off (does VCICN copy view 0?)
     grid_samples: int = 4
     seed: int = 0
@@ -76,6 +76,7 @@ class GoalImage:
 
     rgb: np.ndarray   # (H, W, 3) uint8
     mask: np.ndarray  # (H, W) bool: the object
+    fem_inputs: tuple | None = field(default=None, repr=False)  # its features and appearance, once computed
 
 
 class SceneOracle:
@@ -154,7 +155,6 @@ class GoalScorer:
         agent = load_agent_config(agent_preset)
         self.fem, self.dilate_px = agent.fem, agent.nvsm.object_mask_dilate_px
         self.matcher = make_matcher(agent.backends.matcher, agent.backends.matcher_path, agent.backends)
-        self._prepared: dict[int, tuple] = {}
 
     def s_max(self, goals: list[GoalImage], views, object_masks) -> list[int]:
         """s_max of ``views`` (N, H, W, 3) uint8 against each goal; ``object_masks`` (N, H, W) bool, grown
@@ -165,10 +165,10 @@ class GoalScorer:
         masks = [dilate_mask(m, self.dilate_px) for m in object_masks]
         out = []
         for g in goals:
-            if id(g) not in self._prepared:
-                self._prepared[id(g)] = (g, goal_features(g.rgb, self.matcher, g.mask if self.fem.on_object else None),
-                                         object_appearance(g.rgb, g.mask) if self.fem.appearance_min > 0 else None)
-            _, features, appearance = self._prepared[id(g)]
+            if g.fem_inputs is None:
+                g.fem_inputs = (goal_features(g.rgb, self.matcher, g.mask if self.fem.on_object else None),
+                                object_appearance(g.rgb, g.mask) if self.fem.appearance_min > 0 else None)
+            features, appearance = g.fem_inputs
             out.append(object_score(g.rgb, views, self.matcher, self.fem, masks, features, appearance).s_max)
         return out
 

@@ -45,9 +45,9 @@ def test_stock_classes_load_it_and_it_completes_eight_views():
     pipe.set_progress_bar_config(disable=True)
     (sample,) = list(iter_samples(str(SAMPLE)))
     assert sample.renders.shape == (8, unet.config.sample_size * 8, unet.config.sample_size * 8, 3)
-    from splatsearch.agent import VCICNRunConfig
+    from splatsearch.agents import load_agent_config
 
-    run = VCICNRunConfig()
+    run = load_agent_config("splatsearch").vcicn  # as the full agent runs it
     out = pipe(sample.renders[None], sample.masks[None], sample.meta.prompt,
                num_inference_steps=run.num_inference_steps,
                guidance_scale=run.guidance_scale, generator=torch.Generator().manual_seed(0)).images[0]
