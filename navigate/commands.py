@@ -106,6 +106,10 @@ def run(args: argparse.Namespace) -> int:
                   args.pictures, args.num_workers, args.animation, args.scenes_dir)
     print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
           f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
+    if s["module_s_per_step"]:
+        from .runner import module_table
+
+        print(module_table(s))
     return 0
 
 

@@ -65,6 +65,9 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig, on_step: Callable[[i
     out["module_seconds"] = dict(report.module_seconds) or {"agent_total": seconds}
     if report.step_seconds:
         out["main_loop_s_per_step"] = float(np.median(report.step_seconds))
+    if report.step_module_seconds:  # each module's median and mean seconds per step of this episode
+        out["module_s_per_step"] = {k: {"median": float(np.median(v)), "mean": float(np.mean(v))}
+                                    for k, v in sorted(report.step_module_seconds.items())}
     if report.map_snapshot is not None:
         out["agent_map"] = report.map_snapshot
     for k in ("stop_reason", "recognitions"):
@@ -223,11 +226,23 @@ def summarize(rows: list[dict]) -> dict:
             "mean_steps": (sum(r["steps"] for r in ok) / len(ok)) if ok else None,
             "main_loop_s_per_step": (float(np.median([r["main_loop_s_per_step"] for r in ok]))
                                      if ok and all("main_loop_s_per_step" in r for r in ok) else None),
+            "module_s_per_step": module_step_seconds(ok),
             "episodes_per_hour": 3600.0 / float(np.mean(timed)) if timed else None,
             "near_goal_no_success": sum(r["distance_to_goal"] < metrics.NEAR_GOAL_M and not r["success"] for r in ok),
             "explored_stops": sum(r.get("agent_stop_reason") == "explored" for r in ok),
             "unreachable_stops": sum(r.get("agent_stop_reason") in UNREACHABLE_STOPS for r in ok),
             **recognition_summary(ok)}
+
+
+def module_step_seconds(rows: list[dict]) -> dict[str, dict[str, float]]:
+    """Per module: the median over episodes of its median seconds per step, and its mean seconds per step
+    over all steps (a module that runs on some steps only, as NVSM, has median 0 and a mean above it)."""
+    rows = [r for r in rows if "module_s_per_step" in r]
+    names = sorted({k for r in rows for k in r["module_s_per_step"]})
+    steps = sum(r["steps"] for r in rows)
+    return {k: {"median": float(np.median([r["module_s_per_step"].get(k, {"median": 0.0})["median"] for r in rows])),
+                "mean": sum(r["module_s_per_step"].get(k, {"mean": 0.0})["mean"] * r["steps"] for r in rows) / steps}
+            for k in names}
 
 
 def recognition_summary(rows: list[dict]) -> dict:
@@ -269,6 +284,15 @@ def paired_differences(rows: list[dict], baseline: list[dict], seed: int = 0) ->
                                          clusters=homes)._asdict() for m in ("success", "spl")}}
 
 
+def module_table(s: dict) -> str:
+    """The seconds per step of each module and of the main loop (VCICN excluded), as a markdown table."""
+    lines = ["| module | median s / step | mean s / step |", "|---|---|---|"]
+    lines += [f"| {k} | {v['median']:.4f} | {v['mean']:.4f} |" for k, v in s["module_s_per_step"].items()]
+    if s.get("main_loop_s_per_step") is not None:
+        lines.append(f"| main loop (VCICN excluded) | {s['main_loop_s_per_step']:.4f} | - |")
+    return "\n".join(lines)
+
+
 def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> dict:
     s = summarize(rows)
     out = Path(out_dir)
@@ -277,6 +301,8 @@ def write_summary(rows: list[dict], out_dir: str | os.PathLike, title: str) -> d
           f"| {s['episodes']} | {s['homes']} | {s['errors']} | "
           f"{format_ci(s['success_rate'], s['success_rate_ci95'])} | {format_ci(s['spl'], s['spl_ci95'])} |", "",
           "[low, high]: 95% home-clustered bootstrap intervals (a home's episodes resampled together; BCa)."]
+    if s["module_s_per_step"]:
+        md += ["", module_table(s)]
     (out / "summary.md").write_text("\n".join(md) + "\n")
     return s
 

@@ -175,6 +175,7 @@ class SplatSearchAgent:
         self.steps, self.last_action, self.last_position = 0, None, None
         self.module_seconds: dict[str, float] = defaultdict(float)
         self.step_seconds: list[float] = []
+        self.step_module_seconds: dict[str, list[float]] = defaultdict(list)
         self.stop_reason: str | None = None
 
     def close(self) -> None:
@@ -183,7 +184,7 @@ class SplatSearchAgent:
 
     # ---- one timestep --------------------------------------------------------------------------
     def act(self, obs: Observation) -> Action:
-        t0, vcicn0 = time.perf_counter(), self.module_seconds["vcicn"]
+        t0, before = time.perf_counter(), dict(self.module_seconds)
         self.steps += 1
         pose = obs.pose_c2w
         self.floor_y = float(pose[1, 3]) - self.cfg.camera_height_m  # the floor under the robot, from its camera
@@ -202,7 +203,10 @@ class SplatSearchAgent:
             action = self._ep(xz, yaw)
         self.last_action, self.last_position = action, xz
         # the main loop's own time (MGM + SOIM + NVSM + FEM + EP), VCICN excluded
-        self.step_seconds.append(time.perf_counter() - t0 - (self.module_seconds["vcicn"] - vcicn0))
+        spent = {k: v - before.get(k, 0.0) for k, v in self.module_seconds.items()}
+        self.step_seconds.append(time.perf_counter() - t0 - spent.get("vcicn", 0.0))
+        for k, v in spent.items():
+            self.step_module_seconds[k].append(v)
         return action
 
     @contextlib.contextmanager
@@ -300,7 +304,9 @@ class SplatSearchAgent:
         self._collect(block=not self.cfg.vcicn.asynchronous)
 
     def episode_report(self) -> EpisodeReport:
-        return EpisodeReport(dict(self.module_seconds), list(self.step_seconds), self.stop_reason,
+        n = len(self.step_seconds)  # a module first timed at step k spent nothing in the steps before
+        per_step = {k: [0.0] * (n - len(v)) + v for k, v in self.step_module_seconds.items()}
+        return EpisodeReport(dict(self.module_seconds), list(self.step_seconds), per_step, self.stop_reason,
                              self.recognitions, self.map_snapshot(), self.matched)
 
     def map_snapshot(self, stride: int = 4) -> dict:

@@ -16,9 +16,11 @@ fill its holes, and the mask where neither has data. Both expose the map's ``ren
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import geometry
 from .gaussians.online_map import MapRender
@@ -112,67 +114,93 @@ class ReprojectionViews:
 
     def render(self, pose_c2w: np.ndarray, K: np.ndarray, width: int, height: int) -> MapRender:
         frames = self._nearest_frames(np.asarray(pose_c2w)[:3, 3])
-        points = np.concatenate([f.points for f in frames])
-        colors = np.concatenate([f.colors for f in frames])
-        footprint = np.concatenate([f.footprint for f in frames])
-        return forward_warp(points, colors, footprint, pose_c2w, K, width, height, self.config)
+        return forward_warp([f.points for f in frames], [f.colors for f in frames], [f.footprint for f in frames],
+                            pose_c2w, K, width, height, self.config)
 
 
 def forward_warp(points: np.ndarray, colors: np.ndarray, footprint: np.ndarray, pose_c2w: np.ndarray, K: np.ndarray,
                  width: int, height: int, config: ReprojectionConfig | None = None) -> MapRender:
     """Z-buffered splatting of coloured world points into one camera, each a square of its source pixel's
     size there (``footprint`` (P,) metres x focal / depth, 1 to ``max_splat_px`` pixels), then the 3x3 depth
-    test; opacity 1 where a point landed, 0 in the holes."""
+    test; opacity 1 where a point landed, 0 in the holes. ``points`` may be a list of (P_i, 3) arrays with
+    matching lists of colours and footprints (one per keyframe: nothing is concatenated)."""
     cfg = config or ReprojectionConfig()
-    uv, z = geometry.project(np.asarray(points, np.float64), np.asarray(pose_c2w, np.float64), K)
-    ok = (z > cfg.min_depth_m) & (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
-    uv, z, colors = uv[ok], z[ok], colors[ok]
-    # pixels per point (1e-3: the same camera gives exactly 1, not 1 + rounding)
-    side = np.clip(np.ceil(footprint[ok] * K[0, 0] / z - 1e-3), 1, cfg.max_splat_px).astype(np.int64)
-    us, vs, zs, cs = [np.zeros(0)], [np.zeros(0)], [np.zeros(0)], [np.zeros((0, 3), np.uint8)]
-    for k in np.unique(side):  # a k x k square centred on the projection
-        sel = side == k
-        offsets = np.arange(k) - (k - 1) / 2.0
-        du, dv = np.meshgrid(offsets, offsets)
-        us.append(np.floor(uv[sel, 0, None] + du.ravel()[None]).ravel())
-        vs.append(np.floor(uv[sel, 1, None] + dv.ravel()[None]).ravel())
-        zs.append(np.repeat(z[sel], k * k))
-        cs.append(np.repeat(colors[sel], k * k, axis=0))
-    u, v = np.concatenate(us).astype(np.int64), np.concatenate(vs).astype(np.int64)
-    z, colors = np.concatenate(zs), np.concatenate(cs)
-    ok = (u >= 0) & (u < width) & (v >= 0) & (v < height)
-    pix, z, colors = v[ok] * width + u[ok], z[ok], colors[ok]
-    order = np.lexsort((z, pix))  # by pixel, nearest first
-    first = np.unique(pix[order], return_index=True)[1]
-    win = order[first]
-    depth = np.full(height * width, np.inf)
-    rgb = np.zeros((height * width, 3), np.uint8)
-    depth[pix[win]], rgb[pix[win]] = z[win], colors[win]
-    depth, rgb = _depth_test(depth.reshape(height, width), rgb.reshape(height, width, 3), cfg.see_through_ratio)
+    groups = list(zip(points, colors, footprint)) if isinstance(points, list) else [(points, colors, footprint)]
+    w2c = geometry.invert_pose(np.asarray(pose_c2w, np.float64))
+    K = np.asarray(K, np.float64)
+    depth = np.full((height, width), np.inf)
+    rgb = np.zeros((height, width, 3), np.uint8)
+    for p, c, f in groups:
+        _splat(np.ascontiguousarray(p, np.float32), np.ascontiguousarray(c, np.uint8),
+               np.ascontiguousarray(f, np.float32), w2c, K, float(cfg.min_depth_m), int(cfg.max_splat_px), depth, rgb)
+    depth, rgb = _depth_test(depth, rgb, cfg.see_through_ratio)
     hit = np.isfinite(depth)
     return MapRender(rgb, np.where(hit, depth, 0.0).astype(np.float32), hit.astype(np.float32))
 
 
+@njit(cache=True)
+def _splat(points, colors, footprint, w2c, K, min_depth, max_splat, depth, rgb):  # pragma: no cover (numba)
+    """The z-buffer of :func:`forward_warp`, in place on ``depth`` [H, W] (inf = empty) and ``rgb``: point i
+    projects to (u, v) (pixel centres at +0.5) at depth z and covers the k x k pixels floor(u + o), o in
+    arange(k) - (k - 1) / 2, k = clip(ceil(footprint x fx / z - 1e-3), 1, max_splat); the nearest wins, the
+    earlier point on a tie."""
+    height, width = depth.shape
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    for i in range(points.shape[0]):
+        x, y, zw = float(points[i, 0]), float(points[i, 1]), float(points[i, 2])
+        z = w2c[2, 0] * x + w2c[2, 1] * y + w2c[2, 2] * zw + w2c[2, 3]
+        if not z > min_depth:
+            continue
+        u = (w2c[0, 0] * x + w2c[0, 1] * y + w2c[0, 2] * zw + w2c[0, 3]) / z * fx + cx
+        v = (w2c[1, 0] * x + w2c[1, 1] * y + w2c[1, 2] * zw + w2c[1, 3]) / z * fy + cy
+        if not (u >= 0.0 and u < width and v >= 0.0 and v < height):
+            continue
+        k = min(max(int(math.ceil(footprint[i] * fx / z - 1e-3)), 1), max_splat)
+        half = (k - 1) / 2.0
+        for a in range(k):
+            row = int(math.floor(v + a - half))
+            if row < 0 or row >= height:
+                continue
+            for b in range(k):
+                col = int(math.floor(u + b - half))
+                if col < 0 or col >= width or not z < depth[row, col]:
+                    continue
+                depth[row, col] = z
+                rgb[row, col, 0], rgb[row, col, 1], rgb[row, col, 2] = colors[i, 0], colors[i, 1], colors[i, 2]
+
+
 def _depth_test(depth: np.ndarray, rgb: np.ndarray, ratio: float, min_front: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Replace each see-through pixel, one with at least ``min_front`` of its 8 neighbours nearer by
-    ``ratio``, by the nearest of them: a far point showing through a near surface's cracks is hidden,
-    silhouettes keep their edge, and empty pixels (``depth`` inf) stay holes."""
+    ``ratio``, by the nearest of them (the first in row-major order on a tie): a far point showing through
+    a near surface's cracks is hidden, silhouettes keep their edge, and empty pixels (``depth`` inf) stay
+    holes. Every test reads the input depth, not pixels already replaced."""
+    out_d, out_c = depth.copy(), rgb.copy()
+    _replace_see_through(depth, rgb, float(ratio), int(min_front), out_d, out_c)
+    return out_d, out_c
+
+
+@njit(cache=True)
+def _replace_see_through(depth, rgb, ratio, min_front, out_d, out_c):  # pragma: no cover (numba)
     h, w = depth.shape
-    dp = np.pad(depth, 1, constant_values=np.inf)
-    cp = np.pad(rgb, ((1, 1), (1, 1), (0, 0)))
-    best_d, best_c = np.full_like(depth, np.inf), rgb.copy()
-    front = np.zeros(depth.shape, np.int64)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            if dy == dx == 0:
+    for y in range(h):
+        for x in range(w):
+            d = depth[y, x]
+            if not math.isfinite(d):
                 continue
-            nd = dp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
-            front += nd * ratio < depth
-            better = nd < best_d
-            best_d = np.where(better, nd, best_d)
-            best_c = np.where(better[..., None], cp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w], best_c)
-    replace = np.isfinite(depth) & (front >= min_front)
-    return np.where(replace, best_d, depth), np.where(replace[..., None], best_c, rgb)
+            front, best, by, bx = 0, math.inf, -1, -1
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    yy, xx = y + dy, x + dx
+                    if (dy == 0 and dx == 0) or yy < 0 or yy >= h or xx < 0 or xx >= w:
+                        continue
+                    nd = depth[yy, xx]
+                    if nd * ratio < d:
+                        front += 1
+                    if nd < best:
+                        best, by, bx = nd, yy, xx
+            if front >= min_front:
+                out_d[y, x] = best
+                out_c[y, x, 0], out_c[y, x, 1], out_c[y, x, 2] = rgb[by, bx, 0], rgb[by, bx, 1], rgb[by, bx, 2]
 
 
 class HybridViews:

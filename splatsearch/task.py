@@ -41,6 +41,7 @@ class EpisodeReport:
 
     module_seconds: dict[str, float] = field(default_factory=dict)  # per module, summed over the episode
     step_seconds: list[float] = field(default_factory=list)  # the main loop's time per step
+    step_module_seconds: dict[str, list[float]] = field(default_factory=dict)  # per module, its time in each step
     stop_reason: str | None = None
     recognitions: list | None = None  # FEM's decisions (an agent that recognises nothing: None)
     map_snapshot: dict | None = None  # the agent's map for the top-down picture (None: it keeps none)

@@ -100,6 +100,12 @@ def test_ablation_switches_change_behaviour(home):
         seen[name] = agent
     assert seen["full"].value_map.confidence.max() > 0 and seen["no_scs"].value_map.confidence.max() == 0
     assert all(r.source == "frame" for r in seen["no_nvsm"].recognitions) and seen["no_nvsm"].recognitions
+    report = seen["no_nvsm"].episode_report()  # each module's seconds in each step add up to its total
+    assert set(report.step_module_seconds) == set(report.module_seconds) >= {"mgm_gaussians", "soim", "ep"}
+    for k, per_step in report.step_module_seconds.items():
+        assert len(per_step) == 12 and sum(per_step) == pytest.approx(report.module_seconds[k])
+    loop = np.array(report.step_seconds)
+    assert np.all(loop >= sum(np.array(v) for v in report.step_module_seconds.values()) - 1e-9)
 
 
 class _Precomputed:

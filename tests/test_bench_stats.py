@@ -132,3 +132,23 @@ def test_stops_without_a_match_are_counted_by_reason():
     rows = [{**_row(f"s/{i}", 0, 0, 0.0), **({"agent_stop_reason": r} if r else {})} for i, r in enumerate(reasons)]
     s = summarize(rows)
     assert (s["explored_stops"], s["unreachable_stops"], s["homes"]) == (2, 2, 6)
+
+
+def test_module_seconds_per_step_by_hand(tmp_path):
+    """Per module: the median over episodes of each episode's median, and the mean over all steps (an
+    episode weighs by its steps); a module an episode never ran counts 0 there; summary.md tabulates it."""
+    from navigate.runner import module_step_seconds
+
+    rows = [{"scene_id": "a", "episode_id": "1", "success": 1.0, "spl": 0.5, "distance_to_goal": 0.0, "steps": 10,
+             "module_s_per_step": {"map": {"median": 0.1, "mean": 0.2}, "nvsm": {"median": 0.0, "mean": 0.05}}},
+            {"scene_id": "b", "episode_id": "2", "success": 0.0, "spl": 0.0, "distance_to_goal": 3.0, "steps": 30,
+             "module_s_per_step": {"map": {"median": 0.3, "mean": 0.4}}},
+            {"scene_id": "c", "episode_id": "3", "success": 0.0, "spl": 0.0, "distance_to_goal": 3.0, "steps": 20,
+             "module_s_per_step": {"map": {"median": 0.2, "mean": 0.1}}}]
+    s = module_step_seconds(rows)
+    assert s["map"]["median"] == pytest.approx(0.2)
+    assert s["map"]["mean"] == pytest.approx((10 * 0.2 + 30 * 0.4 + 20 * 0.1) / 60)
+    assert s["nvsm"] == pytest.approx({"median": 0.0, "mean": 10 * 0.05 / 60})
+    write_summary(rows, tmp_path, "t")
+    assert "| map | 0.2000 | 0.2667 |" in (tmp_path / "summary.md").read_text()
+

@@ -134,6 +134,6 @@ def test_map_fidelity_on_training_and_novel_views():
         seen = m.render(novel, K, W, H)
         scores.append((psnr(m.render(train[1], K, W, H).rgb, box_room_frame(train[1], K, W, H)[0]),
                        psnr(seen.rgb, box_room_frame(novel, K, W, H)[0], seen.opacity >= 0.5)))
-    assert scores[1][0] > 29.0 and scores[1][1] > 25.9  # the default, 2 iterations
+    assert scores[0][0] > 27.5 and scores[0][1] > 25.0  # the default, 1 iteration
     for (train_a, novel_a), (train_b, novel_b) in zip(scores, scores[1:]):
         assert train_b > train_a - 0.2 and novel_b > novel_a - 0.2

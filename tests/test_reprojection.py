@@ -125,3 +125,60 @@ def test_views_use_the_frames_seen_from_the_nearest_directions():
     v = ReprojectionViews(frames, center, ReprojectionConfig(frames_per_view=2))
     near = v._nearest_frames(np.array([1.0, 0.0, 1.2]))
     assert [f.position.tolist() for f in near] == [[0, 0, 3], [3, 0, 0]]
+
+
+def _splat_by_hand(points, colors, footprint, pose, K, width, height, max_splat):
+    """forward_warp's z-buffer written pixel by pixel: nearest point wins, the earlier on a tie."""
+    depth, rgb = np.full((height, width), np.inf), np.zeros((height, width, 3), np.uint8)
+    uv, z = geometry.project(points.astype(np.float64), pose, K)
+    for i in range(len(points)):
+        u, v = uv[i]
+        if not (z[i] > 0.05 and 0 <= u < width and 0 <= v < height):
+            continue
+        k = int(np.clip(np.ceil(footprint[i] * K[0, 0] / z[i] - 1e-3), 1, max_splat))
+        for a in range(k):
+            for b in range(k):
+                row, col = int(np.floor(v + a - (k - 1) / 2)), int(np.floor(u + b - (k - 1) / 2))
+                if 0 <= row < height and 0 <= col < width and z[i] < depth[row, col]:
+                    depth[row, col], rgb[row, col] = z[i], colors[i]
+    return depth, rgb
+
+
+def _depth_test_by_hand(depth, rgb, ratio, min_front=4):
+    out_d, out_c = depth.copy(), rgb.copy()
+    h, w = depth.shape
+    for y in range(h):
+        for x in range(w):
+            if not np.isfinite(depth[y, x]):
+                continue
+            nbrs = [(y + dy, x + dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)
+                    if (dy or dx) and 0 <= y + dy < h and 0 <= x + dx < w]
+            if sum(depth[p] * ratio < depth[y, x] for p in nbrs) >= min_front:
+                best = min(nbrs, key=lambda p: depth[p])  # min keeps the first of equal depths
+                out_d[y, x], out_c[y, x] = depth[best], rgb[best]
+    return out_d, out_c
+
+
+def test_forward_warp_equals_the_z_buffer_and_depth_test_written_by_hand():
+    """Random points at 1-4 m with splats of 1-4 px, as lists of keyframes and as one array."""
+    from splatsearch.reprojection import _depth_test, forward_warp
+
+    rng = np.random.default_rng(3)
+    K = geometry.intrinsics_from_hfov(24, 20, 70.0)
+    pose = geometry.look_at(np.array([0.1, 1.0, -0.2]), np.array([0.3, 0.9, 3.0]))
+    pts = np.stack([rng.uniform(-1.5, 2.0, 600), rng.uniform(0.0, 2.0, 600), rng.uniform(1.0, 4.0, 600)], 1)
+    pts[300:320] = pts[280:300]  # exact duplicates: the earlier point wins
+    colors = rng.integers(0, 256, (600, 3)).astype(np.uint8)
+    footprint = rng.uniform(0.002, 0.3, 600).astype(np.float32)
+    depth, rgb = _splat_by_hand(pts.astype(np.float32), colors, footprint, pose, K, 24, 20, 4)
+    want_d, want_c = _depth_test_by_hand(depth, rgb, 1.05)
+    assert (want_d != depth).any()  # the case exercises the see-through test
+    got_d, got_c = _depth_test(depth, rgb, 1.05)
+    assert np.array_equal(got_d, want_d) and np.array_equal(got_c, want_c)
+    one = forward_warp(pts.astype(np.float32), colors, footprint, pose, K, 24, 20)
+    split = forward_warp([pts[:250].astype(np.float32), pts[250:].astype(np.float32)], [colors[:250], colors[250:]],
+                         [footprint[:250], footprint[250:]], pose, K, 24, 20)
+    for r in (one, split):
+        hit = np.isfinite(want_d)
+        assert np.array_equal(r.opacity, hit.astype(np.float32)) and np.array_equal(r.rgb, want_c)
+        np.testing.assert_allclose(r.depth, np.where(hit, want_d, 0.0), rtol=1e-6)

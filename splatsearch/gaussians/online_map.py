@@ -50,7 +50,7 @@ class MapConfig:
     init_opacity: float = 0.95
     min_depth: float = 0.1  # metres; observed depth outside [min, max] is invalid
     max_depth: float = 10.0
-    iterations: int = 2  # Adam iterations per frame
+    iterations: int = 1  # Adam iterations per frame
     keyframe_every: int = 4  # frames between keyframes
     keyframe_window: int = 1  # keyframes optimised with the current frame each iteration
     keyframes_kept: int = 8  # most recent keyframes the window is drawn from
