@@ -124,7 +124,9 @@ def _recognition_parser(s) -> None:
     r.add_argument("--view0", choices=("frame", "crop"), default="frame",
                    help="FEM's view 0 of the rendered sources: the whole robot frame (default, as fem.view0) or "
                         "NVSM's square crop of it")
-    r.add_argument("--cache", default="runs/lab", help="explorations and views are cached here (default runs/lab)")
+    r.add_argument("--cache", default="runs/lab",
+                   help="explorations and views are cached under this folder, one subfolder per robot camera size "
+                        "(default runs/lab: runs/lab/robot_160x120/explore, .../views)")
     r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
     r.add_argument("--num-workers", type=positive_int, default=2, help="processes for exploring and rendering")
     r.set_defaults(func=recognition.recognition)

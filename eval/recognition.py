@@ -480,7 +480,7 @@ def recognition(args: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
     nav = load_config(NavigateConfig, "navigate", args.config, args.overrides)
-    cache = Path(args.cache)
+    cache = Path(args.cache) / f"robot_{nav.sim.camera.width}x{nav.sim.camera.height}"  # explorations differ by size
     homes = [f"embedded/val/{i}" for i in args.scenes]
     tag = "_".join(args.nvsm) or "default"
     jobs = [(h, str(cache), nav.sim, args.steps, args.per_scene, args.seed) for h in homes]
