@@ -5,7 +5,8 @@ The bench measures, on this machine and in one run: a tiny-preset training step 
 stepped bare (loss, backward, AdamW), the loader's throughput with 2 workers, a tiny 8-view 20-step
 inference, the parameter counts of both presets (built on the meta device: no weights needed) and the
 seconds of one 8-view call of a checkpoint (default: the shipped one) at its resolution, per DDIM step
-count, with the agent's guidance scale (what ``navigate`` runs).
+count, with the agent's guidance scale (what ``navigate`` runs), and its VAE's ceiling: the PSNR / SSIM
+of harvested target views encoded and decoded with no diffusion (``--ceiling-data``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def bench(args: argparse.Namespace) -> int:
         results["checkpoint"] = str(checkpoint)
         steps = [int(x) for x in args.inference_steps.split(",")]
         results.update(checkpoint_inference_seconds(checkpoint, steps, args.seed))
+        if args.ceiling_data is not None:
+            results.update(vae_ceiling(checkpoint, args.ceiling_data))
     _print_table(results)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -157,6 +160,27 @@ def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, repea
     for n in steps:
         out[f"inference_s_checkpoint_{res}px_{n}steps"] = call_seconds(pipe, res, n, guidance, seed, repeats)
     return out
+
+
+def vae_ceiling(folder: str, data: str, limit: int = 20) -> dict:
+    """PSNR (dB) and SSIM of the target views of ``data`` (a harvest folder, shard or glob; its first
+    ``limit`` samples) through the checkpoint's VAE alone: the ceiling of any of its completions."""
+    import numpy as np
+
+    from eval.metrics import psnr, ssim
+    from splatsearch.shards import iter_samples
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    pipe = VCICNPipeline.from_pretrained(folder)
+    pairs = []
+    for n, sample in enumerate(iter_samples(data)):
+        if n >= limit:
+            break
+        pairs += zip(pipe.reconstruct(sample.targets[None])[0], sample.targets)
+    if not pairs:
+        raise UserError(f"--ceiling-data {data} holds no sample")
+    return {"vae_ceiling_views": len(pairs), "vae_ceiling_psnr_db": float(np.mean([psnr(a, b) for a, b in pairs])),
+            "vae_ceiling_ssim": float(np.mean([ssim(a, b) for a, b in pairs]))}
 
 
 def parameter_counts() -> dict:

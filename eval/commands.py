@@ -56,9 +56,10 @@ def register_eval(sub) -> None:
     i.add_argument("--checkpoint", default=None, help="VCICN diffusers folder (needed for the vcicn method)")
     i.add_argument("--data", required=True, help="harvest folder or shard glob with simulator targets")
     i.add_argument("--out", required=True, help="folder for summary.json/.md, samples.jsonl and grids/")
-    i.add_argument("--methods", default="vcicn,telea,none",
-                   help="comma list of vcicn (the checkpoint), telea and ns (OpenCV's Telea and Navier-Stokes "
-                        "inpainting), none (the raw render) (default: vcicn,telea,none)")
+    i.add_argument("--methods", default="vcicn,vae,telea,none",
+                   help="comma list of vcicn (the checkpoint), vae (the targets through the checkpoint's VAE alone: "
+                        "the ceiling of any fill in its latent space), telea and ns (OpenCV's Telea and Navier-Stokes "
+                        "inpainting), none (the raw render) (default: vcicn,vae,telea,none)")
     i.add_argument("--limit", type=positive_int, default=None, help="at most N samples")
     add_config_args(i, "eval", "default", "eval.inpaint:InpaintEvalConfig")
     i.set_defaults(func=inpaint)
@@ -159,6 +160,10 @@ def register_vcicn(subparsers) -> None:
                        help="VCICN folder whose 8-view inference is timed (default: the shipped one)")
     bench.add_argument("--inference-steps", default="20,10,5",
                        help="DDIM step counts timed on the checkpoint (default: 20,10,5)")
+    sample = Path(__file__).resolve().parents[1] / "tests" / "data" / "vcicn_heldout_sample.tar"
+    bench.add_argument("--ceiling-data", default=str(sample) if sample.exists() else None,
+                       help="harvested samples whose targets go through the checkpoint's VAE alone: the ceiling of "
+                            "any completion (default: a checkout's tests/data/vcicn_heldout_sample.tar)")
     bench.set_defaults(func=bench_vcicn.bench)
     convert = sub.add_parser("convert", help="MVInpainter-O checkpoint -> VCICN diffusers folder")
     convert.add_argument("--checkpoint", required=True, help="MVInpainter-O checkpoint folder or .pt/.safetensors")

@@ -32,7 +32,7 @@ from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95
 
 from .metrics import psnr, ssim, view_consistency
 
-METHODS = ("vcicn", "telea", "ns", "none")
+METHODS = ("vcicn", "vae", "telea", "ns", "none")
 METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches", "goal_matched",
            "rival_matches", "rival_matched")
 PAIRED = ("goal_matches", "goal_matched", "rival_matches", "rival_matched")  # compared with "none", sample by sample
@@ -67,6 +67,10 @@ def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
         out = pipe(renders[None], masks[None], sample.meta.prompt, num_inference_steps=cfg.num_inference_steps,
                    guidance_scale=cfg.guidance_scale, generator=torch.Generator().manual_seed(cfg.seed))
         return out.images[0][1:]
+    if method == "vae":  # the ceiling: the targets through VCICN's VAE, pasted into the holes as VCICN's output is
+        if pipe is None:
+            raise UserError("method vae needs --checkpoint (a VCICN diffusers folder): it is that VCICN's VAE")
+        return np.where(masks[1:, ..., None], pipe.reconstruct(sample.targets[None])[0][1:], renders[1:])
     raise UserError(f"unknown method {method!r}; choose from {METHODS}")
 
 

@@ -90,7 +90,7 @@ def quickstart(args: argparse.Namespace) -> int:
                       "--vae_pretrain_steps", str(cfg.vae_pretrain_steps), "--seed", str(cfg.seed),
                       "--resume_from_checkpoint", "latest"])
     step("evaluate", _cli("eval", "inpaint", "--checkpoint", str(ckpt), "--data", str(out / "data" / "heldout"),
-                          "--out", str(out / "eval"), "--methods", "vcicn,telea,none", "--limit",
+                          "--out", str(out / "eval"), "--methods", "vcicn,vae,telea,none", "--limit",
                           str(cfg.eval_limit)))
     nav_args = ["--episodes", str(out / "episodes"), "--split", "val_hard", "--limit", str(cfg.navigate_limit),
                 "--pictures", "--num-workers", "2", "--agent-set", f"nvsm.image_size={size}",
@@ -149,6 +149,9 @@ def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:
     if "vcicn" in methods and "telea" in methods:
         v, t = methods["vcicn"]["psnr_masked"], methods["telea"]["psnr_masked"]
         text += f" Here PSNR on the missing pixels is {v:.1f} dB for VCICN and {t:.1f} dB for Telea."
+    if "vae" in methods:
+        text += (f" The targets through VCICN's VAE alone score {methods['vae']['psnr_masked']:.1f} dB there: no "
+                 "fill in its latent space can do better.")
     return text
 
 

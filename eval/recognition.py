@@ -65,7 +65,9 @@ MATCHERS = {"sift": Variant({}), "rootsift": Variant({"root": True}), "asift": V
             "sift_colour": Variant({}, appearance_min=0.9),
             "asift_colour": Variant({"affine_goal": True}, appearance_min=0.9),
             "asift_colour0.85": Variant({"affine_goal": True}, appearance_min=0.85),
-            "asift_colour_v0": Variant({"affine_goal": True}, appearance_min=0.9, appearance_view0=True)}
+            "asift_colour_v0": Variant({"affine_goal": True}, appearance_min=0.9, appearance_view0=True),
+            "asift_colour0.85_v0": Variant({"affine_goal": True}, appearance_min=0.85, appearance_view0=True),
+            "asift_colour0.95_v0": Variant({"affine_goal": True}, appearance_min=0.95, appearance_view0=True)}
 FRAMES_PER_OBJECT = 12
 CACHE_VERSION = 2
 

@@ -82,7 +82,9 @@ def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards
     summary = json.loads((out / "training_summary.json").read_text())
     assert summary["steps"] == 2 and summary["best_validation_step"] == 1  # no 100-unit improvement: stop
     assert sorted(_losses(out, "validation")) == [1, 2]
-    assert sorted(p.name for p in out.glob("checkpoint-*")) == ["checkpoint-2"]
+    val = [json.loads(ln) for ln in (out / "losses.jsonl").read_text().splitlines() if '"validation"' in ln]
+    assert all(0.0 < r["vae_ssim"] <= 1.0 and 0.0 < r["vae_psnr"] < 60.0 for r in val)  # the VAE's ceiling
+    assert val[0]["vae_psnr"] == val[1]["vae_psnr"]  # the frozen VAE: the same ceiling at every validation
     assert (out / "checkpoint-2" / "unet" / "config.json").is_file() and (out / "checkpoint-2" / "unet_ema").is_dir()
     assert (out / "validation" / "step-000002.png").is_file() and (out / "config.yaml").is_file()
     assert (out / "loss_curve.png").is_file()

@@ -74,3 +74,25 @@ def test_weights_are_finite(name):
 
     (path,) = (SHIPPED_VCICN / name).glob("*.safetensors")
     assert all(torch.isfinite(t).all() for t in load_file(path).values())
+
+
+def test_the_vae_ceiling_of_the_shipped_checkpoint_on_the_held_out_views():
+    """Issue 27's measurement: the held-out sample's 8 target views through the shipped VAE alone give
+    18.0-19.8 dB each (a 32x32 thumbnail scaled back up gives 27.3 dB); the bench's and the eval's numbers
+    come from this path. The eval's ``vae`` method pastes it into the holes only."""
+    from eval.bench_vcicn import vae_ceiling
+    from eval.inpaint import InpaintEvalConfig, complete
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    pipe = VCICNPipeline.from_pretrained(SHIPPED_VCICN)
+    (sample,) = list(iter_samples(str(SAMPLE)))
+    recon = pipe.reconstruct(sample.targets[None])[0]
+    per_view = [psnr(a, b) for a, b in zip(recon, sample.targets)]
+    assert recon.shape == sample.targets.shape and recon.dtype == np.uint8
+    assert 17.5 < min(per_view) and max(per_view) < 20.5, per_view
+    c = vae_ceiling(str(SHIPPED_VCICN), str(SAMPLE))
+    assert c["vae_ceiling_views"] == 8 and c["vae_ceiling_psnr_db"] == pytest.approx(np.mean(per_view))
+    filled = complete("vae", sample, pipe, InpaintEvalConfig())
+    holes = sample.masks[1:]
+    np.testing.assert_array_equal(filled[holes], recon[1:][holes])
+    np.testing.assert_array_equal(filled[~holes], sample.renders[1:][~holes])

@@ -53,7 +53,7 @@ from train.data import (
 )
 from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
 from train.vae import pretrained_vae
-from train.validation import completion_grid, loss_curve, save_grid, validation_loss
+from train.validation import completion_grid, loss_curve, save_grid, vae_ceiling, validation_loss
 
 logger = get_logger(__name__, log_level="INFO")
 WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
@@ -158,6 +158,7 @@ def validate(run: Run, batches: list[dict], step: int) -> bool:
             run.ema.copy_to(unet.parameters())
         unet.eval()
         loss = validation_loss(unet, run.components, batches, run.cfg.seed, acc.device)
+        ceiling = vae_ceiling(run.components["vae"], batches, acc.device)
         grid = completion_grid(_pipeline(run, unet), batches[0], run.cfg.validation_inference_steps,
                                run.cfg.validation_guidance_scale, run.cfg.seed)
         stop += run.stopper.update(loss, step)
@@ -169,9 +170,11 @@ def validate(run: Run, batches: list[dict], step: int) -> bool:
         if run.ema is not None:
             run.ema.restore(unet.parameters())
         save_grid(grid, out, step)
-        acc.log({"validation_loss": loss}, step=step)
+        acc.log({"validation_loss": loss, **ceiling}, step=step)
+        logger.info(f"step {step}: validation loss {loss:.4f}; the VAE alone on the validation targets (the ceiling "
+                    f"of any completion): {ceiling['vae_psnr']:.2f} dB PSNR, SSIM {ceiling['vae_ssim']:.3f}")
         _log_images(acc, grid, step)
-        _append_log(run.log_path, {"step": step, "split": "validation", "loss": loss})
+        _append_log(run.log_path, {"step": step, "split": "validation", "loss": loss, **ceiling})
         loss_curve(run.log_path, out / "loss_curve.png")
     acc.wait_for_everyone()
     return bool(acc.reduce(stop, reduction="sum").item() > 0)

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from splatsearch.vcicn.loss import diffusion_loss
-from splatsearch.vcicn.pipeline import VCICNPipeline
+from splatsearch.vcicn.pipeline import VCICNPipeline, to_uint8
 from train.data import to_device
 
 
@@ -26,6 +26,21 @@ def validation_loss(unet, components: dict, batches: list[dict], seed: int, devi
     return float(np.mean(losses))
 
 
+def vae_ceiling(vae, batches: list[dict], device: torch.device) -> dict[str, float]:
+    """PSNR (dB) and SSIM of the validation targets through the VAE alone, mean over every view: the ceiling of
+    any completion in this latent space (:func:`~splatsearch.vcicn.conditioning.reconstruct_views`)."""
+    from eval.metrics import psnr, ssim
+    from splatsearch.vcicn.conditioning import reconstruct_views
+
+    pairs = []
+    for batch in batches:
+        targets = batch["targets"].to(device)
+        pairs += zip(to_uint8(reconstruct_views(vae, targets).cpu()).reshape(-1, *targets.shape[-2:], 3),
+                     to_uint8(targets.cpu()).reshape(-1, *targets.shape[-2:], 3))
+    return {"vae_psnr": float(np.mean([psnr(a, b) for a, b in pairs])),
+            "vae_ssim": float(np.mean([ssim(a, b) for a, b in pairs]))}
+
+
 @torch.no_grad()
 def completion_grid(pipe: VCICNPipeline, batch: dict, steps: int, guidance: float, seed: int) -> np.ndarray:
     """uint8 labelled picture: per sequence a row of inputs (missing pixels magenta), VCICN's completions
@@ -37,12 +52,11 @@ def completion_grid(pipe: VCICNPipeline, batch: dict, steps: int, guidance: floa
     inputs = batch["inputs"] * (masks < 0.5)
     out = pipe(inputs, masks, batch["prompts"], num_inference_steps=steps, guidance_scale=guidance,
                generator=torch.Generator().manual_seed(seed)).images           # (B, F, R, R, 3)
-    to_u8 = lambda x: ((x.clamp(-1, 1) + 1) * 127.5).round().byte().permute(0, 1, 3, 4, 2).cpu().numpy()  # noqa: E731
     missing = masks[:, :, 0].cpu().numpy() > 0.5                               # (B, F, R, R)
     tiles, labels = [], []
     for b in range(out.shape[0]):
-        tiles += [[masked_view(v, m) for v, m in zip(to_u8(inputs)[b], missing[b])], list(out[b]),
-                  list(to_u8(batch["targets"])[b])]
+        tiles += [[masked_view(v, m) for v, m in zip(to_uint8(inputs.cpu())[b], missing[b])], list(out[b]),
+                  list(to_uint8(batch["targets"].cpu())[b])]
         labels += [[f"seq {b}", "input"], [f"seq {b}", "VCICN"], [f"seq {b}", "target"]]
     cols = [["view 0", "reference"]] + [[f"view {i}", f"{missing[:, i].mean():.0%} missing"]
                                         for i in range(1, missing.shape[1])]

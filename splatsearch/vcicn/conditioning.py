@@ -62,6 +62,23 @@ def encode_views(vae: AutoencoderKL, views: torch.Tensor, generator: torch.Gener
     return (z * vae.config.scaling_factor).unflatten(0, (b, f))
 
 
+@torch.no_grad()
+def reconstruct_views(vae: AutoencoderKL, views: torch.Tensor) -> torch.Tensor:
+    """The views through the VAE alone, D(E(I)) with the posterior mode and no diffusion: whatever the
+    UNet predicts, VCICN decodes latents of this space, so this is the ceiling of any completion (issue 27).
+
+    Args:
+        vae: the VAE.
+        views: [B, F, 3, H, W] float pixels in [-1, 1].
+
+    Returns:
+        [B, F, 3, H, W] float32 decoded pixels, clamped to [-1, 1].
+    """
+    z = encode_views(vae, views, sample=False)
+    out = vae.decode(z.flatten(0, 1) / vae.config.scaling_factor).sample
+    return out.unflatten(0, views.shape[:2]).float().clamp(-1, 1)
+
+
 def latent_masks(masks: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """Down-sampled masks M-hat (B, F, 1, h, w), nearest (as SD-inpainting and MVInpainter).
 

@@ -25,6 +25,7 @@ from splatsearch.vcicn.conditioning import (
     latent_masks,
     masked_views,
     predict_noise,
+    reconstruct_views,
     unet_input,
 )
 from splatsearch.vcicn.ref_kv import set_ref_kv
@@ -133,10 +134,24 @@ class VCICNPipeline(DiffusionPipeline):
 
         # 6. Decode, then paste the known pixels back exactly
         decoded = self.vae.decode(latents.flatten(0, 1).to(self.vae.dtype) / self.vae.config.scaling_factor).sample
-        out = _to_uint8(decoded.unflatten(0, (b, f)).float().cpu())             # (B, F, H, W, 3)
+        out = to_uint8(decoded.unflatten(0, (b, f)).float().cpu())             # (B, F, H, W, 3)
         missing = m.cpu()[:, :, 0, :, :, None].numpy() > 0.5                     # (B, F, H, W, 1)
         self.maybe_free_model_hooks()
         return VCICNPipelineOutput(images=np.where(missing, out, known_u8))
+
+    def reconstruct(self, images) -> np.ndarray:
+        """The views through the VAE alone (:func:`~splatsearch.vcicn.conditioning.reconstruct_views`): the
+        ceiling of what any completion of this pipeline can draw.
+
+        Args:
+            images: [B, F, H, W, 3] uint8 array; H and W multiples of 8.
+
+        Returns:
+            [B, F, H, W, 3] uint8.
+        """
+        images = np.asarray(images)
+        views, _, _ = self._prepare_inputs(images, np.zeros(images.shape[:4]))
+        return to_uint8(reconstruct_views(self.vae, views.to(self._execution_device)).cpu())
 
     def check_inputs(self, views: torch.Tensor, prompts: list[str], num_inference_steps: int,
                      guidance_scale: float) -> None:
@@ -165,7 +180,7 @@ class VCICNPipeline(DiffusionPipeline):
         """-> views (B, F, 3, H, W) in [-1, 1], the known pixels as uint8 (B, F, H, W, 3), masks (B, F, 1, H, W)."""
         if isinstance(images, torch.Tensor):
             views = images.float().clamp(-1, 1)
-            known = _to_uint8(views)
+            known = to_uint8(views)
         else:
             known = np.asarray(images)
             if known.dtype != np.uint8 or known.ndim != 5 or known.shape[-1] != 3:
@@ -181,7 +196,7 @@ class VCICNPipeline(DiffusionPipeline):
         return views, known, m
 
 
-def _to_uint8(x: torch.Tensor) -> np.ndarray:
+def to_uint8(x: torch.Tensor) -> np.ndarray:
     """(B, F, 3, H, W) in [-1, 1] -> (B, F, H, W, 3) uint8."""
     return ((x.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8).permute(0, 1, 3, 4, 2).numpy()
 
