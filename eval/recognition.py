@@ -365,6 +365,24 @@ def sweep_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames",
     return "\n".join(lines) + "\n"
 
 
+def choice_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames", "hybrid")) -> str:
+    """The rule that chooses tau_m and the colour gate (issue 26): TPR - FPR at each tau_m of
+    ``thresholds``, averaged over ``sources`` (what the agent scores: its frames and hybrid NVSM views), per
+    matcher; the largest value marks the choice."""
+    matchers = list(dict.fromkeys(r["matcher"] for r in rows))
+    at = {t: {(x["source"], x["matcher"]): x for x in summarize(rows, dict.fromkeys(matchers, t))} for t in thresholds}
+    score = {(m, t): float(np.mean([at[t][s, m]["tpr"] - at[t][s, m]["fpr"] for s in sources]))
+             for m in matchers for t in thresholds if all((s, m) in at[t] for s in sources)}
+    best = max(score, key=score.get) if score else None
+    lines = [f"## TPR - FPR by tau_m, mean over {' and '.join(sources)} (the choice: **bold**)", "",
+             "| matcher | " + " | ".join(str(t) for t in thresholds) + " |", "|---|" + "---|" * len(thresholds)]
+    for m in matchers:
+        if (m, thresholds[0]) in score:
+            cells = [f"**{score[m, t]:.3f}**" if (m, t) == best else f"{score[m, t]:.3f}" for t in thresholds]
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 #: The false-positive rate the done-when of issue 12 compares with: SIFT on the robot's frames at
 #: tau_m = 7, FEM's decision before that issue (source, matcher, tau_m).
 FPR_REFERENCE = ("frames", "sift", 7)
@@ -509,6 +527,7 @@ def recognition(args: argparse.Namespace) -> int:
     text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
                             f"the same at the splatsearch preset's tau_m = {preset}")
     text += "\n" + sweep_markdown(rows)
+    text += "\n" + choice_markdown(rows)
     comparisons = fpr_against_reference(rows, {m: preset for m in matchers})
     if comparisons:
         text += "\n" + fpr_markdown(comparisons)

@@ -10,6 +10,7 @@ from eval.recognition import (
     LabGoal,
     LabObject,
     _true_entry,
+    choice_markdown,
     fpr_against_reference,
     fpr_markdown,
     summarize,
@@ -39,6 +40,16 @@ def test_the_threshold_sweep_is_tpr_and_fpr_at_each_tau_m():
     assert lines[2] == "| source | matcher | 7 | 15 |"
     assert lines[4] == "| hybrid | asift | 0.800 / 0.500 | 0.400 / 0.250 |"
     assert lines[5] == "| frames | asift | 1.000 / 0.000 | 0.000 / 0.000 |"
+
+
+def test_the_choice_is_tpr_minus_fpr_averaged_over_frames_and_hybrid():
+    rows = [_row(20, 3), _row(9, 9), _row(0, 0), _row(16, 30), _row(12, None, rivals=0), _row(9, 1, source="frames"),
+            _row(12, 2, source="frames", matcher="b"), _row(12, 2, matcher="b")]
+    lines = choice_markdown(rows, thresholds=[7, 15]).splitlines()
+    assert lines[2] == "| matcher | 7 | 15 |"
+    # asift at 7: hybrid 0.8 - 0.5, frames 1 - 0 -> 0.65; at 15: (0.4 - 0.25 + 0 - 0) / 2; b: 1 at 7, 0 at 15
+    assert lines[4] == "| asift | 0.650 | 0.075 |"
+    assert lines[5] == "| b | **1.000** | 0.000 |"
 
 
 def test_the_fpr_is_compared_with_sift_on_frames_at_tau_7_paired_by_goal():
