@@ -96,7 +96,7 @@ def test_a_protocol_bench_records_provenance_and_refuses_a_changed_resume(tiny, 
     assert main(args) == 0
     rec = json.loads((out / "oracle" / "val" / "provenance.json").read_text())
     assert rec["episodes_sha256"] == TINY["sets"]["tune"]["val"]["sha256"] and rec["split_episodes"] == 2
-    assert rec["navigate_config"]["sim"]["camera"]["width"] == 160  # the protocol's bench preset, cpu_bench
+    assert rec["navigate_config"]["sim"]["max_steps"] == 400  # the protocol's bench preset, cpu_bench
     assert rec["selection"] == {"shard": None, "limit": 1} and rec["checkpoint_sha256"] is None
     assert rec["runs"][0] == {**provenance.code_version(), "started": rec["runs"][0]["started"], "rows_before": 0}
     assert json.loads((out / "bench.json").read_text())["table"] == "II"

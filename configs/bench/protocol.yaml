@@ -19,9 +19,10 @@ sets:
     val_hard: {scenes: "100:300", per_scene: 1, seed: 2, sha256: a995103b4d23ed08a9ed24d03265ec3a0b327df22a9f37291fd090d5a43b5d53}
     val: {scenes: "100:200", per_scene: 1, seed: 2, sha256: b026d4e649965e0c481a217160fd07820006df1ff6e9ee969fad855f64bc0da8}
 # The settings every table of the bench runs at: a navigate preset and agent overrides for every agent.
-# None of these was chosen by measurement on any homes (ours): 160x120 robot and NVSM at 128 px are the old
-# bench's sizes, kept for speed (issue 26 measures them on tune); VCICN waits for its completions (the paper
-# runs it beside the main loop), so that a rerun repeats the rows.
+# Chosen on tune by issue 26 (docs/resolution.md): the robot at 320x240 (cpu_bench; frontier_greedy's val_hard
+# SR 0.69 at 160x120 -> 0.88), NVSM kept at 128 px (256 px added nothing on hybrid views in the lab, val homes
+# 25:35). VCICN waits for its completions (ours: the paper runs it beside the main loop), so that a rerun
+# repeats the rows.
 bench:
   config: cpu_bench
   agent_set: [nvsm.image_size=128, vcicn.asynchronous=false]

@@ -1,6 +1,6 @@
-# The issue-7 bench at this CPU's scale (docs/bench.md): every episode of every agent in about a minute.
+# The bench at this CPU's scale (docs/bench.md). The robot's camera is the embedded simulator's default,
+# 320x240 (the paper's Habitat camera is 640x480): issue 26 moved the bench up from 160x120, where FEM
+# starved. Chosen on the protocol's tune homes (docs/resolution.md): frontier_greedy's val_hard SR went from
+# 0.69 to 0.88 (+0.19 [+0.10, +0.29], 22 wins / 3 losses over 100 episodes in 50 homes).
 sim:
-  camera:
-    width: 160        # ours: the paper's Habitat camera is 640x480; 320x240 costs twice the 3DGS map time
-    height: 120
   max_steps: 400      # ours: habitat's IIN budget is 1000 steps; the embedded homes are 3-5 rooms
