@@ -24,6 +24,7 @@ from splatsearch import __version__
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.atomic import atomic_write_text
 from splatsearch.perception import make_backends
+from splatsearch.perception.config import NVSMConfig
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
 from splatsearch.task import nearest_instance, prompt_for
@@ -34,10 +35,15 @@ GENERATOR = f"splatsearch-harvest/{__version__}"
 @dataclass
 class HarvestConfig:
     sim: SimConfig = field(default_factory=lambda: SimConfig(max_steps=300))
-    agent: AgentConfig = field(default_factory=lambda: AgentConfig(use_vcicn=False, use_scs=False, use_vcs=False))
+    # the splatsearch preset's views (hybrid: what the agent matches) at the bench's NVSM size (issue 26)
+    agent: AgentConfig = field(default_factory=lambda: AgentConfig(
+        use_vcicn=False, use_scs=False, use_vcs=False, nvsm_views="hybrid", nvsm=NVSMConfig(image_size=128)))
     min_missing: float = 0.02  # views 1.. missing less than this on average: nothing to inpaint, skipped
     max_missing: float = 0.97  # ... more than this: nothing to condition on, skipped
     min_object_fraction: float = 0.02  # the object must cover this much of the targets (views 1..) on average
+    # a view whose render shows the object (on >= min_object_fraction of its pixels) but whose target shows
+    # it on fewer than this share of those pixels looks at something else (a wall the sparse map lacks)
+    min_target_object_ratio: float = 0.25
 
 
 def _gt_object(sim: EmbeddedSimulator, category: str, centroid: np.ndarray):
@@ -61,7 +67,11 @@ def make_sample(sim: EmbeddedSimulator, key: str, entry, views,
     observed = ~views.masks[1:]
     diff = (views.images[1:].astype(np.float64) - targets[1:].astype(np.float64)) ** 2
     mse = float(diff[observed].mean()) if observed.any() else math.nan
-    stats = {"missing": missing, "object_fraction": object_fraction,
+    shown = views.object_masks[1:].reshape(len(inst) - 1, -1).sum(1)  # the object's pixels in each render
+    seen = [int((i == obj.object_id).sum()) if obj else 0 for i in inst[1:]]
+    lost = [k + 1 for k, (a, b) in enumerate(zip(shown, seen))
+            if a >= cfg.min_object_fraction * inst[0].size and b < cfg.min_target_object_ratio * a]
+    stats = {"missing": missing, "object_fraction": object_fraction, "target_lost_views": len(lost),
              "psnr_observed": 10 * math.log10(255.0 ** 2 / mse) if mse and mse > 0 else math.nan}
     reason = None
     if missing < cfg.min_missing:
@@ -70,6 +80,8 @@ def make_sample(sim: EmbeddedSimulator, key: str, entry, views,
         reason = f"masks nearly full (missing {missing:.3f})"
     elif object_fraction < cfg.min_object_fraction:
         reason = f"object mostly outside the views (covers {object_fraction:.3f})"
+    elif lost:
+        reason = f"the targets of views {lost} do not show the object their renders show"
     if reason:
         return None, reason, stats
     meta = SampleMeta(object_class=entry.category, prompt=prompt_for(entry.category), scene_id=sim.scene_id,

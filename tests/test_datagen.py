@@ -287,3 +287,42 @@ def test_import_multiview_errors_name_the_layout_and_leave_nothing(tmp_path, cap
     assert main(["datagen", "import-multiview", "--in", str(flat), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "imported none of the 1 sequences" in err and "at least 2 views" in err and not out.exists()
+
+
+def test_a_sample_whose_target_sees_a_wall_where_the_render_shows_the_object_is_skipped():
+    """Views 1..3 of 16x16 px: the renders show the object on 40 pixels each. Its targets show it on 40, 20
+    and 4 of them: only the last is lost (4 < 0.25 x 40), and the sample is skipped naming that view."""
+    from types import SimpleNamespace
+
+    from datagen.harvest import HarvestConfig, make_sample
+
+    n, size = 4, 16
+    on_target = [40, 40, 20, 4]
+
+    class Sim:
+        scene_id = "embedded/train/0"
+
+        def objects(self):
+            return [SimpleNamespace(category="chair", object_id=7, center=np.zeros(3))]
+
+        def render(self, pose, K, wh):
+            inst = np.zeros((size, size), np.int32)
+            inst.flat[:on_target[int(pose[0, 3])]] = 7
+            return SimpleNamespace(rgb=np.zeros((size, size, 3), np.uint8), instance=inst)
+
+    shown = np.zeros((n, size, size), bool)
+    shown.reshape(n, -1)[:, :40] = True
+    poses = np.stack([np.eye(4)] * n)
+    poses[:, 0, 3] = np.arange(n)
+    masks = np.zeros((n, size, size), bool)
+    masks[1:, :4] = True  # 25% missing
+    views = SimpleNamespace(images=np.zeros((n, size, size, 3), np.uint8), masks=masks, poses_c2w=poses,
+                            Ks=np.stack([np.eye(3)] * n), object_masks=shown, centroid=np.zeros(3), radius_m=1.5,
+                            elevation_deg=0.0)
+    entry = SimpleNamespace(category="chair", centroid=np.zeros(3), index=0)
+    sample, reason, stats = make_sample(Sim(), "k", entry, views, HarvestConfig())
+    assert sample is None and reason == "the targets of views [3] do not show the object their renders show"
+    assert stats["target_lost_views"] == 1
+    on_target[3] = 10  # 10 >= 0.25 x 40: every target shows it
+    sample, reason, stats = make_sample(Sim(), "k", entry, views, HarvestConfig())
+    assert reason is None and sample.meta.extra["target_lost_views"] == 0

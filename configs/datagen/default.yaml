@@ -5,9 +5,12 @@ agent:
   use_vcicn: false        # the paper harvests without VCICN
   use_scs: false          # no goal image while harvesting: frontiers by distance only
   use_vcs: false
+  nvsm_views: hybrid      # ours: the splatsearch preset's views (keyframes reprojected, the map in their holes)
   nvsm:
     n_views: 8            # N_R (paper)
-    image_size: 256       # MVInpainter-O's size
+    image_size: 128       # ours: the bench's NVSM size (docs/resolution.md); MVInpainter-O's is 256
 min_missing: 0.02         # ours: skip samples with nothing to inpaint ...
 max_missing: 0.97         # ... or nothing left to condition on
 min_object_fraction: 0.02 # ours: skip samples whose object is mostly outside the views
+min_target_object_ratio: 0.25 # ours: skip samples with a view whose target shows under this share of the
+                          #   object pixels its render shows (the camera sees a wall the map lacks)
