@@ -42,7 +42,8 @@ class HarvestConfig:
     max_missing: float = 0.97  # ... more than this: nothing to condition on, skipped
     min_object_fraction: float = 0.02  # the object must cover this much of the targets (views 1..) on average
     # a view whose render shows the object (on >= min_object_fraction of its pixels) but whose target shows
-    # it on fewer than this share of those pixels looks at something else (a wall the sparse map lacks)
+    # it on fewer than this share of those pixels looks at something else (a wall the sparse map lacks); ours,
+    # not chosen by measurement
     min_target_object_ratio: float = 0.25
 
 

@@ -165,9 +165,7 @@ def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, repea
 def vae_ceiling(folder: str, data: str, limit: int = 20) -> dict:
     """PSNR (dB) and SSIM of the target views of ``data`` (a harvest folder, shard or glob; its first
     ``limit`` samples) through the checkpoint's VAE alone: the ceiling of any of its completions."""
-    import numpy as np
-
-    from eval.metrics import psnr, ssim
+    from eval.metrics import mean_psnr_ssim
     from splatsearch.shards import iter_samples
     from splatsearch.vcicn.pipeline import VCICNPipeline
 
@@ -179,8 +177,8 @@ def vae_ceiling(folder: str, data: str, limit: int = 20) -> dict:
         pairs += zip(pipe.reconstruct(sample.targets[None])[0], sample.targets)
     if not pairs:
         raise UserError(f"--ceiling-data {data} holds no sample")
-    return {"vae_ceiling_views": len(pairs), "vae_ceiling_psnr_db": float(np.mean([psnr(a, b) for a, b in pairs])),
-            "vae_ceiling_ssim": float(np.mean([ssim(a, b) for a, b in pairs]))}
+    psnr_db, ssim = mean_psnr_ssim(pairs)
+    return {"vae_ceiling_views": len(pairs), "vae_ceiling_psnr_db": psnr_db, "vae_ceiling_ssim": ssim}
 
 
 def parameter_counts() -> dict:

@@ -42,6 +42,12 @@ def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     return float(smap[torch.from_numpy(m)].mean())
 
 
+def mean_psnr_ssim(pairs) -> tuple[float, float]:
+    """Mean PSNR (dB) and SSIM over (image, reference) pairs of uint8 (H, W, 3) images, whole images."""
+    pairs = list(pairs)
+    return float(np.mean([psnr(a, b) for a, b in pairs])), float(np.mean([ssim(a, b) for a, b in pairs]))
+
+
 def view_consistency(views: np.ndarray, masks: np.ndarray, depths: np.ndarray, poses: np.ndarray, K: np.ndarray,
                      depth_tolerance: float = 0.03, data_range: float = 255.0) -> float:
     """Multi-view consistency (dB) of completed views (N, H, W, 3) uint8: PSNR between every completed

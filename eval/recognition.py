@@ -350,11 +350,18 @@ def calibrated_taus(rows: list[dict], source: str = "simulator") -> dict[str, in
     return out
 
 
+def _by_threshold(rows: list[dict], thresholds) -> tuple[list[str], dict]:
+    """The matchers of ``rows`` (in order) and, per tau_m of ``thresholds``, :func:`summarize`'s row of each
+    (source, matcher)."""
+    matchers = list(dict.fromkeys(r["matcher"] for r in rows))
+    return matchers, {t: {(x["source"], x["matcher"]): x for x in summarize(rows, dict.fromkeys(matchers, t))}
+                      for t in thresholds}
+
+
 def sweep_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames", "hybrid", "simulator")) -> str:
     """TPR / FPR of every matcher on ``sources`` at each tau_m of ``thresholds`` (:func:`summarize`'s), to
     read off the smallest tau_m whose false-positive rate stays under a bound and what it keeps."""
-    matchers = list(dict.fromkeys(r["matcher"] for r in rows))
-    at = {t: {(x["source"], x["matcher"]): x for x in summarize(rows, dict.fromkeys(matchers, t))} for t in thresholds}
+    matchers, at = _by_threshold(rows, thresholds)
     lines = ["## TPR / FPR by tau_m", "", "| source | matcher | " + " | ".join(str(t) for t in thresholds) + " |",
              "|---|---|" + "---|" * len(thresholds)]
     for m in matchers:
@@ -369,8 +376,7 @@ def choice_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames"
     """The rule that chooses tau_m and the colour gate (issue 26): TPR - FPR at each tau_m of
     ``thresholds``, averaged over ``sources`` (what the agent scores: its frames and hybrid NVSM views), per
     matcher; the largest value marks the choice."""
-    matchers = list(dict.fromkeys(r["matcher"] for r in rows))
-    at = {t: {(x["source"], x["matcher"]): x for x in summarize(rows, dict.fromkeys(matchers, t))} for t in thresholds}
+    matchers, at = _by_threshold(rows, thresholds)
     score = {(m, t): float(np.mean([at[t][s, m]["tpr"] - at[t][s, m]["fpr"] for s in sources]))
              for m in matchers for t in thresholds if all((s, m) in at[t] for s in sources)}
     best = max(score, key=score.get) if score else None

@@ -146,9 +146,10 @@ def train_micro_step(run: Run, batch: dict, micro_step: int) -> torch.Tensor:
 BEST = "best"  # output_dir/best: the pipeline at the lowest validation loss so far, with its step.json
 
 
-def validate(run: Run, batches: list[dict], step: int) -> bool:
-    """Validation loss + completion grid (main process); the pipeline at a new lowest loss goes to
-    ``output_dir/best``. Returns True if early stopping says stop."""
+def validate(run: Run, batches: list[dict], step: int, ceiling: dict) -> bool:
+    """Validation loss + completion grid (main process), logged with the VAE's ``ceiling`` (:func:`vae_ceiling`
+    of these batches); the pipeline at a new lowest loss goes to ``output_dir/best``. Returns True if early
+    stopping says stop."""
     acc, unet = run.accelerator, run.accelerator.unwrap_model(run.unet)
     out = Path(run.cfg.output_dir)
     stop = torch.zeros((), device=acc.device)
@@ -158,7 +159,6 @@ def validate(run: Run, batches: list[dict], step: int) -> bool:
             run.ema.copy_to(unet.parameters())
         unet.eval()
         loss = validation_loss(unet, run.components, batches, run.cfg.seed, acc.device)
-        ceiling = vae_ceiling(run.components["vae"], batches, acc.device)
         grid = completion_grid(_pipeline(run, unet), batches[0], run.cfg.validation_inference_steps,
                                run.cfg.validation_guidance_scale, run.cfg.seed)
         stop += run.stopper.update(loss, step)
@@ -208,6 +208,8 @@ def train(run: Run, start_step: int) -> int:
     cfg, acc = run.cfg, run.accelerator
     accum = cfg.gradient_accumulation_steps
     loader, val_batches = make_loaders(run, start_step)
+    # the frozen VAE's ceiling on the validation targets: computed once, logged at every validation
+    ceiling = vae_ceiling(run.components["vae"], val_batches, acc.device) if val_batches else {}
     step, micro, running = start_step, start_step * accum, 0.0
     bar = tqdm(total=cfg.max_train_steps, initial=step, desc="steps", disable=not acc.is_local_main_process)
     run.unet.train()
@@ -234,7 +236,7 @@ def train(run: Run, start_step: int) -> int:
             running = 0.0
             if step % cfg.checkpointing_steps == 0:
                 save_checkpoint(acc, cfg.output_dir, step, cfg.checkpoints_total_limit)
-            if cfg.validation_data and step % cfg.validation_steps == 0 and validate(run, val_batches, step):
+            if cfg.validation_data and step % cfg.validation_steps == 0 and validate(run, val_batches, step, ceiling):
                 logger.info(f"early stopping at step {step}: best validation loss {run.stopper.best:.4f} "
                             f"at step {run.stopper.best_step}")
                 break

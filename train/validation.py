@@ -27,9 +27,10 @@ def validation_loss(unet, components: dict, batches: list[dict], seed: int, devi
 
 
 def vae_ceiling(vae, batches: list[dict], device: torch.device) -> dict[str, float]:
-    """PSNR (dB) and SSIM of the validation targets through the VAE alone, mean over every view: the ceiling of
-    any completion in this latent space (:func:`~splatsearch.vcicn.conditioning.reconstruct_views`)."""
-    from eval.metrics import psnr, ssim
+    """PSNR (dB) and SSIM of the validation targets through the (frozen) VAE alone, mean over every view: the
+    ceiling of any completion in this latent space
+    (:func:`~splatsearch.vcicn.conditioning.reconstruct_views`)."""
+    from eval.metrics import mean_psnr_ssim
     from splatsearch.vcicn.conditioning import reconstruct_views
 
     pairs = []
@@ -37,8 +38,8 @@ def vae_ceiling(vae, batches: list[dict], device: torch.device) -> dict[str, flo
         targets = batch["targets"].to(device)
         pairs += zip(to_uint8(reconstruct_views(vae, targets).cpu()).reshape(-1, *targets.shape[-2:], 3),
                      to_uint8(targets.cpu()).reshape(-1, *targets.shape[-2:], 3))
-    return {"vae_psnr": float(np.mean([psnr(a, b) for a, b in pairs])),
-            "vae_ssim": float(np.mean([ssim(a, b) for a, b in pairs]))}
+    psnr_db, ssim = mean_psnr_ssim(pairs)
+    return {"vae_psnr": psnr_db, "vae_ssim": ssim}
 
 
 @torch.no_grad()

@@ -12,9 +12,9 @@ init_scale_factor: 0.5      # [ours] initial scale = factor x stride x depth / f
 init_opacity: 0.95          # [ours]
 min_depth: 0.1              # [ours] metres; observed depth outside [min, max] is invalid
 max_depth: 10.0             # [ours] = the embedded camera's max depth
-iterations: 1               # [ours] Adam iterations per frame (ActiveSplat/SplaTAM run tens on a GPU); 1 against 2 on a
-                            #   120-frame train/0 trajectory: 87 vs 161 ms per update, held-out PSNR 27.21 vs 27.32 dB,
-                            #   depth error 12 vs 11 mm (issue 26; docs/speed.md)
+iterations: 1               # [ours] Adam iterations per frame (ActiveSplat/SplaTAM run tens on a GPU); 1 against 2
+                            #   on a 120-frame trajectory in train home 0 (no val home): 87 vs 161 ms per update,
+                            #   held-out PSNR 27.21 vs 27.32 dB, depth error 12 vs 11 mm (issue 26; docs/resolution.md)
 keyframe_every: 4           # [ours] frames between keyframes
 keyframe_window: 1          # [ours] keyframes optimised with the current frame in each iteration
 keyframes_kept: 8           # [ours] recent keyframes the window is drawn from

@@ -62,6 +62,20 @@ def encode_views(vae: AutoencoderKL, views: torch.Tensor, generator: torch.Gener
     return (z * vae.config.scaling_factor).unflatten(0, (b, f))
 
 
+def decode_views(vae: AutoencoderKL, z: torch.Tensor) -> torch.Tensor:
+    """Latents (B, F, 4, h, w), scaled as :func:`encode_views` returns them -> pixels (B, F, 3, H, W), float32.
+
+    Args:
+        vae: the VAE (``z`` is cast to its dtype).
+        z: [B, F, 4, h, w] latents x ``vae.config.scaling_factor``.
+
+    Returns:
+        [B, F, 3, H, W] float32 decoded pixels (not clamped).
+    """
+    out = vae.decode(z.flatten(0, 1).to(vae.dtype) / vae.config.scaling_factor).sample
+    return out.unflatten(0, z.shape[:2]).float()
+
+
 @torch.no_grad()
 def reconstruct_views(vae: AutoencoderKL, views: torch.Tensor) -> torch.Tensor:
     """The views through the VAE alone, D(E(I)) with the posterior mode and no diffusion: whatever the
@@ -74,9 +88,7 @@ def reconstruct_views(vae: AutoencoderKL, views: torch.Tensor) -> torch.Tensor:
     Returns:
         [B, F, 3, H, W] float32 decoded pixels, clamped to [-1, 1].
     """
-    z = encode_views(vae, views, sample=False)
-    out = vae.decode(z.flatten(0, 1) / vae.config.scaling_factor).sample
-    return out.unflatten(0, views.shape[:2]).float().clamp(-1, 1)
+    return decode_views(vae, encode_views(vae, views, sample=False)).clamp(-1, 1)
 
 
 def latent_masks(masks: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:

@@ -19,6 +19,7 @@ from transformers import CLIPTextModel, CLIPTokenizer
 
 from splatsearch.errors import UserError
 from splatsearch.vcicn.conditioning import (
+    decode_views,
     encode_prompts,
     encode_views,
     force_reference_mask,
@@ -133,8 +134,7 @@ class VCICNPipeline(DiffusionPipeline):
             latents = scheduler.step(eps, t, latents, generator=generator).prev_sample
 
         # 6. Decode, then paste the known pixels back exactly
-        decoded = self.vae.decode(latents.flatten(0, 1).to(self.vae.dtype) / self.vae.config.scaling_factor).sample
-        out = to_uint8(decoded.unflatten(0, (b, f)).float().cpu())             # (B, F, H, W, 3)
+        out = to_uint8(decode_views(self.vae, latents).cpu())                  # (B, F, H, W, 3)
         missing = m.cpu()[:, :, 0, :, :, None].numpy() > 0.5                     # (B, F, H, W, 1)
         self.maybe_free_model_hooks()
         return VCICNPipelineOutput(images=np.where(missing, out, known_u8))
