@@ -1,7 +1,8 @@
 """Export harvested shards: reshard as webdataset, or a Hugging Face dataset with a dataset card.
 
 The Hugging Face layout has one row per sample: ``key``, ``class``, ``prompt``, ``scene_id``,
-``object_id``, ``renders`` / ``masks`` / ``targets`` (lists of PNG images, one per view) and ``meta``
+``object_id``, ``renders`` / ``masks`` / ``targets`` / ``objects`` (lists of PNG images, one per view;
+``objects`` is empty for samples stored without object masks) and ``meta``
 (the sample's JSON), written with ``Dataset.save_to_disk``; ``README.md`` holds the statistics and
 ``sample_grid.png`` a picture of a few samples.
 """
@@ -43,7 +44,7 @@ def _features():
     return Features({"key": Value("string"), "class": Value("string"), "prompt": Value("string"),
                      "scene_id": Value("string"), "object_id": Value("string"),
                      "renders": Sequence(Image()), "masks": Sequence(Image()), "targets": Sequence(Image()),
-                     "meta": Value("string")})
+                     "objects": Sequence(Image()), "meta": Value("string")})
 
 
 def _row(s: HarvestedSample) -> dict:
@@ -52,7 +53,9 @@ def _row(s: HarvestedSample) -> dict:
     return {"key": s.key, "class": s.meta.object_class, "prompt": s.meta.prompt, "scene_id": s.meta.scene_id,
             "object_id": str(s.meta.object_id), "renders": [Image.fromarray(v) for v in s.renders],
             "masks": [Image.fromarray(m.astype(np.uint8) * 255) for m in s.masks],
-            "targets": [Image.fromarray(v) for v in s.targets], "meta": s.meta.to_json()}
+            "targets": [Image.fromarray(v) for v in s.targets],
+            "objects": [] if s.objects is None else [Image.fromarray(m.astype(np.uint8) * 255) for m in s.objects],
+            "meta": s.meta.to_json()}
 
 
 def sample_from_row(row: dict) -> HarvestedSample:
@@ -60,7 +63,9 @@ def sample_from_row(row: dict) -> HarvestedSample:
     meta = SampleMeta.from_json(row["meta"], row["key"])
     return HarvestedSample(row["key"], np.stack([np.asarray(v.convert("RGB")) for v in row["renders"]]),
                            np.stack([np.asarray(m.convert("L")) > 127 for m in row["masks"]]),
-                           np.stack([np.asarray(v.convert("RGB")) for v in row["targets"]]), meta)
+                           np.stack([np.asarray(v.convert("RGB")) for v in row["targets"]]), meta,
+                           np.stack([np.asarray(m.convert("L")) > 127 for m in row["objects"]]) if row.get("objects")
+                           else None)
 
 
 def export_hf(src: str, out: Path) -> int:
@@ -84,7 +89,7 @@ def export_hf(src: str, out: Path) -> int:
 
 def verify_hf(src: str, out: Path) -> int:
     """Read the exported dataset back and compare every sample with its source: key, renders, masks,
-    targets and metadata, exactly. Returns the number compared; raises :class:`UserError` naming the first
+    targets, object masks and metadata, exactly. Returns the number compared; raises :class:`UserError` naming the first
     sample that differs."""
     from datasets import load_from_disk
 
@@ -96,7 +101,9 @@ def verify_hf(src: str, out: Path) -> int:
     for n, (a, row) in enumerate(zip(iter_samples(paths), ds), 1):
         b = sample_from_row(row)
         same = (a.key == b.key and a.meta.to_json() == b.meta.to_json() and np.array_equal(a.renders, b.renders)
-                and np.array_equal(a.masks, b.masks) and np.array_equal(a.targets, b.targets))
+                and np.array_equal(a.masks, b.masks) and np.array_equal(a.targets, b.targets)
+                and (a.objects is None) == (b.objects is None)
+                and (a.objects is None or np.array_equal(a.objects, b.objects)))
         if not same:
             raise UserError(f"sample {a.key}: the exported row {n - 1} of {out} differs from the source; export again")
     return n

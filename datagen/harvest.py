@@ -91,7 +91,8 @@ def make_sample(sim: EmbeddedSimulator, key: str, entry, views,
                       opacity_threshold=float(cfg.agent.nvsm.opacity_threshold), generator_version=GENERATOR,
                       extra={"K_view0": views.Ks[0].tolist(), "soim_entry": int(entry.index),
                              "elevation_deg": float(views.elevation_deg), **stats})
-    return HarvestedSample(key, views.images, views.masks, targets, meta), None, stats
+    objects = np.stack([i == obj.object_id for i in inst]) if obj else None  # the object in each target
+    return HarvestedSample(key, views.images, views.masks, targets, meta, objects), None, stats
 
 
 def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, home_index: int) -> dict:

@@ -3,6 +3,8 @@
 One sample = N_R views around one object, stored as ``<key>.view{i}.render.png`` (the 3DGS render),
 ``<key>.view{i}.mask.png`` (uint8 {0, 255}, 255 = missing) and ``<key>.view{i}.target.png`` (the
 simulator's complete render at the same pose) for i < N_R, plus ``<key>.json`` (:class:`SampleMeta`).
+Optionally ``<key>.view{i}.object.png`` (uint8 {0, 255}, 255 = the goal object's pixels in the target),
+for every view or none: the harvest writes it (issue 27), older and imported samples lack it.
 View 0 is the robot's own observation, so its mask is empty. ``<key>.sha256`` holds the hex SHA-256
 of the sample's other files (:func:`sample_checksum`), so a changed byte of any of them is caught when
 it is read (``datagen check`` also requires it; readers accept samples written before it existed).
@@ -31,6 +33,7 @@ import webdataset as wds
 from .errors import UserError
 
 FILES_PER_VIEW = ("render", "mask", "target")
+OPTIONAL_PER_VIEW = "object"  # the object's mask in the target: all views or none
 
 
 @dataclass
@@ -82,6 +85,7 @@ class HarvestedSample:
     masks: np.ndarray     # (N, H, W) bool, True = missing (to inpaint)
     targets: np.ndarray   # (N, H, W, 3) uint8, complete views at the same poses
     meta: SampleMeta
+    objects: np.ndarray | None = None  # (N, H, W) bool, True = the object in the target; None if not stored
 
     @property
     def num_views(self) -> int:
@@ -96,7 +100,10 @@ class HarvestedSample:
             raise ValueError(f"sample {k}: renders must be uint8 (N, H, W, 3), got {self.renders.dtype} "
                              f"{self.renders.shape}")
         size = self.renders.shape[1:3]
-        for name, arr, shape in (("targets", self.targets, (n, *size, 3)), ("masks", self.masks, (n, *size))):
+        arrays = [("targets", self.targets, (n, *size, 3)), ("masks", self.masks, (n, *size))]
+        if self.objects is not None:
+            arrays.append(("objects", self.objects, (n, *size)))
+        for name, arr, shape in arrays:
             if arr.shape != shape:
                 raise ValueError(f"sample {k}: {name} are {arr.shape} but renders are {self.renders.shape}; "
                                  f"render, mask and target of every view must share one size (re-harvest or resize "
@@ -170,6 +177,8 @@ def encode_sample(sample: HarvestedSample) -> dict[str, Any]:
         record[f"view{i}.render.png"] = _png(sample.renders[i][..., ::-1])
         record[f"view{i}.mask.png"] = _png(sample.masks[i].astype(np.uint8) * 255)
         record[f"view{i}.target.png"] = _png(sample.targets[i][..., ::-1])
+        if sample.objects is not None:
+            record[f"view{i}.{OPTIONAL_PER_VIEW}.png"] = _png(sample.objects[i].astype(np.uint8) * 255)
     record["sha256"] = sample_checksum(record).encode()
     return record
 
@@ -203,10 +212,17 @@ def decode_sample(record: dict[str, Any]) -> HarvestedSample:
     extra = sorted(k for k in record if k.startswith(f"view{n}."))
     if extra:
         raise UserError(f"{where}: files {extra} beyond the {n} poses in its json; write one pose per view")
+    names = [f"view{i}.{OPTIONAL_PER_VIEW}.png" for i in range(n)]
+    stored = [name for name in names if name in record]
+    if stored and len(stored) < n:
+        raise UserError(f"{where}: {len(stored)} of its {n} views have an {OPTIONAL_PER_VIEW} mask; a sample "
+                         "stores it for every view or none; re-harvest the sample")
+    objects = _stack([_unpng(record[name], True, f"{where} {name}") > 127 for name in names], where,
+                     OPTIONAL_PER_VIEW) if stored else None
     sample = HarvestedSample(key=key, meta=meta,
                              renders=_stack([v[0] for v in views.values()], where, "render"),
                              masks=_stack([v[1] > 127 for v in views.values()], where, "mask"),
-                             targets=_stack([v[2] for v in views.values()], where, "target"))
+                             targets=_stack([v[2] for v in views.values()], where, "target"), objects=objects)
     sample.validate()
     if "sha256" in record and bytes(record["sha256"]).decode() != sample_checksum(record):
         raise UserError(f"{where}: its files do not match {key}.sha256: a file changed after it was written; "

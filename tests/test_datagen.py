@@ -47,6 +47,7 @@ def test_harvest_samples_are_sane(harvested):
     assert 0.0 < missing < 1.0
     for s in samples:
         assert not s.masks[0].any()  # view 0 is the robot's own observation
+        assert s.objects.shape == s.masks.shape and s.objects[1:].mean() > 0.01  # the object, in its targets
         assert s.renders.shape == s.targets.shape == (8, 32, 32, 3)
         assert s.meta.poses.shape == (8, 4, 4) and s.meta.object_class in ("tv", "sofa", "chair", "table", "plant",
                                                                              "monitor")
@@ -128,7 +129,7 @@ def test_export_to_hf_roundtrips_the_arrays(harvested, tmp_path):
     assert len(ds) == len(originals)
     back = sample_from_row(ds[0])
     assert np.array_equal(back.renders, originals[0].renders) and np.array_equal(back.masks, originals[0].masks)
-    assert np.array_equal(back.targets, originals[0].targets)
+    assert np.array_equal(back.targets, originals[0].targets) and np.array_equal(back.objects, originals[0].objects)
     assert (tmp_path / "hf" / "README.md").exists() and (tmp_path / "hf" / "sample_grid.png").exists()
     assert main(["datagen", "export", "--in", str(harvested), "--out", str(tmp_path / "wds"), "--format",
                  "webdataset", "--samples-per-shard", "2"]) == 0
@@ -326,3 +327,4 @@ def test_a_sample_whose_target_sees_a_wall_where_the_render_shows_the_object_is_
     on_target[3] = 10  # 10 >= 0.25 x 40: every target shows it
     sample, reason, stats = make_sample(Sim(), "k", entry, views, HarvestConfig())
     assert reason is None and sample.meta.extra["target_lost_views"] == 0
+    assert sample.objects.reshape(n, -1).sum(1).tolist() == on_target  # the object's pixels in each target

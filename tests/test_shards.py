@@ -29,8 +29,24 @@ def test_round_trip_and_shard_naming(tmp_path):
         np.testing.assert_array_equal(a.renders, b.renders)
         np.testing.assert_array_equal(a.targets, b.targets)
         np.testing.assert_array_equal(a.masks, b.masks)
+        np.testing.assert_array_equal(a.objects, b.objects)
         assert b.meta.object_class == a.meta.object_class and b.meta.poses.shape == (8, 4, 4)
         assert not b.masks[0].any()
+
+
+def test_object_masks_are_optional_but_all_or_none():
+    s = _sample("objO")
+    rec = encode_sample(s)
+    assert s.objects[1].any() and "view7.object.png" in rec
+    older = {k: v for k, v in rec.items() if ".object." not in k}
+    older.pop("sha256")
+    assert decode_sample(older).objects is None  # a sample written before issue 27
+    del rec["view5.object.png"]
+    with pytest.raises(ValueError, match=r"objO.*7 of its 8 views have an object mask"):
+        decode_sample(rec)
+    s.objects = s.objects[:, :16]
+    with pytest.raises(ValueError, match="objO: objects are"):
+        s.validate()
 
 
 def test_mask_png_is_0_255(tmp_path):

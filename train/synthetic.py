@@ -21,12 +21,13 @@ def synthetic_sample(rng: np.random.Generator, key: str, num_views: int = 8, siz
     yy, xx = np.mgrid[0:size, 0:size] / size
     colour, bg = rng.integers(40, 255, 3), rng.integers(0, 200, (2, 3))
     cx, cy, r = rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.7), rng.uniform(0.15, 0.3)
-    targets, masks = [], []
+    targets, masks, objects = [], [], []
     for i in range(num_views):
         shift = 0.25 * np.sin(2 * np.pi * i / num_views)
         img = np.where((yy > 0.6)[..., None], bg[0], bg[1])
         disc = (xx - cx - shift) ** 2 + (yy - cy) ** 2 < r ** 2
         targets.append(np.where(disc[..., None], colour, img).astype(np.uint8))
+        objects.append(disc)
         mask = np.zeros((size, size), bool)
         if i > 0:
             for _ in range(rng.integers(1, 4)):
@@ -41,7 +42,8 @@ def synthetic_sample(rng: np.random.Generator, key: str, num_views: int = 8, siz
                       object_id=key, poses=np.tile(np.eye(4), (num_views, 1, 1)),
                       K=np.array([[size, 0, size / 2], [0, size, size / 2], [0, 0, 1.0]]),
                       centroid=np.zeros(3), r_v=1.5, opacity_threshold=0.5, generator_version="synthetic-1")
-    return HarvestedSample(key=key, renders=renders, masks=masks, targets=targets, meta=meta)
+    return HarvestedSample(key=key, renders=renders, masks=masks, targets=targets, meta=meta,
+                           objects=np.stack(objects))
 
 
 def write_synthetic_shards(out_dir: str | Path, num_samples: int, num_views: int = 8, size: int = 32,
