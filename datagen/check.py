@@ -11,12 +11,13 @@ import tarfile
 from pathlib import Path
 
 from splatsearch.errors import UserError
+from splatsearch.executors import LOCAL, Executor
 from splatsearch.shards import BadShardError, decode_sample, iter_records, shard_samples
 
 _HOME_SHARD = re.compile(r"^shard-(\d+)\.tar$")
 
 
-def check_dataset(root: Path, repair: bool = False, num_workers: int = 1) -> int:
+def check_dataset(root: Path, repair: bool = False, executor: Executor = LOCAL) -> int:
     """Print a summary; return 0 when every sample is valid (or was repaired), 1 naming the bad ones."""
     shards = sorted(root.glob("shard-*.tar")) if root.is_dir() else [root]
     if not shards and not (root / "homes").is_dir():
@@ -49,7 +50,7 @@ def check_dataset(root: Path, repair: bool = False, num_workers: int = 1) -> int
         print(f"check: home {i}: BAD: {problem}", file=sys.stderr)
     if bad or homes:
         if repair and homes:
-            return _repair(root, homes, num_workers)
+            return _repair(root, homes, executor)
         fix = ("rerun the `datagen harvest` command that wrote them, or `splatsearch datagen check --repair "
                f"{root}`: either harvests these homes again" if homes else "rewrite or remove these shards")
         print(f"check: {len(bad)} of {len(shards)} shards bad; {fix}", file=sys.stderr)
@@ -78,7 +79,7 @@ def _bad_homes(root: Path, bad_shards: dict[str, str]) -> dict[int, str]:
     return out
 
 
-def _repair(root: Path, homes: dict[int, str], num_workers: int) -> int:
+def _repair(root: Path, homes: dict[int, str], executor: Executor) -> int:
     """Harvest ``homes`` again with the folder's config and each record's scene and seed."""
     from splatsearch.config import load_config, to_dict
 
@@ -100,6 +101,6 @@ def _repair(root: Path, homes: dict[int, str], num_workers: int) -> int:
               "command that wrote the folder", file=sys.stderr)
         return 1
     print(f"check: repairing homes {sorted(homes)}", file=sys.stderr)
-    harvest_homes(jobs, root, num_workers)
+    harvest_homes(jobs, root, executor)
     write_manifest(root, to_dict(cfg), default_seed if default_seed is not None else jobs[0][3])
     return check_dataset(root)

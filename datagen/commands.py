@@ -8,6 +8,7 @@ from pathlib import Path
 
 from splatsearch.cli import add_config_args, add_scenes_dir_arg, parse_range, parse_shard, positive_int
 from splatsearch.errors import UserError
+from splatsearch.executors import add_executor_args, executor_from_args
 from splatsearch.sim import SIMULATORS
 
 from . import episodes
@@ -21,6 +22,7 @@ def harvest(args: argparse.Namespace) -> int:
 
     if args.split not in SPLITS:
         raise UserError(f"unknown split {args.split!r}; choose one of {SPLITS}")
+    executor = executor_from_args(args)
     cfg = load_config(HarvestConfig, "datagen", args.config, args.overrides)
     out = Path(args.out)
     check_resume(out / "harvest_config.yaml", cfg)
@@ -36,7 +38,7 @@ def harvest(args: argparse.Namespace) -> int:
     print(f"harvest: {len(homes) - len(todo)} of {len(homes)} homes already done (shards match their records), "
           f"{len(todo)} to go", file=sys.stderr)
     home_split = "val" if args.split == "val_hard" else args.split
-    harvest_homes([(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo], out, args.num_workers)
+    harvest_homes([(f"embedded/{home_split}/{i}", str(out), cfg, args.seed, i) for i in todo], out, executor)
     m = write_manifest(out, to_dict(cfg), args.seed)
     print(f"{m['samples']} samples from {m['homes']} homes ({len(m['skipped'])} skipped) in {out}; "
           f"per class {m['classes']}")
@@ -111,7 +113,7 @@ def bench(args: argparse.Namespace) -> int:
 def check(args: argparse.Namespace) -> int:
     from .check import check_dataset
 
-    return check_dataset(Path(args.dir), args.repair, args.num_workers)
+    return check_dataset(Path(args.dir), args.repair, executor_from_args(args))
 
 
 def register_datagen(sub) -> None:
@@ -126,7 +128,7 @@ def register_datagen(sub) -> None:
     h.add_argument("--out", required=True, help="dataset folder (shards, homes/ records, manifest.json)")
     h.add_argument("--seed", type=int, default=0, help="seed of the start poses (default 0); same seed, same shards")
     h.add_argument("--shard", type=parse_shard, default=None, help="i/n: take every n-th home from i")
-    h.add_argument("--num-workers", type=positive_int, default=1, help="homes harvested in parallel processes")
+    add_executor_args(h, "home")
     add_config_args(h, "datagen", "default", "datagen.harvest:HarvestConfig")
     h.set_defaults(func=harvest)
     e = s.add_parser("export", help="reshard as webdataset, or write a Hugging Face dataset with a card")
@@ -157,7 +159,7 @@ def register_datagen(sub) -> None:
                                    "its record); non-zero exit naming the bad ones")
     c.add_argument("dir", help="dataset folder or one shard")
     c.add_argument("--repair", action="store_true", help="harvest the bad homes of a harvest folder again")
-    c.add_argument("--num-workers", type=positive_int, default=1, help="homes repaired in parallel processes")
+    add_executor_args(c, "repaired home")
     c.set_defaults(func=check)
 
 

@@ -23,6 +23,8 @@ import numpy as np
 from splatsearch import __version__
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.atomic import atomic_write_text
+from splatsearch.errors import UserError
+from splatsearch.executors import LOCAL, Executor, Failure
 from splatsearch.perception import make_backends
 from splatsearch.perception.config import NVSMConfig
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
@@ -178,32 +180,34 @@ def home_problem(out_dir: Path, home_index: int) -> str | None:
     return None
 
 
-def harvest_homes(jobs: list[tuple], out_dir: Path, num_workers: int = 1) -> int:
-    """Harvest ``(scene_id, out, cfg, seed, index)`` jobs (in ``num_workers`` processes); returns the
-    number of samples. On Ctrl-C, workers are stopped and their partial files removed before it re-raises."""
+def harvest_homes(jobs: list[tuple], out_dir: Path, executor: Executor = LOCAL) -> int:
+    """Harvest ``(scene_id, out, cfg, seed, index)`` jobs, one task per home on ``executor``; returns the
+    number of samples. A home that fails (after Ray's retries) leaves no record, so a rerun harvests it
+    again; the others finish, and then one error names the failed homes. On Ctrl-C, the workers are
+    stopped and their partial files removed before it re-raises."""
     from tqdm import tqdm
 
     remove_partial(out_dir)  # leftovers of a run killed outright
-    bar, total = tqdm(total=len(jobs), desc="homes"), 0
+    bar, total, failed = tqdm(total=len(jobs), desc="homes"), 0, []
     try:
-        if num_workers > 1:
-            from splatsearch.cli import spawn_pool
-
-            with spawn_pool(num_workers) as pool:
-                for rec in pool.imap_unordered(_harvest_job, jobs):
-                    total += rec["samples"]
-                    bar.update()
-                    bar.set_postfix(samples=total)
-        else:
-            for job in jobs:
-                total += _harvest_job(job)["samples"]
-                bar.update()
-                bar.set_postfix(samples=total)
-    except KeyboardInterrupt:  # the pool has terminated its workers when the with-block exits
+        for rec in executor.imap_unordered(_harvest_job, jobs):
+            if isinstance(rec, Failure):
+                failed.append(rec)
+                bar.write(f"harvest: home {rec.job[4]} ({rec.job[0]}) failed: {rec.error}\n{rec.traceback}")
+            else:
+                total += rec["samples"]
+            bar.update()
+            bar.set_postfix(samples=total)
+    except KeyboardInterrupt:  # the executor has stopped its workers when its generator closed
         remove_partial(out_dir)
         raise
     finally:
         bar.close()
+    remove_partial(out_dir)  # a failed home's unfinished shard
+    if failed:
+        raise UserError(f"{len(failed)} of {len(jobs)} homes failed: "
+                        + "; ".join(f"home {f.job[4]}: {f.error}" for f in failed)
+                        + ". The other homes are done; rerun the same command to harvest the failed ones again")
     return total
 
 

@@ -152,10 +152,12 @@ def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, repea
     """Fastest of ``repeats`` 8-view calls of the pipeline in ``folder``, at its resolution, for each DDIM
     step count, with the agent's guidance scale; keyed ``inference_s_checkpoint_<res>px_<n>steps``."""
     from splatsearch.agents import load_agent_config
+    from splatsearch.vcicn.config import latent_factor
     from splatsearch.vcicn.pipeline import VCICNPipeline
 
     pipe = VCICNPipeline.from_pretrained(folder)
-    res, guidance = pipe.unet.config.sample_size * 8, load_agent_config("splatsearch").vcicn.guidance_scale
+    res = pipe.unet.config.sample_size * latent_factor(pipe.vae.config)
+    guidance = load_agent_config("splatsearch").vcicn.guidance_scale
     out = {"checkpoint_guidance_scale": guidance}
     for n in steps:
         out[f"inference_s_checkpoint_{res}px_{n}steps"] = call_seconds(pipe, res, n, guidance, seed, repeats)

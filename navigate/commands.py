@@ -8,6 +8,7 @@ from pathlib import Path
 from splatsearch.agents import AgentFactory, preset_names
 from splatsearch.cli import add_config_args, add_scenes_dir_arg, parse_shard, positive_int
 from splatsearch.errors import UserError
+from splatsearch.executors import LOCAL, Executor, add_executor_args, executor_from_args
 from splatsearch.sim import SCENES_DIR, SIMULATORS
 from splatsearch.sim.scene import SPLITS
 
@@ -46,7 +47,7 @@ def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> 
 
 
 def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, source: dict, checkpoint=None,
-              agent_overrides=(), pictures: bool = False, num_workers: int = 1, animation: bool = False,
+              agent_overrides=(), pictures: bool = False, executor: Executor = LOCAL, animation: bool = False,
               scenes_dir: str = SCENES_DIR) -> dict:
     """Run one agent preset over ``episodes`` into ``out``; returns the summary. ``source``: the episode
     set they were selected from (``sha256``, ``episodes``) and the selection (``shard``, ``limit``), for the
@@ -68,7 +69,7 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, source:
     if agent_cfg is not None:
         save_config(agent_cfg, out, "agent_config.yaml")
     rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance, cfg.simulator, scenes_dir),
-                        num_workers=num_workers, label=f"{name} {out.name}" if out.name in SPLITS else name)
+                        executor=executor, label=f"{name} {out.name}" if out.name in SPLITS else name)
     provenance.finish_run(out)
     if pictures or animation:
         from .visualize import save_episode_pictures
@@ -100,10 +101,11 @@ def _episodes(root, split: str | None, args: argparse.Namespace, simulator: str)
 
 
 def run(args: argparse.Namespace) -> int:
+    executor = executor_from_args(args)
     cfg = _navigate_config(args)
     episodes, source = _episodes(args.episodes, args.split, args, cfg.simulator)
     s = run_agent(args.agent, episodes, Path(args.out), cfg, source, args.checkpoint, args.agent_overrides,
-                  args.pictures, args.num_workers, args.animation, args.scenes_dir)
+                  args.pictures, executor, args.animation, args.scenes_dir)
     print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
           f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
     if s["module_s_per_step"]:
@@ -129,6 +131,7 @@ def bench(args: argparse.Namespace) -> int:
 
     from .protocol import check_set_episodes, load_protocol, set_folder
 
+    executor = executor_from_args(args)
     root, table = args.episodes, None
     if args.protocol or args.table:
         proto = load_protocol(args.protocol_file)
@@ -154,7 +157,7 @@ def bench(args: argparse.Namespace) -> int:
         episodes, source = _episodes(root, split, args, cfg.simulator)
         for name in agents:
             run_agent(name, episodes, Path(args.out) / name / split, cfg, source, args.checkpoint,
-                      args.agent_overrides, num_workers=args.num_workers, scenes_dir=args.scenes_dir)
+                      args.agent_overrides, executor=executor, scenes_dir=args.scenes_dir)
     return report(args)
 
 
@@ -195,7 +198,7 @@ def _common(p) -> None:
                                                       "the one shipped in splatsearch/models/vcicn_embedded")
     p.add_argument("--shard", type=parse_shard, default=None, help="i/n: run every n-th episode from i")
     p.add_argument("--limit", type=positive_int, default=None, help="at most N episodes per split (after sharding)")
-    p.add_argument("--num-workers", type=positive_int, default=1, help="episodes run in parallel processes")
+    add_executor_args(p, "episode")
     p.add_argument("--sim", choices=SIMULATORS, default=None,
                    help="embedded (the default) or habitat: the episodes' HM3D scenes through habitat-sim")
     add_scenes_dir_arg(p)

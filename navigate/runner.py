@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from splatsearch.executors import LOCAL, Executor, Failure
 from splatsearch.sim import SCENES_DIR, SimConfig, make_simulator
 from splatsearch.stats import cluster_mean_ci95, format_ci, mcnemar_exact_p, paired_difference_ci95
 from splatsearch.task import Agent, nearest_instance
@@ -140,9 +141,7 @@ def _run_scene(job, emit: Callable[[dict], None] | None = None, on_step=None) ->
                 finally:
                     agent.close()
             except Exception as e:  # record and go on: one bad episode must not end the run
-                rec = {"scene_id": ep.scene_id, "episode_id": ep.episode_id, "object_category": ep.object_category,
-                       "success": 0.0, "spl": 0.0, "error": f"{type(e).__name__}: {e}",
-                       "traceback": traceback.format_exc(limit=5)}
+                rec = _failed(ep, f"{type(e).__name__}: {e}", traceback.format_exc(limit=5))
             if emit is not None:
                 emit(rec)
             else:
@@ -153,17 +152,23 @@ def _run_scene(job, emit: Callable[[dict], None] | None = None, on_step=None) ->
     return out
 
 
+def _failed(ep, error: str, trace: str) -> dict:
+    """The record of an episode that did not finish: a failure, with its error."""
+    return {"scene_id": ep.scene_id, "episode_id": ep.episode_id, "object_category": ep.object_category,
+            "success": 0.0, "spl": 0.0, "error": error, "traceback": trace}
+
+
 def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLike, cfg: RunConfig,
-                 progress: bool = True, num_workers: int = 1, label: str = "episodes") -> list[dict]:
+                 progress: bool = True, executor: Executor = LOCAL, label: str = "episodes") -> list[dict]:
     """Run ``episodes`` (already sharded/limited), appending one JSON line each to ``episodes.jsonl``.
 
-    With ``num_workers`` > 1, episodes run in that many spawned processes (``make_agent`` must then be
-    picklable); lines are written by this process as episodes finish, so a killed run resumes. The
-    progress bar (``label``) counts finished episodes; in one process it also shows the running episode's step.
+    In this process (``executor`` local with 1 worker) a scene's episodes share one simulator; elsewhere
+    (spawned processes, Ray) each episode is a task and ``make_agent`` must be picklable. Lines are
+    written by this process as episodes finish, so a killed run resumes. An episode whose task was lost
+    (its Ray worker died on every retry) is recorded with its error, as one that raised. The progress bar
+    (``label``) counts finished episodes; in this process it also shows the running episode's step.
     """
     from tqdm import tqdm
-
-    from splatsearch.cli import spawn_pool
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -173,8 +178,9 @@ def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLik
     by_scene: dict[str, list] = {}
     for e in todo:
         by_scene.setdefault(e.scene_id, []).append(e)
-    jobs = [([e], make_agent, cfg) for eps in by_scene.values() for e in eps] if num_workers > 1 else \
-        [(eps, make_agent, cfg) for eps in by_scene.values()]
+    in_process = executor.kind == "local" and executor.num_workers == 1
+    jobs = [(eps, make_agent, cfg) for eps in by_scene.values()] if in_process else \
+        [([e], make_agent, cfg) for eps in by_scene.values() for e in eps]
     bar = tqdm(total=len(todo), desc=label, disable=not progress)
     with open(path, "a") as f:
         def write(records):
@@ -183,16 +189,16 @@ def run_episodes(episodes: list, make_agent: Callable, out_dir: str | os.PathLik
                 f.flush()
                 bar.update()
 
-        if num_workers > 1:  # spawn: each worker needs its own EGL context
-            with spawn_pool(num_workers) as pool:
-                for records in pool.imap_unordered(_run_scene, jobs):
-                    write(records)
-        else:
+        if in_process:
             def step(k: int) -> None:
                 bar.set_postfix_str(f"step {k}", refresh=k % 10 == 0)
 
             for job in jobs:
                 _run_scene(job, lambda rec: write([rec]), step)
+        else:
+            for records in executor.imap_unordered(_run_scene, jobs):
+                write([_failed(ep, records.error, records.traceback) for ep in records.job[0]]
+                      if isinstance(records, Failure) else records)
     bar.close()
     return read_results(path)
 

@@ -88,20 +88,6 @@ def override_example(cls: type) -> tuple[str, object]:
 INTERRUPTED = "interrupted; rerun the same command to resume"
 
 
-def spawn_pool(processes: int):
-    """A spawn-context ``multiprocessing.Pool`` (each worker gets its own EGL context) whose workers ignore
-    Ctrl-C: they inherit "ignore" from this process while it starts them, so only the main process gets
-    the KeyboardInterrupt, and leaving the pool's ``with`` block stops them without a traceback each."""
-    import multiprocessing as mp
-    import signal
-
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        return mp.get_context("spawn").Pool(processes)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def parse_shard(text: str) -> tuple[int, int]:
     """``"i/n"`` -> (i, n): this process takes items i, i+n, i+2n, ..."""
     try:

@@ -80,6 +80,13 @@ class TrainConfig:
                                     "training views for this many steps first (ours; 0 = keep the VAE as loaded)")
     vae_learning_rate: float = _f(1e-3, "AdamW learning rate of the VAE pretraining")
     vae_kl_weight: float = _f(1e-6, "weight of the KL term in the VAE pretraining")
+    vae_gradient_weight: float = _f(0.0, "weight of the image-gradient L1 term in the VAE pretraining (keeps edges)")
+    vae_batch_size: int | None = _f(None, "sequences per VAE pretraining batch (x num_views views); "
+                                          "default: train_batch_size")
+    vae_crop: int | None = _f(None, "train the VAE on random square crops of this size (ours: 4x fewer pixels per "
+                                    "step at half the side; the VAE is convolutional); default: whole views")
+    vae_checkpointing_steps: int = _f(500, "save the VAE pretraining's state (resumable) and measure its "
+                                           "ceiling on --validation_data every N of its steps")
     report_to: str = _f("tensorboard", "accelerate tracker: tensorboard | wandb | all | none")
 
 
@@ -137,6 +144,6 @@ def check_config(cfg: TrainConfig) -> None:
     if cfg.use_ema and cfg.trainable == "lora":
         raise UserError("--use_ema with --trainable lora is not supported: use one of them")
     for name in ("train_batch_size", "gradient_accumulation_steps", "max_train_steps", "checkpointing_steps",
-                 "validation_steps", "num_views"):
+                 "validation_steps", "num_views", "vae_checkpointing_steps"):
         if getattr(cfg, name) < 1:
             raise UserError(f"--{name} must be >= 1, got {getattr(cfg, name)}")

@@ -40,6 +40,7 @@ from tqdm.auto import tqdm
 from splatsearch.cli import INTERRUPTED
 from splatsearch.config import save_config, to_dict
 from splatsearch.errors import UserError
+from splatsearch.vcicn.config import latent_factor
 from splatsearch.vcicn.loss import diffusion_loss
 from train.checkpoints import EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume, save_checkpoint
 from train.config import TrainConfig, parse_args
@@ -89,9 +90,8 @@ def setup(cfg: TrainConfig) -> Run:
     if (warning := view_size_warning(shards, _transform(cfg, components).resolution)) is not None:
         logger.warning(warning)
     if cfg.vae_pretrain_steps > 0:
-        pretrained_vae(components, cfg, accelerator,
-                       lambda: make_train_loader(shards, _transform(cfg, components), cfg.train_batch_size,
-                                                 0, cfg.shuffle_buffer, cfg.seed, bad_shards=cfg.bad_shards))
+        pretrained_vae(components, cfg, accelerator, vae_loader(cfg, components, shards),
+                       validation_batches(cfg, components) if accelerator.is_main_process else None)
     prepare_frozen(components, accelerator.device, WEIGHT_DTYPES[accelerator.mixed_precision])
     unet = components["unet"]
     params = configure_trainable(unet, cfg)
@@ -187,18 +187,31 @@ def make_loaders(run: Run, start_step: int):
     loader = make_train_loader(run.train_shards, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
                                cfg.shuffle_buffer, cfg.seed, acc.process_index, acc.num_processes,
                                skip_batches=start_step * cfg.gradient_accumulation_steps, bad_shards=cfg.bad_shards)
-    val_batches = []
-    if cfg.validation_data and acc.is_main_process:
-        val_shards, _ = readable_shards(cfg.validation_data, cfg.bad_shards)
-        val_batches = make_validation_batches(val_shards, transform, cfg.train_batch_size, cfg.validation_batches,
-                                              cfg.bad_shards)
-        if not val_batches:
-            raise UserError(f"--validation_data {cfg.validation_data} holds no sample")
-    return loader, val_batches
+    return loader, validation_batches(cfg, run.components) if acc.is_main_process else []
+
+
+def validation_batches(cfg: TrainConfig, components: dict) -> list:
+    """The decoded validation batches of ``--validation_data`` ([] without it)."""
+    if not cfg.validation_data:
+        return []
+    val_shards, _ = readable_shards(cfg.validation_data, cfg.bad_shards)
+    batches = make_validation_batches(val_shards, _transform(cfg, components), cfg.train_batch_size,
+                                      cfg.validation_batches, cfg.bad_shards)
+    if not batches:
+        raise UserError(f"--validation_data {cfg.validation_data} holds no sample")
+    return batches
+
+
+def vae_loader(cfg: TrainConfig, components: dict, shards: list[str] | None = None):
+    """``skip_batches -> loader`` of the VAE pretraining's batches (``--vae_batch_size`` sequences)."""
+    shards = shards if shards is not None else readable_shards(cfg.train_data, cfg.bad_shards)[0]
+    transform = _transform(cfg, components)
+    return lambda skip: make_train_loader(shards, transform, cfg.vae_batch_size or cfg.train_batch_size, 0,
+                                          cfg.shuffle_buffer, cfg.seed, skip_batches=skip, bad_shards=cfg.bad_shards)
 
 
 def _transform(cfg: TrainConfig, components: dict) -> SequenceTransform:
-    resolution = cfg.resolution or components["unet"].config.sample_size * 8
+    resolution = cfg.resolution or components["unet"].config.sample_size * latent_factor(components["vae"].config)
     return SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
                              cfg.target_masked_prob, cfg.seed)
 

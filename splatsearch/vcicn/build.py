@@ -12,7 +12,7 @@ import torch
 from diffusers import AutoencoderKL, DDPMScheduler, MotionAdapter, UNet2DConditionModel, UNetMotionModel
 from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
 
-from splatsearch.vcicn.config import IN_CHANNELS, LATENT_CHANNELS, VCICNModelConfig
+from splatsearch.vcicn.config import IN_CHANNELS, LATENT_CHANNELS, VCICNModelConfig, latent_factor
 from splatsearch.vcicn.ref_kv import set_ref_kv
 from splatsearch.vcicn.tokenizer import build_char_tokenizer
 
@@ -42,7 +42,7 @@ def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
         unet = UNetMotionModel.from_unet2d(unet2d, motion_adapter=adapter)
     else:
         unet = UNetMotionModel(in_channels=IN_CHANNELS, out_channels=LATENT_CHANNELS,
-                               sample_size=cfg.resolution // 8, **cfg.unet)
+                               sample_size=cfg.resolution // latent_factor(cfg.vae), **cfg.unet)
     set_ref_kv(unet, cfg.ref_kv)
     return unet
 

@@ -17,7 +17,7 @@ LATENT_CHANNELS = 4
 @dataclass
 class VCICNModelConfig:
     name: str = "tiny"
-    resolution: int = 64                      # pixels, square; latents are resolution / 8 (MVInpainter-O: 256)
+    resolution: int = 64                      # pixels, square; latents: resolution / latent_factor (MVInpainter-O: 256)
     num_views: int = 8                        # N_R
     ref_kv: bool = True                       # MVInpainter's Ref-KV in spatial self-attention
     unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels is forced to 9)
@@ -27,6 +27,12 @@ class VCICNModelConfig:
     # Local weights (diffusers layout). None: random init of the architecture above.
     sd_inpaint_path: str | None = None        # SD1.5-inpainting folder: unet/ vae/ text_encoder/ tokenizer/
     motion_adapter_path: str | None = None    # AnimateDiff MotionAdapter folder
+
+
+def latent_factor(vae_config) -> int:
+    """Pixels per latent along a side: 2 ** (VAE blocks - 1) (SD: 8), from a VAE's config or config dict."""
+    blocks = vae_config["block_out_channels"] if isinstance(vae_config, dict) else vae_config.block_out_channels
+    return 2 ** (len(blocks) - 1)
 
 
 def load_model_config(preset: str = "tiny", overrides: list[str] | tuple[str, ...] = ()) -> VCICNModelConfig:
