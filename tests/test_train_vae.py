@@ -71,3 +71,30 @@ def test_the_gradient_term_scores_a_blurred_reconstruction_worse():
     plain = [float(vae_loss(r, x, kl, 0.0, 0.0)[1]) for r in (blurred, shifted)]
     edges = [float(vae_loss(r, x, kl, 0.0, 1.0)[1]) for r in (blurred, shifted)]
     assert plain[0] == plain[1] and edges[0] > edges[1] + 0.5
+
+
+def test_an_autoencoder_tiny_preset_trains_saves_and_inpaints(tmp_path):
+    """tiny_f4_taesd: diffusers' AutoencoderTiny at f = 4 through the pretraining, a pipeline round trip
+    and an 8-view call (32 px views -> 8x8 latents)."""
+    from diffusers import AutoencoderTiny
+
+    from splatsearch.vcicn.build import build_components
+    from splatsearch.vcicn.config import latent_factor
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    write_synthetic_shards(tmp_path / "data", 4, size=32)
+    torch.manual_seed(0)
+    components = build_components(load_model_config("tiny_f4_taesd", ["resolution=32"]))
+    vae = components["vae"]
+    assert isinstance(vae, AutoencoderTiny) and latent_factor(vae.config) == 4
+    losses = fit_vae(vae, _loader(tmp_path / "data"), _cfg(30))
+    assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
+    VCICNPipeline(**components).save_pretrained(tmp_path / "pipe")
+    pipe = VCICNPipeline.from_pretrained(tmp_path / "pipe")
+    assert isinstance(pipe.vae, AutoencoderTiny) and pipe.vae.config.scaling_factor == vae.config.scaling_factor
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (1, 8, 32, 32, 3), dtype=np.uint8)
+    masks = rng.random((1, 8, 32, 32)) > 0.5
+    out = pipe(images, masks, "a photo of a chair", num_inference_steps=2, guidance_scale=1.0)
+    assert out.images.shape == (1, 8, 32, 32, 3)
+    assert np.array_equal(out.images[~masks], images[~masks])  # known pixels pasted back

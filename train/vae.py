@@ -31,7 +31,8 @@ if __package__ in (None, ""):  # `python train/vae.py` runs this file as a scrip
 import torch
 import torch.nn.functional as F
 from accelerate.logging import get_logger
-from diffusers import AutoencoderKL
+
+from splatsearch.vcicn.conditioning import VAE, vae_latents
 
 logger = get_logger(__name__, log_level="INFO")
 
@@ -50,20 +51,21 @@ def _views(batch: dict, crop: int | None = None, noise: torch.Generator | None =
     return x[..., y0:y0 + crop, x0:x0 + crop]
 
 
-def vae_loss(rec: torch.Tensor, x: torch.Tensor, kl: torch.Tensor, kl_weight: float,
+def vae_loss(rec: torch.Tensor, x: torch.Tensor, kl: torch.Tensor | None, kl_weight: float,
              gradient_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
     """(loss, reconstruction term): L1 + MSE of the pixels, plus ``gradient_weight`` x the L1 of the
-    horizontal and vertical finite differences (the edges a blurry decoder loses), plus ``kl_weight`` x KL."""
+    horizontal and vertical finite differences (the edges a blurry decoder loses), plus ``kl_weight`` x KL
+    (``kl`` None: a deterministic autoencoder)."""
     reconstruction = (rec - x).abs().mean() + ((rec - x) ** 2).mean()
     if gradient_weight:
         dx = lambda t: t[..., :, 1:] - t[..., :, :-1]  # noqa: E731
         dy = lambda t: t[..., 1:, :] - t[..., :-1, :]  # noqa: E731
         reconstruction = reconstruction + gradient_weight * (
             F.l1_loss(dx(rec), dx(x)) + F.l1_loss(dy(rec), dy(x)))
-    return reconstruction + kl_weight * kl.mean(), reconstruction
+    return reconstruction + (0.0 if kl is None else kl_weight * kl.mean()), reconstruction
 
 
-def fit_vae(vae: AutoencoderKL, make_loader, cfg, state_dir: Path | None = None, val_batches: list | None = None,
+def fit_vae(vae: VAE, make_loader, cfg, state_dir: Path | None = None, val_batches: list | None = None,
             progress: bool = True) -> list[float]:
     """Train ``vae`` in place for ``cfg.vae_pretrain_steps`` batches of ``make_loader(skip_batches)`` (with a
     progress bar), resuming from ``state_dir/state.pt`` when it is there; returns the reconstruction losses."""
@@ -91,9 +93,8 @@ def fit_vae(vae: AutoencoderKL, make_loader, cfg, state_dir: Path | None = None,
         if len(losses) >= steps:
             break
         x = _views(batch, cfg.vae_crop, noise)
-        dist = vae.encode(x).latent_dist
-        loss, reconstruction = vae_loss(vae.decode(dist.sample(noise)).sample, x, dist.kl(), cfg.vae_kl_weight,
-                                        cfg.vae_gradient_weight)
+        z, kl = vae_latents(vae, x, noise)
+        loss, reconstruction = vae_loss(vae.decode(z).sample, x, kl, cfg.vae_kl_weight, cfg.vae_gradient_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -114,7 +115,7 @@ def fit_vae(vae: AutoencoderKL, make_loader, cfg, state_dir: Path | None = None,
     bar.close()
     vae.eval().requires_grad_(False)
     with torch.no_grad():
-        z = torch.cat([vae.encode(_views(b)).latent_dist.mode() for _, b in zip(range(4), make_loader(0))])
+        z = torch.cat([vae_latents(vae, _views(b), sample=False)[0] for _, b in zip(range(4), make_loader(0))])
     vae.register_to_config(scaling_factor=float(1.0 / z.std()))
     return losses
 
@@ -144,7 +145,7 @@ def pretrained_vae(components: dict, cfg, accelerator, make_loader, val_batches:
         logger.info(f"VAE pretrained for {len(losses)} steps: reconstruction loss {losses[0]:.4f} -> "
                     f"{losses[-1]:.4f}, scaling_factor {components['vae'].config.scaling_factor:.4f}")
     accelerator.wait_for_everyone()
-    components["vae"] = AutoencoderKL.from_pretrained(folder)
+    components["vae"] = type(components["vae"]).from_pretrained(folder)
 
 
 def main(argv: list[str] | None = None) -> int:

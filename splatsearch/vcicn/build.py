@@ -9,7 +9,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
-from diffusers import AutoencoderKL, DDPMScheduler, MotionAdapter, UNet2DConditionModel, UNetMotionModel
+from diffusers import (
+    AutoencoderKL,
+    AutoencoderTiny,
+    DDPMScheduler,
+    MotionAdapter,
+    UNet2DConditionModel,
+    UNetMotionModel,
+)
 from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
 
 from splatsearch.vcicn.config import IN_CHANNELS, LATENT_CHANNELS, VCICNModelConfig, latent_factor
@@ -47,18 +54,24 @@ def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
     return unet
 
 
-def build_vae(cfg: VCICNModelConfig) -> AutoencoderKL:
-    """The VAE: from ``<sd_inpaint_path>/vae``, or random (``cfg.vae``).
+def build_vae(cfg: VCICNModelConfig) -> AutoencoderKL | AutoencoderTiny:
+    """The VAE: from ``<sd_inpaint_path>/vae``, or random (``cfg.vae``; ``_class_name: AutoencoderTiny`` there
+    builds diffusers' norm-free TAESD autoencoder instead of ``AutoencoderKL``).
 
     Args:
         cfg: the model config.
 
     Returns:
-        The ``AutoencoderKL`` (RGB in and out).
+        The autoencoder (RGB in and out).
     """
     if cfg.sd_inpaint_path is not None:
         return AutoencoderKL.from_pretrained(_require_dir(cfg.sd_inpaint_path, "vae"))
-    return AutoencoderKL(in_channels=3, out_channels=3, **cfg.vae)
+    kwargs = dict(cfg.vae)
+    name = kwargs.pop("_class_name", "AutoencoderKL")
+    classes = {"AutoencoderKL": AutoencoderKL, "AutoencoderTiny": AutoencoderTiny}
+    if name not in classes:
+        raise ValueError(f"model config: vae._class_name {name!r} is none of {sorted(classes)}")
+    return classes[name](in_channels=3, out_channels=3, **kwargs)
 
 
 def build_text_encoder(cfg: VCICNModelConfig) -> tuple[CLIPTextModel, CLIPTokenizer]:

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from diffusers import AutoencoderKL, UNetMotionModel
+from diffusers import AutoencoderKL, AutoencoderTiny, UNetMotionModel
 from transformers import CLIPTextModel, CLIPTokenizer
+
+VAE = AutoencoderKL | AutoencoderTiny  # SD's KL autoencoder, or a norm-free TAESD-style one (tiny_f4)
 
 
 def force_reference_mask(masks: torch.Tensor) -> torch.Tensor:
@@ -43,26 +45,36 @@ def masked_views(views: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     return views * (masks < 0.5).to(views.dtype)
 
 
-def encode_views(vae: AutoencoderKL, views: torch.Tensor, generator: torch.Generator | None = None,
+def vae_latents(vae: VAE, x: torch.Tensor, generator: torch.Generator | None = None,
+                sample: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """(unscaled latents, KL per image or None) of images x (N, 3, H, W): ``AutoencoderKL``'s posterior sample
+    (or mode, ``sample=False``); ``AutoencoderTiny`` is deterministic and has no KL."""
+    out = vae.encode(x)
+    if isinstance(vae, AutoencoderTiny):
+        return out.latents, None
+    dist = out.latent_dist
+    return (dist.sample(generator) if sample else dist.mode()), dist.kl()
+
+
+def encode_views(vae: VAE, views: torch.Tensor, generator: torch.Generator | None = None,
                  sample: bool = True) -> torch.Tensor:
-    """VAE latents z (B, F, 4, H/8, W/8), scaled; ``sample=False`` takes the posterior mode.
+    """VAE latents z (B, F, 4, H/f, W/f), scaled; ``sample=False`` takes the posterior mode.
 
     Args:
-        vae: the VAE (``views`` are cast to its dtype).
+        vae: the VAE, ``AutoencoderKL`` or ``AutoencoderTiny`` (``views`` are cast to its dtype).
         views: [B, F, 3, H, W] float pixels in [-1, 1].
         generator: random generator of the posterior sample.
         sample: sample the posterior (True) or take its mode.
 
     Returns:
-        [B, F, 4, H/8, W/8] latents x ``vae.config.scaling_factor``, in the VAE's dtype.
+        [B, F, 4, H/f, W/f] latents x ``vae.config.scaling_factor``, in the VAE's dtype (f: :func:`latent_factor`).
     """
     b, f = views.shape[:2]
-    dist = vae.encode(views.flatten(0, 1).to(vae.dtype)).latent_dist
-    z = dist.sample(generator) if sample else dist.mode()
+    z, _ = vae_latents(vae, views.flatten(0, 1).to(vae.dtype), generator, sample)
     return (z * vae.config.scaling_factor).unflatten(0, (b, f))
 
 
-def decode_views(vae: AutoencoderKL, z: torch.Tensor) -> torch.Tensor:
+def decode_views(vae: VAE, z: torch.Tensor) -> torch.Tensor:
     """Latents (B, F, 4, h, w), scaled as :func:`encode_views` returns them -> pixels (B, F, 3, H, W), float32.
 
     Args:
@@ -77,7 +89,7 @@ def decode_views(vae: AutoencoderKL, z: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def reconstruct_views(vae: AutoencoderKL, views: torch.Tensor) -> torch.Tensor:
+def reconstruct_views(vae: VAE, views: torch.Tensor) -> torch.Tensor:
     """The views through the VAE alone, D(E(I)) with the posterior mode and no diffusion: whatever the
     UNet predicts, VCICN decodes latents of this space, so this is the ceiling of any completion (issue 27).
 

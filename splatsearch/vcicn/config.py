@@ -30,8 +30,10 @@ class VCICNModelConfig:
 
 
 def latent_factor(vae_config) -> int:
-    """Pixels per latent along a side: 2 ** (VAE blocks - 1) (SD: 8), from a VAE's config or config dict."""
-    blocks = vae_config["block_out_channels"] if isinstance(vae_config, dict) else vae_config.block_out_channels
+    """Pixels per latent along a side: 2 ** (VAE blocks - 1) (SD: 8), from a VAE's config or config dict
+    (``AutoencoderKL``'s ``block_out_channels`` or ``AutoencoderTiny``'s ``encoder_block_out_channels``)."""
+    get = vae_config.get if isinstance(vae_config, dict) else lambda k: getattr(vae_config, k, None)
+    blocks = get("block_out_channels") or get("encoder_block_out_channels")
     return 2 ** (len(blocks) - 1)
 
 
