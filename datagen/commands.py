@@ -154,6 +154,8 @@ def register_datagen(sub) -> None:
     b.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     b.add_argument("--homes", type=positive_int, default=2, help="homes per measurement")
     b.add_argument("--steps", type=positive_int, default=60, help="exploration steps per home")
+    b.add_argument("--ray", action="store_true", help="also harvest the 2-worker homes on a local Ray (2 CPUs): "
+                                                      "its speed, and whether its shards are the local pool's bytes")
     b.set_defaults(func=bench)
     c = s.add_parser("check", help="validate every shard (and, in a harvest folder, every home's shard against "
                                    "its record); non-zero exit naming the bad ones")

@@ -147,3 +147,24 @@ def check_config(cfg: TrainConfig) -> None:
                  "validation_steps", "num_views", "vae_checkpointing_steps"):
         if getattr(cfg, name) < 1:
             raise UserError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
+
+
+def run_main(prog: str, body) -> int:
+    """A training script's exit code: 0 when ``body()`` returns; bad data or settings are one line
+    ``<prog>: error: ...`` (2), Ctrl-C one line too (130), without a traceback."""
+    import logging
+    import sys
+
+    from splatsearch.cli import INTERRUPTED
+
+    logging.basicConfig(format="%(asctime)s - %(levelname)s - %(name)s - %(message)s", datefmt="%m/%d/%Y %H:%M:%S",
+                        level=logging.INFO)
+    try:
+        body()
+    except (UserError, FileNotFoundError) as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(INTERRUPTED, file=sys.stderr)
+        return 130
+    return 0

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import copy
 import json
-import logging
 import math
 import sys
 import time
@@ -37,13 +36,12 @@ from accelerate.utils import ProjectConfiguration, set_seed
 from diffusers.optimization import get_scheduler
 from tqdm.auto import tqdm
 
-from splatsearch.cli import INTERRUPTED
 from splatsearch.config import save_config, to_dict
 from splatsearch.errors import UserError
 from splatsearch.vcicn.config import latent_factor
 from splatsearch.vcicn.loss import diffusion_loss
 from train.checkpoints import EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume, save_checkpoint
-from train.config import TrainConfig, parse_args
+from train.config import TrainConfig, parse_args, run_main
 from train.data import (
     SequenceTransform,
     make_train_loader,
@@ -316,9 +314,7 @@ def banner(run: Run, start_step: int) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(format="%(asctime)s - %(levelname)s - %(name)s - %(message)s", datefmt="%m/%d/%Y %H:%M:%S",
-                        level=logging.INFO)
-    try:
+    def body():
         cfg = parse_args(argv)
         run = setup(cfg)
         logger.info(run.accelerator.state, main_process_only=False)
@@ -329,13 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         for line in banner(run, start):
             logger.info(line)
         save_final(run, train(run, start))
-    except (UserError, FileNotFoundError) as e:  # bad data or settings: one clear line, no traceback
-        print(f"finetune: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(INTERRUPTED, file=sys.stderr)
-        return 130
-    return 0
+
+    return run_main("finetune", body)
 
 
 def _pipeline(run: Run, unet):

@@ -18,7 +18,6 @@ appended to ``vae_pretrained.partial/ceiling.jsonl``. Alone, without fine-tuning
 from __future__ import annotations
 
 import json
-import logging
 import os
 import shutil
 import sys
@@ -152,15 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     """Pretrain the VAE of ``--output_dir`` only (the trainer's flags), and print its ceiling."""
     from accelerate import Accelerator
 
-    from splatsearch.cli import INTERRUPTED
     from splatsearch.errors import UserError
-    from train.config import parse_args
+    from train.config import parse_args, run_main
     from train.finetune import vae_loader, validation_batches
     from train.setup import load_components
     from train.validation import vae_ceiling
 
-    logging.basicConfig(format="%(asctime)s - %(levelname)s - %(name)s - %(message)s", level=logging.INFO)
-    try:
+    def body():
         cfg = parse_args(argv)
         if cfg.vae_pretrain_steps < 1:
             raise UserError("--vae_pretrain_steps must be >= 1 to pretrain a VAE")
@@ -170,13 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         if val:
             c = vae_ceiling(components["vae"], val, torch.device("cpu"))
             print(f"VAE ceiling on {cfg.validation_data}: {c['vae_psnr']:.2f} dB PSNR, SSIM {c['vae_ssim']:.3f}")
-    except (UserError, FileNotFoundError) as e:
-        print(f"vae: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(INTERRUPTED, file=sys.stderr)
-        return 130
-    return 0
+
+    return run_main("vae", body)
 
 
 if __name__ == "__main__":
