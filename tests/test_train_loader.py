@@ -60,3 +60,26 @@ def test_too_few_views_and_validation_batches(shards):
     assert len(batches) == 2 and batches[0]["key"][0].endswith("000000")
     with pytest.raises(ValueError, match="fewer than --num_views"):
         make_validation_batches(shards, SequenceTransform(32, 12), 1, 1)
+
+
+def test_object_masks_cover_the_object_beyond_view_0_only():
+    """--object_mask_prob 1: in views 1.. the (dilated) object is masked, so only view 0 shows it; at 0 the
+    masks are the harvested ones; a sample without object masks is one error naming it."""
+    import numpy as np
+
+    from splatsearch.errors import UserError
+    from train.data import to_sequence
+    from train.synthetic import synthetic_sample
+
+    sample = synthetic_sample(np.random.default_rng(0), "objM", 8, 32)
+    seq = lambda prob, s=sample: to_sequence(s, SequenceTransform(32, 8, object_mask_prob=prob,  # noqa: E731
+                                                                  object_mask_dilation=1), np.random.default_rng(0))
+    covered, plain = seq(1.0)["masks"][:, 0].bool().numpy(), seq(0.0)["masks"][:, 0].bool().numpy()
+    assert not covered[0].any() and sample.objects[0].any()  # view 0: the unmasked reference
+    assert covered[1:][sample.objects[1:]].all()  # every object pixel beyond view 0 is missing
+    assert (covered & ~plain).sum() > (sample.objects[1:] & ~plain[1:]).sum()  # the dilation's ring too
+    assert np.array_equal(plain, sample.masks)
+    sample.objects = None
+    with pytest.raises(UserError, match="objM has no object masks.*--object_mask_prob 0"):
+        seq(0.5)
+    assert np.array_equal(seq(0.0)["masks"][:, 0].bool().numpy(), plain)

@@ -36,6 +36,8 @@ class SequenceTransform:
     random_mask_prob: float = 0.0
     target_masked_prob: float = 0.0
     seed: int = 0
+    object_mask_prob: float = 0.0
+    object_mask_dilation: int = 4
 
     def __call__(self, record: dict) -> dict:
         try:
@@ -61,6 +63,8 @@ def to_sequence(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.G
     for i in range(1, n):
         if rng.random() < tf.random_mask_prob:
             masks[i] |= _random_rectangle(rng, r)
+    if tf.object_mask_prob > 0:
+        masks[1:] |= _object_masks(sample, tf, rng)[1:]
     masks[0] = False  # view 0: the unmasked reference
     inputs = targets if rng.random() < tf.target_masked_prob else renders
     to_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(0, 3, 1, 2).float() / 127.5 - 1  # noqa: E731
@@ -214,6 +218,20 @@ def to_device(batch: dict, device: torch.device) -> dict:
 
 def _resize(img: np.ndarray, size: int, interp: int) -> np.ndarray:
     return img if img.shape[:2] == (size, size) else cv2.resize(img, (size, size), interpolation=interp)
+
+
+def _object_masks(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.Generator) -> np.ndarray:
+    """(F, R, R) bool: each view's object mask (dilated by ``tf.object_mask_dilation`` px) with probability
+    ``tf.object_mask_prob``, else empty; the object then shows only where it was not masked."""
+    if sample.objects is None:
+        raise UserError(f"sample {sample.key} has no object masks, which --object_mask_prob needs: harvest it again "
+                        "(samples store them since issue 27) or set --object_mask_prob 0")
+    n, r = tf.num_views, tf.resolution
+    objects = np.stack([_resize(m.astype(np.uint8), r, cv2.INTER_NEAREST) for m in sample.objects[:n]])
+    if tf.object_mask_dilation > 0:
+        kernel = np.ones((2 * tf.object_mask_dilation + 1,) * 2, np.uint8)
+        objects = np.stack([cv2.dilate(m, kernel) for m in objects])
+    return (objects > 0) & (rng.random(n) < tf.object_mask_prob)[:, None, None]
 
 
 def _random_rectangle(rng: np.random.Generator, size: int) -> np.ndarray:

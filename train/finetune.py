@@ -211,7 +211,7 @@ def vae_loader(cfg: TrainConfig, components: dict, shards: list[str] | None = No
 def _transform(cfg: TrainConfig, components: dict) -> SequenceTransform:
     resolution = cfg.resolution or components["unet"].config.sample_size * latent_factor(components["vae"].config)
     return SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
-                             cfg.target_masked_prob, cfg.seed)
+                             cfg.target_masked_prob, cfg.seed, cfg.object_mask_prob, cfg.object_mask_dilation)
 
 
 def train(run: Run, start_step: int) -> int:
