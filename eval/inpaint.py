@@ -19,6 +19,7 @@ raises those makes false positives). :func:`paired_with` compares each method wi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -46,8 +47,25 @@ class InpaintEvalConfig:
     inpaint_radius: int = 3  # OpenCV inpainting radius, pixels
     goal_images: int = 2  # val_hard goal images rendered per object
     ref_kv: bool | None = None  # None: as the checkpoint was saved; false: Ref-KV off (does VCICN copy view 0?)
+    # None: the harvested masks; N: also mask the object in views 1.. (its stored mask dilated by N px), so that
+    # only view 0 shows it, as the trainer's --object_mask_prob 1 does (issue 27's Ref-KV test)
+    object_mask_dilation: int | None = None
     grid_samples: int = 4
     seed: int = 0
+
+
+def cover_object(sample, dilation: int):
+    """``sample`` with its object masked in views 1.. (:func:`train.data.object_masks`, every view) and the
+    renders black there, as the harvest leaves missing pixels."""
+    from train.data import SequenceTransform, object_masks
+
+    tf = SequenceTransform(sample.renders.shape[1], sample.num_views, object_mask_prob=1.0,
+                           object_mask_dilation=dilation)
+    covered = object_masks(sample, tf, np.random.default_rng(0))
+    covered[0] = False
+    masks = sample.masks | covered
+    return dataclasses.replace(sample, masks=masks, renders=np.where(masks[..., None], 0, sample.renders).astype(
+        np.uint8))
 
 
 def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
@@ -288,6 +306,8 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
         for n, sample in enumerate(tqdm(iter_samples(data), desc="samples", total=limit, disable=not progress)):
             if limit is not None and n >= limit:
                 break
+            if cfg.object_mask_dilation is not None:
+                sample = cover_object(sample, cfg.object_mask_dilation)
             rival = oracle.rival(sample)
             goals = (oracle.goal_images(sample), oracle.goal_images(sample, rival) if rival is not None else [])
             truth = oracle.views(sample)

@@ -225,3 +225,16 @@ def test_a_truncated_shard_is_one_error_naming_it_before_any_work(tmp_path, caps
     err = capsys.readouterr().err.splitlines()[-1]  # after the progress bar: one line, no traceback
     assert err.startswith(f"splatsearch: error: shard {bad} is unreadable") and "datagen check" in err
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_covering_the_object_leaves_it_to_view_0():
+    """``object_mask_dilation``: views 1.. lose the object (and a ring), black as harvested holes; view 0 keeps it."""
+    from eval.inpaint import cover_object
+    from train.synthetic import synthetic_sample
+
+    s = synthetic_sample(np.random.default_rng(0), "k", 8, 32)
+    c = cover_object(s, 1)
+    assert not c.masks[0].any() and np.array_equal(c.renders[0], s.renders[0])
+    assert c.masks[1:][s.objects[1:]].all() and c.masks.sum() > (s.masks | s.objects).sum() - s.objects[0].sum()
+    assert (c.renders[c.masks] == 0).all() and np.array_equal(c.renders[~c.masks], s.renders[~c.masks])
+    assert np.array_equal(c.targets, s.targets) and (s.masks <= c.masks).all()

@@ -64,7 +64,7 @@ def to_sequence(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.G
         if rng.random() < tf.random_mask_prob:
             masks[i] |= _random_rectangle(rng, r)
     if tf.object_mask_prob > 0:
-        masks[1:] |= _object_masks(sample, tf, rng)[1:]
+        masks[1:] |= object_masks(sample, tf, rng)[1:]
     masks[0] = False  # view 0: the unmasked reference
     inputs = targets if rng.random() < tf.target_masked_prob else renders
     to_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(0, 3, 1, 2).float() / 127.5 - 1  # noqa: E731
@@ -220,7 +220,7 @@ def _resize(img: np.ndarray, size: int, interp: int) -> np.ndarray:
     return img if img.shape[:2] == (size, size) else cv2.resize(img, (size, size), interpolation=interp)
 
 
-def _object_masks(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.Generator) -> np.ndarray:
+def object_masks(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.Generator) -> np.ndarray:
     """(F, R, R) bool: each view's object mask (dilated by ``tf.object_mask_dilation`` px) with probability
     ``tf.object_mask_prob``, else empty; the object then shows only where it was not masked."""
     if sample.objects is None:
