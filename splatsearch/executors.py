@@ -62,6 +62,9 @@ class Executor:
             yield from map(guarded, jobs)
 
 
+LOCAL = Executor()  # this process: the default of every caller
+
+
 class _Guarded:
     """``fn``, with an exception turned into a :class:`Failure` (a picklable callable, unlike a closure)."""
 
@@ -99,9 +102,6 @@ def _ray_imap(fn: _Guarded, jobs: list, address: str | None, num_cpus: int, max_
             ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
-
-
-LOCAL = Executor()  # this process: the default of every caller
 
 
 def _call(fn: _Guarded, job):

@@ -57,9 +57,7 @@ def to_sequence(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.G
     targets = np.stack([_resize(v, r, cv2.INTER_AREA) for v in sample.targets[:n]])
     renders = np.stack([_resize(v, r, cv2.INTER_AREA) for v in sample.renders[:n]])
     masks = np.stack([_resize(m.astype(np.uint8), r, cv2.INTER_NEAREST) for m in sample.masks[:n]]) > 0
-    if tf.mask_dilation > 0:
-        kernel = np.ones((2 * tf.mask_dilation + 1,) * 2, np.uint8)
-        masks = np.stack([cv2.dilate(m.astype(np.uint8), kernel) > 0 for m in masks])
+    masks = _dilate(masks, tf.mask_dilation)
     for i in range(1, n):
         if rng.random() < tf.random_mask_prob:
             masks[i] |= _random_rectangle(rng, r)
@@ -227,11 +225,16 @@ def object_masks(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.
         raise UserError(f"sample {sample.key} has no object masks, which --object_mask_prob needs: harvest it again "
                         "(samples store them since issue 27) or set --object_mask_prob 0")
     n, r = tf.num_views, tf.resolution
-    objects = np.stack([_resize(m.astype(np.uint8), r, cv2.INTER_NEAREST) for m in sample.objects[:n]])
-    if tf.object_mask_dilation > 0:
-        kernel = np.ones((2 * tf.object_mask_dilation + 1,) * 2, np.uint8)
-        objects = np.stack([cv2.dilate(m, kernel) for m in objects])
-    return (objects > 0) & (rng.random(n) < tf.object_mask_prob)[:, None, None]
+    objects = np.stack([_resize(m.astype(np.uint8), r, cv2.INTER_NEAREST) for m in sample.objects[:n]]) > 0
+    return _dilate(objects, tf.object_mask_dilation) & (rng.random(n) < tf.object_mask_prob)[:, None, None]
+
+
+def _dilate(masks: np.ndarray, px: int) -> np.ndarray:
+    """(F, R, R) bool masks grown by ``px`` pixels (a square kernel); unchanged for 0."""
+    if px <= 0:
+        return masks
+    kernel = np.ones((2 * px + 1,) * 2, np.uint8)
+    return np.stack([cv2.dilate(m.astype(np.uint8), kernel) > 0 for m in masks])
 
 
 def _random_rectangle(rng: np.random.Generator, size: int) -> np.ndarray:
