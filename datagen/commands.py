@@ -45,6 +45,28 @@ def harvest(args: argparse.Namespace) -> int:
     return 0
 
 
+def frames(args: argparse.Namespace) -> int:
+    from splatsearch.config import check_resume, load_config, save_config
+
+    from .frames import FramesConfig, harvest_frames_home, write_frames_manifest
+    from .harvest import harvest_homes, home_problem
+
+    executor = executor_from_args(args)
+    cfg = load_config(FramesConfig, "datagen", args.config, args.overrides)
+    out = Path(args.out)
+    check_resume(out / "frames_config.yaml", cfg)
+    save_config(cfg, out, "frames_config.yaml")
+    todo = [i for i in args.scenes if home_problem(out, i) is not None]
+    print(f"frames: {len(args.scenes) - len(todo)} of {len(args.scenes)} homes already done, {len(todo)} to go",
+          file=sys.stderr)
+    split = "val" if args.split == "val_hard" else args.split
+    harvest_homes([(f"embedded/{split}/{i}", str(out), cfg, args.seed, i) for i in todo], out, executor,
+                  job=harvest_frames_home)
+    m = write_frames_manifest(out)
+    print(f"{m['frames']} frames from {m['homes']} homes in {out}; object pixels per class {m['object_pixels']}")
+    return 0
+
+
 def export(args: argparse.Namespace) -> int:
     from .export import export_hf, export_webdataset, verify_hf
 
@@ -131,6 +153,17 @@ def register_datagen(sub) -> None:
     add_executor_args(h, "home")
     add_config_args(h, "datagen", "default", "datagen.harvest:HarvestConfig")
     h.set_defaults(func=harvest)
+    f = s.add_parser("frames", help="labelled RGB-D frames (class and instance images) for SOIM's segmenter",
+                     description="Render labelled frames of each home: robot cameras at random navigable points "
+                                 "and goal cameras around objects, with the simulator's class and instance "
+                                 "images. One shard per home; resumes as harvest does.")
+    f.add_argument("--split", default="train", help="embedded split (default: train; never the bench's homes)")
+    f.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
+    f.add_argument("--out", required=True, help="dataset folder (shards, homes/ records, manifest.json)")
+    f.add_argument("--seed", type=int, default=0, help="seed of the cameras (default 0)")
+    add_executor_args(f, "home")
+    add_config_args(f, "datagen", None, "datagen.frames:FramesConfig")
+    f.set_defaults(func=frames)
     e = s.add_parser("export", help="reshard as webdataset, or write a Hugging Face dataset with a card")
     e.add_argument("--in", dest="inp", required=True, help="harvest folder or shard glob")
     e.add_argument("--out", required=True, help="output folder")

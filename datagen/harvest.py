@@ -26,7 +26,7 @@ from splatsearch.atomic import atomic_write_text
 from splatsearch.errors import UserError
 from splatsearch.executors import LOCAL, Executor, Failure
 from splatsearch.perception import make_backends
-from splatsearch.perception.config import NVSMConfig
+from splatsearch.perception.config import BackendsConfig, NVSMConfig
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
 from splatsearch.task import nearest_instance, prompt_for
@@ -38,8 +38,10 @@ GENERATOR = f"splatsearch-harvest/{__version__}"
 class HarvestConfig:
     sim: SimConfig = field(default_factory=lambda: SimConfig(max_steps=300))
     # the splatsearch preset's views (hybrid: what the agent matches) at the bench's NVSM size (issue 26)
+    # SOIM on the oracle (the simulator's masks): the samples' objects and targets are ground truth either way
     agent: AgentConfig = field(default_factory=lambda: AgentConfig(
-        use_vcicn=False, use_scs=False, use_vcs=False, nvsm_views="hybrid", nvsm=NVSMConfig(image_size=128)))
+        use_vcicn=False, use_scs=False, use_vcs=False, nvsm_views="hybrid", nvsm=NVSMConfig(image_size=128),
+        backends=BackendsConfig(detector="oracle", segmenter="oracle")))
     min_missing: float = 0.02  # views 1.. missing less than this on average: nothing to inpaint, skipped
     max_missing: float = 0.97  # ... more than this: nothing to condition on, skipped
     min_object_fraction: float = 0.02  # the object must cover this much of the targets (views 1..) on average
@@ -180,8 +182,9 @@ def home_problem(out_dir: Path, home_index: int) -> str | None:
     return None
 
 
-def harvest_homes(jobs: list[tuple], out_dir: Path, executor: Executor = LOCAL) -> int:
-    """Harvest ``(scene_id, out, cfg, seed, index)`` jobs, one task per home on ``executor``; returns the
+def harvest_homes(jobs: list[tuple], out_dir: Path, executor: Executor = LOCAL, job=None) -> int:
+    """Harvest ``(scene_id, out, cfg, seed, index)`` jobs, one task per home on ``executor``, each with
+    ``job`` (a picklable ``job tuple -> record``; default: this module's VCICN samples); returns the
     number of samples. A home that fails (after Ray's retries) leaves no record, so a rerun harvests it
     again; the others finish, and then one error names the failed homes. On Ctrl-C, the workers are
     stopped and their partial files removed before it re-raises."""
@@ -190,7 +193,7 @@ def harvest_homes(jobs: list[tuple], out_dir: Path, executor: Executor = LOCAL) 
     remove_partial(out_dir)  # leftovers of a run killed outright
     bar, total, failed = tqdm(total=len(jobs), desc="homes"), 0, []
     try:
-        for rec in executor.imap_unordered(_harvest_job, jobs):
+        for rec in executor.imap_unordered(job or _harvest_job, jobs):
             if isinstance(rec, Failure):
                 failed.append(rec)
                 bar.write(f"harvest: home {rec.job[4]} ({rec.job[0]}) failed: {rec.error}\n{rec.traceback}")

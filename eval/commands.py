@@ -10,7 +10,17 @@ from pathlib import Path
 from splatsearch.cli import add_config_args, add_scenes_dir_arg, parse_range, positive_int
 from splatsearch.errors import UserError
 
-from . import bench_gaussians, bench_perception, bench_sim, bench_vcicn, check_habitat, quickstart, recognition
+from . import (
+    bench_gaussians,
+    bench_perception,
+    bench_sim,
+    bench_vcicn,
+    check_habitat,
+    quickstart,
+    recognition,
+    soim,
+    value_encoder,
+)
 
 
 def inpaint(args: argparse.Namespace) -> int:
@@ -105,6 +115,27 @@ def register_perception(sub) -> None:
     c.add_argument("--json", default=None, help="also write the numbers and the ROC to this JSON file")
     c.set_defaults(func=bench_perception.calibrate)
     _recognition_parser(s)
+    m = s.add_parser("soim", help="the learned segmenter on labelled frames of unseen homes: IoU, detection "
+                                  "precision / recall, ms per frame; with --episodes the goal-class error rate")
+    m.add_argument("--data", required=True, help="frames folder or shard glob (splatsearch datagen frames)")
+    m.add_argument("--segmenter", default=None, help="segmenter folder (default: the shipped one)")
+    m.add_argument("--min-pixels", type=positive_int, default=200, help="SOIM's min-pixel rule (default 200)")
+    m.add_argument("--min-score", type=float, default=0.5, help="backends.learned_min_score (default 0.5)")
+    m.add_argument("--depth-jump", type=float, default=0.1, help="backends.learned_depth_jump (default 0.1)")
+    m.add_argument("--episodes", default=None, help="a protocol folder (episodes protocol --out): also score the "
+                                                    "goal class detected in each episode's goal image")
+    m.add_argument("--set-name", default="tune", help="the protocol set of --episodes (default: tune)")
+    m.add_argument("--split", default="val_hard", help="its split (default: val_hard)")
+    m.add_argument("--out", required=True, help="folder for soim.json and soim.md")
+    m.set_defaults(func=soim.soim)
+    v = s.add_parser("encoder", help="value-map encoders: ROC AUC of cosine(frame, goal image) for the goal's class "
+                                     "being in the frame, on labelled frames of unseen homes; ms per frame")
+    v.add_argument("--data", required=True, help="frames folder or shard glob (splatsearch datagen frames)")
+    v.add_argument("--encoders", default="color_histogram,efficientnet_lite0@120,efficientnet_lite0@224",
+                   help="comma list of NAME[@SIZE] (SIZE: backends.encoder_image_size)")
+    v.add_argument("--min-pixels", type=positive_int, default=200, help="the goal's class counts from this many pixels")
+    v.add_argument("--out", required=True, help="folder for encoders.json and encoders.md")
+    v.set_defaults(func=value_encoder.encoder_bench)
 
 
 def _recognition_parser(s) -> None:

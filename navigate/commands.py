@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from splatsearch.agents import AgentFactory, preset_names
+from splatsearch.agents import AgentFactory, is_agent_name, preset_names
 from splatsearch.cli import add_config_args, add_scenes_dir_arg, parse_shard, positive_int
 from splatsearch.errors import UserError
 from splatsearch.executors import LOCAL, Executor, add_executor_args, executor_from_args
@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_agents(agents: list[str]) -> None:
-    unknown = [a for a in agents if a not in agent_names()]
+    unknown = [a for a in agents if a != "oracle" and not is_agent_name(a)]
     if unknown:
         raise UserError(f"unknown agent(s) {', '.join(unknown)}; choose from {', '.join(agent_names())}")
 
@@ -226,7 +226,9 @@ def register_navigate(sub) -> None:
     s = p.add_subparsers(dest="navigate_command", metavar="ACTION", required=True)
     r = s.add_parser("run", help="run an agent over an episode set (episodes.jsonl, summary.json, summary.md)")
     r.add_argument("--agent", default="splatsearch",
-                   help=f"oracle, or a preset of configs/agent/: {', '.join(agent_names()[1:])} (default: splatsearch)")
+                   help=f"oracle, or a preset of configs/agent/: {', '.join(agent_names()[1:])} "
+                        "(default: splatsearch); "
+                        "PRESET@oracle gives it oracle perception (the simulator's masks and classes)")
     r.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
     r.add_argument("--pictures", action="store_true", help="a top-down picture per episode")
     r.add_argument("--animation", action="store_true", help="also an animated GIF of each trajectory")

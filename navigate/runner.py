@@ -71,7 +71,7 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig, on_step: Callable[[i
                                     for k, v in sorted(report.step_module_seconds.items())}
     if report.map_snapshot is not None:
         out["agent_map"] = report.map_snapshot
-    for k in ("stop_reason", "recognitions"):
+    for k in ("stop_reason", "recognitions", "goal_class"):
         if getattr(report, k) is not None:
             out[f"agent_{k}"] = _jsonable(getattr(report, k))
     if report.map_snapshot is not None:

@@ -63,6 +63,10 @@ class AgentConfig:
     use_scs: bool = True  # False = "w/o SCS": delta = 0
     use_vcs: bool = True  # False = "w/o VCS": beta = 0
     use_gaussian_map: bool = True
+    # the goal's class: "episode" the category the caller passes to reset (the episode's); "detected" SOIM's
+    # detector finds it in I^g, as Mod-IIN and the paper do (IIN gives the agent only the goal image); the
+    # splatsearch preset detects it (issue 28)
+    goal_class: str = "episode"
     camera_height_m: float = 0.88  # the camera above the floor (habitat IIN); AgentFactory checks the simulator's
     look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / planner.turn_deg - 1 turns
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
@@ -95,6 +99,23 @@ class AgentConfig:
                               w.min_object_distance)
 
 
+def goal_class_of(detections: list, shape: tuple[int, int], sigma: float = 0.5) -> str | None:
+    """The class of the detection with the largest mask area x exp(-r^2 / (2 sigma^2)), r its mask
+    centroid's distance from the image centre over the half diagonal (ours: "the largest instance near
+    the centre"); None without detections."""
+    h, w = shape
+    best, best_score = None, 0.0
+    for d in detections:
+        ys, xs = np.nonzero(d.mask)
+        if len(ys) == 0:
+            continue
+        r = np.hypot(ys.mean() - (h - 1) / 2, xs.mean() - (w - 1) / 2) / (0.5 * np.hypot(h, w))
+        score = len(ys) * np.exp(-r * r / (2 * sigma * sigma))
+        if score > best_score:
+            best, best_score = d.category, score
+    return best
+
+
 @dataclass
 class Recognition:
     """One FEM decision about an object, and how its views were made."""
@@ -119,6 +140,8 @@ class SplatSearchAgent:
             raise ValueError(f"recognition must be 'nvsm' or 'frame', got {cfg.recognition!r}")
         if cfg.nvsm_views not in NVSM_VIEWS:
             raise ValueError(f"nvsm_views must be one of {NVSM_VIEWS}, got {cfg.nvsm_views!r}")
+        if cfg.goal_class not in ("detected", "episode"):
+            raise ValueError(f"goal_class must be 'detected' or 'episode', got {cfg.goal_class!r}")
         if cfg.nvsm_views == "hybrid" and self.uses_nvsm(cfg) and not cfg.use_gaussian_map:
             raise ValueError("nvsm_views='hybrid' fills holes from the 3DGS map: set use_gaussian_map=true")
         if (cfg.nvsm_views == "simulator") != (view_source is not None):
@@ -148,9 +171,11 @@ class SplatSearchAgent:
         the goal camera's observation, for SOIM's detector to find the goal object in I^g when
         ``fem.on_object`` or ``fem.appearance_min`` (the oracle detector reads its ground truth, as it
         does for frames)."""
+        cfg = self.cfg
+        if goal_image is not None and cfg.goal_class == "detected":
+            category = self._goal_class(goal_image, goal_observation)
         self.goal_image, self.category = goal_image, category
         self.classes = [category] if category else list(GOAL_CLASSES)
-        cfg = self.cfg
         self.occupancy = self.value_map = self.planner = None  # built around the first observation
         self.floor_y: float | None = None  # world height of the floor under the robot, set by each act
         self.gmap = OnlineGaussianMap(cfg.gaussians) if cfg.use_gaussian_map else None
@@ -248,6 +273,16 @@ class SplatSearchAgent:
                 hook(sg.entry, dets[sg.detection].mask, obs)
         return [(s.entry, s.nvsm_due, dets[s.detection].mask) for s in sightings]
 
+    def _goal_class(self, goal_image: np.ndarray, goal_obs: Observation | None) -> str | None:
+        """The class of I^g's goal object: SOIM's detections of the goal classes in it, the largest after
+        weighting each by how near its centroid is to the image centre (:func:`goal_class_of`); None when
+        nothing is detected (the agent then looks for every goal class)."""
+        if goal_obs is None:  # the goal image alone (IIN gives no depth with it)
+            h, w = goal_image.shape[:2]
+            goal_obs = Observation(goal_image, np.zeros((h, w), np.float32), np.eye(4), np.eye(3), 0, False)
+        dets = self.backends.detector.detect(goal_obs, list(GOAL_CLASSES))
+        return goal_class_of(self.backends.segmenter.segment(goal_obs, dets) if dets else [], goal_image.shape[:2])
+
     def _goal_mask(self, goal_obs: Observation | None) -> np.ndarray | None:
         """The goal object's mask in I^g: SOIM's detector and segmenter on the goal camera, the largest
         detection of the goal's class, dilated; None when nothing is found (FEM then uses all of I^g)."""
@@ -307,7 +342,7 @@ class SplatSearchAgent:
         n = len(self.step_seconds)  # a module first timed at step k spent nothing in the steps before
         per_step = {k: [0.0] * (n - len(v)) + v for k, v in self.step_module_seconds.items()}
         return EpisodeReport(dict(self.module_seconds), list(self.step_seconds), per_step, self.stop_reason,
-                             self.recognitions, self.map_snapshot(), self.matched)
+                             self.recognitions, self.map_snapshot(), self.matched, self.category)
 
     def map_snapshot(self, stride: int = 4) -> dict:
         """The agent's map at the end of an episode, compact, for pictures: frontiers, the objects of

@@ -3,7 +3,9 @@
 A preset is layered: the dataclass defaults of :class:`~splatsearch.agent.AgentConfig` <- the perception
 preset ``configs/perception/default.yaml`` (SOIM, NVSM, FEM and the backends, which
 ``perception calibrate`` and the recognition lab read too) <- ``configs/agent/splatsearch.yaml`` <- the
-named ablation, which lists only what differs <- ``key=value`` overrides.
+named ablation, which lists only what differs <- ``key=value`` overrides. ``NAME@PERCEPTION`` adds the
+perception preset ``configs/perception/PERCEPTION.yaml`` right after the default one: ``splatsearch@oracle``
+is the full agent with the simulator's ground truth as SOIM's detector and segmenter (a diagnostic).
 
 An agent that uses VCICN and is given no checkpoint takes the one shipped with the package
 (:data:`~splatsearch.layout.SHIPPED_VCICN`, trained on the embedded homes), and says so.
@@ -23,12 +25,21 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in (config.CONFIG_ROOT / "agent").glob("*.yaml"))
 
 
+def is_agent_name(name: str) -> bool:
+    """Is ``name`` a preset of ``configs/agent/``, or ``PRESET@PERCEPTION`` with a perception preset?"""
+    preset, _, perception = name.partition("@")
+    return preset in preset_names() and (not perception or (config.CONFIG_ROOT / "perception" /
+                                                            f"{perception}.yaml").is_file())
+
+
 def load_agent_config(name: str, overrides=()):
     """The agent preset ``name`` (see the module docstring for its layers)."""
     from .agent import AgentConfig
 
-    presets = [config.CONFIG_ROOT / "perception" / "default.yaml", "splatsearch"]
-    return load_config(AgentConfig, "agent", presets if name == "splatsearch" else [*presets, name], overrides)
+    preset, _, perception = name.partition("@")
+    root = config.CONFIG_ROOT / "perception"
+    presets = [root / "default.yaml", *([root / f"{perception}.yaml"] if perception else []), "splatsearch"]
+    return load_config(AgentConfig, "agent", presets if preset == "splatsearch" else [*presets, preset], overrides)
 
 
 def shipped_vcicn() -> str | None:
@@ -44,8 +55,9 @@ class AgentFactory:
     oracle backends read the ground truth of the simulator of the agent built last."""
 
     def __init__(self, name: str, checkpoint: str | None = None, agent_overrides=()):
-        if name not in preset_names():
-            raise UserError(f"unknown agent preset {name!r}; available: {preset_names()}")
+        if not is_agent_name(name):
+            raise UserError(f"unknown agent preset {name!r}; available: {preset_names()}, each also as "
+                            "NAME@oracle (oracle perception)")
         self.name, self.checkpoint = name, checkpoint
         self.agent_cfg = load_agent_config(name, agent_overrides)
         if self.agent_cfg.use_vcicn and checkpoint is None:

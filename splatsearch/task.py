@@ -46,6 +46,7 @@ class EpisodeReport:
     recognitions: list | None = None  # FEM's decisions (an agent that recognises nothing: None)
     map_snapshot: dict | None = None  # the agent's map for the top-down picture (None: it keeps none)
     matched: object | None = None  # the map entry it matched (anything with a ``centroid``), judged by the runner
+    goal_class: str | None = None  # the class it searched for (detected in I^g, or the episode's)
 
 
 class Agent(Protocol):

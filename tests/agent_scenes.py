@@ -52,10 +52,12 @@ def small_sim(width: int = 160, height: int = 120, max_steps: int = 150,
 
 
 def oracle_agent(cfg, sim=None, **kw):
-    """The agent with oracle perception fed by ``sim``'s ground truth (None: an agent that never perceives)."""
+    """The agent with oracle perception fed by ``sim``'s ground truth (None: an agent that never perceives);
+    ``cfg``'s detector and segmenter are set to the oracle."""
     from splatsearch.agent import SplatSearchAgent
     from splatsearch.perception import make_backends
     from splatsearch.sim.base import GroundTruthLog
 
+    cfg.backends.detector = cfg.backends.segmenter = "oracle"
     truth = GroundTruthLog() if sim is None else sim.ground_truth
     return SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=truth), **kw)

@@ -51,10 +51,10 @@ def test_agent_finds_the_goal_through_reprojected_nvsm_views_matching_on_the_obj
     the detector in I^g."""
     sim, eps = home
     ep = next(e for e in eps if e.object_category == "chair")
-    cfg = load_agent_config("splatsearch", ["use_vcicn=false", "use_gaussian_map=false", "nvsm_views=reprojection",
-                                            "score_frames=false",
-                                            "fem.on_object=true", "backends.sift_affine_goal=true",
-                                            "nvsm.image_size=96", "fem.tau_m=12"])
+    cfg = load_agent_config("splatsearch@oracle", ["use_vcicn=false", "use_gaussian_map=false",
+                                                   "nvsm_views=reprojection", "score_frames=false",
+                                                   "fem.on_object=true", "backends.sift_affine_goal=true",
+                                                   "nvsm.image_size=96", "fem.tau_m=12"])
     agent = oracle_agent(cfg, sim)
     r = run_episode(sim, agent, ep, RunConfig(sim.cfg))
     assert agent.goal_mask is not None and 0 < agent.goal_mask.mean() < 0.9

@@ -15,6 +15,7 @@ from agent_scenes import small_sim
 from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.perception import make_backends
+from splatsearch.perception.config import BackendsConfig
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 from splatsearch.vcicn.build import build_components
 from splatsearch.vcicn.config import load_model_config
@@ -103,11 +104,12 @@ def home():
 
 
 def _config(recognition: str) -> AgentConfig:
+    oracle = BackendsConfig(detector="oracle", segmenter="oracle")
     if recognition == "frame":  # FEM on the robot's frames: it matches the chair and walks to it
-        cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
+        cfg = AgentConfig(recognition="frame", use_gaussian_map=False, backends=oracle)
         cfg.fem.tau_m = 12
         return cfg
-    cfg = AgentConfig()  # NVSM on the 3DGS map, VCICN in its worker thread
+    cfg = AgentConfig(backends=oracle)  # NVSM on the 3DGS map, VCICN in its worker thread
     cfg.gaussians.iterations, cfg.nvsm.image_size = 1, 32
     cfg.vcicn.num_inference_steps, cfg.vcicn.asynchronous = 2, True
     return cfg
@@ -137,3 +139,43 @@ def test_an_episode_takes_the_same_actions_when_only_the_oracle_may_read_ground_
     plain, guarded = runs[False], runs[True]
     assert plain[1:3] == ("stop", stop_reason) and (plain[3] > 0) == (recognition == "nvsm")
     assert guarded == plain
+
+
+class NoGroundTruth:
+    """The simulator as run_episode sees it, whose ground truth raises for every caller."""
+
+    def __init__(self, sim):
+        self.sim = sim
+
+    def __getattr__(self, name):
+        return getattr(self.sim, name)
+
+    def ground_truth(self, obs):
+        raise GroundTruthLeak(f"{sys._getframe(1).f_globals.get('__name__')} asked for ground truth")
+
+
+@pytest.mark.parametrize("agent", ["splatsearch", "frontier_greedy"])
+def test_the_default_agents_read_no_ground_truth(home, agent):
+    """The presets as `navigate run` builds them (learned SOIM, the goal's class detected in I^g) run a whole
+    episode with the ground-truth channel raising on any read; with oracle perception the same run raises."""
+    from splatsearch.agents import AgentFactory
+
+    sim, episodes = home
+    fast = ["nvsm.image_size=32", "vcicn.num_inference_steps=1", "vcicn.asynchronous=false", "gaussians.iterations=1"]
+    factory = AgentFactory(agent, agent_overrides=fast)
+    assert factory.agent_cfg.backends.detector == "learned" and factory.agent_cfg.goal_class == "detected"
+    guarded = NoGroundTruth(sim)
+    agent_ = factory(guarded, episodes[0])
+    seen = []
+    detect = agent_.backends.detector.detect
+    agent_.backends.detector.detect = lambda obs, classes=None: seen.append(detect(obs, classes)) or seen[-1]
+    try:
+        out = run_episode(guarded, agent_, episodes[0], RunConfig(sim.cfg, success_distance=1.0))
+    finally:
+        agent_.backends.detector.detect = detect
+        agent_.close()
+    assert out["steps"] > 0 and "error" not in out
+    assert any(seen), "the learned detector found nothing in the whole episode: the test would not cover SOIM"
+    with pytest.raises(GroundTruthLeak):
+        oracle = AgentFactory(f"{agent}@oracle", agent_overrides=fast)(guarded, episodes[0])
+        run_episode(guarded, oracle, episodes[0], RunConfig(sim.cfg))

@@ -73,7 +73,7 @@ def save_grid(grid: np.ndarray, out_dir: str | Path, step: int) -> Path:
     return path
 
 
-def loss_curve(losses_jsonl: Path, png: Path) -> float | None:
+def loss_curve(losses_jsonl: Path, png: Path, ylabel: str = "L_D (Eq. 8)") -> float | None:
     """Plot the training and validation loss of ``losses.jsonl`` (train/finetune.py) into ``png``;
     returns the last logged training loss."""
     import matplotlib
@@ -90,7 +90,7 @@ def loss_curve(losses_jsonl: Path, png: Path) -> float | None:
     if val:
         ax.plot(*zip(*val), "o-", label="validation")
     ax.set_xlabel("step")
-    ax.set_ylabel("L_D (Eq. 8)")
+    ax.set_ylabel(ylabel)
     ax.legend()
     fig.tight_layout()
     fig.savefig(png, dpi=120)

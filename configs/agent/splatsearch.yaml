@@ -7,6 +7,9 @@
 # into NVSM's cameras, the 3DGS map only filling their holes. The recognition lab picked it
 # (docs/recognition.md: goal ranked first 0.47 vs 0.32 for map renders with ASIFT, 0.12 vs 0.06 with SIFT).
 nvsm_views: hybrid
+# the goal's class is detected in the goal image by SOIM's detector (the paper, Mod-IIN: IIN gives only the goal
+# image); `goal_class: episode` takes the episode's category instead, for comparison (issue 28)
+goal_class: detected
 # ours: FEM also scores the robot's frame at every sighting of a candidate, beside NVSM's views when NVSM is
 # due (every f_O new viewpoints). The paper scores NVSM's views only; chosen on the old bench's set A (val_hard,
 # val homes 0:25, seed 0), where it lifted SR from 0.64 to 0.70 (docs/bench_history.md, round 3); those homes

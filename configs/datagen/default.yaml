@@ -7,6 +7,9 @@ agent:
   use_vcs: false
   nvsm_views: hybrid      # ours: the splatsearch preset's views (keyframes reprojected, the map in their holes),
                           #   chosen in the recognition lab on val homes 25:45 (docs/recognition.md)
+  backends:               # SOIM on the simulator's masks while harvesting: the samples' objects and targets are
+    detector: oracle      #   ground truth either way (the agent's default is the learned segmenter)
+    segmenter: oracle
   nvsm:
     n_views: 8            # N_R (paper)
     image_size: 128       # ours: the bench's NVSM size, kept over 256 in the lab on val homes 25:35

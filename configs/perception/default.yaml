@@ -3,9 +3,13 @@
 # Backends with local weights (set *_path to a local folder): detector yolo_onnx (YOLOv7 .onnx, OpenCV DNN) | owlv2,
 # segmenter sam, encoder blip2 | clip, matcher efficient_loftr (~14 s per pair on this CPU).
 backends:
-  detector: oracle           # stands in for YOLOv7: simulator instance/class ground truth of what is visible
-  detector_path: null
-  segmenter: oracle          # stands in for MobileSAM: simulator instance masks
+  # SOIM (issue 28): one network trained here stands in for YOLOv7 + MobileSAM: EfficientNet-Lite0 (ImageNet
+  # weights from a registry package) + a small decoder, per-pixel classes cut into instances at depth edges,
+  # trained on labelled frames of the embedded train homes (splatsearch/models/soim_embedded/MODEL_CARD.md).
+  # `oracle` (the simulator's instance/class ground truth) is the diagnostic: AGENT@oracle, configs/perception/oracle.yaml
+  detector: learned
+  detector_path: null        # null: the shipped splatsearch/models/soim_embedded
+  segmenter: learned
   segmenter_path: null
   encoder: color_histogram   # stands in for BLIP-2's image encoder: HSV + gradient histograms, no semantics
   encoder_path: null

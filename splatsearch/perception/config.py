@@ -11,18 +11,24 @@ from dataclasses import dataclass, field
 
 @dataclass
 class BackendsConfig:
-    """Which backend stands in for each learned component (``oracle``/``sift``/``color_histogram`` need
-    no weights; the others load a local checkpoint folder given as ``*_path``)."""
+    """Which backend stands in for each learned component (``learned`` ships with the package;
+    ``oracle``/``sift``/``color_histogram`` need no weights; the others load a local checkpoint folder
+    given as ``*_path``)."""
 
-    detector: str = "oracle"  # paper: YOLOv7
-    detector_path: str | None = None
-    segmenter: str = "oracle"  # paper: MobileSAM
+    # paper: YOLOv7 + MobileSAM; ours: the learned SOIM segmenter shipped in splatsearch/models/soim_embedded
+    # (issue 28). "oracle" reads the simulator's ground truth: a diagnostic (configs/perception/oracle.yaml)
+    detector: str = "learned"
+    detector_path: str | None = None  # None: the shipped segmenter
+    segmenter: str = "learned"
     segmenter_path: str | None = None
     encoder: str = "color_histogram"  # paper: BLIP-2 image encoder
     encoder_path: str | None = None
+    encoder_image_size: int = 120  # ours: efficientnet_lite0 resizes an image's shorter side to this
     matcher: str = "sift"  # paper: Efficient LoFTR
     matcher_path: str | None = None
     min_pixels: int = 200  # ours: detections with fewer visible pixels are dropped
+    learned_min_score: float = 0.5  # ours: a learned instance's mean class probability must reach this
+    learned_depth_jump: float = 0.1  # ours: the learned segmenter splits a class's pixels where depth jumps this much
     sift_ratio: float = 0.75  # Lowe's ratio test
     sift_ransac_px: float = 3.0  # RANSAC reprojection threshold of the fundamental-matrix fit, pixels
     sift_root: bool = False  # RootSIFT descriptors

@@ -33,9 +33,33 @@ def _oracle_segmenter(path, cfg: BackendsConfig, ground_truth=None):
     return OracleSegmenter(_needs_ground_truth("segmenter", ground_truth))
 
 
+def _learned_soim(path, cfg: BackendsConfig, ground_truth=None):
+    """One network for detector and segmenter alike: a second call with the same settings returns it."""
+    from .learned import LearnedSOIM
+
+    key = (str(path), cfg.min_pixels, cfg.learned_min_score, cfg.learned_depth_jump)
+    if key not in _LEARNED:
+        _LEARNED[key] = LearnedSOIM(path, cfg.min_pixels, cfg.learned_min_score, cfg.learned_depth_jump)
+    return _LEARNED[key]
+
+
+_LEARNED: dict[tuple, object] = {}
+
+
+def _soim_classes(path, cfg: BackendsConfig, ground_truth=None):
+    """The learned SOIM's class probabilities as the value map's encoder: the detector's network unless
+    ``encoder_path`` names another."""
+    return _learned_soim(path or cfg.detector_path, cfg)
+
+
 def _color_histogram(path, cfg: BackendsConfig, ground_truth=None):
     from .color_histogram import ColorHistogramEncoder
     return ColorHistogramEncoder()
+
+
+def _efficientnet_lite0(path, cfg: BackendsConfig, ground_truth=None):
+    from .efficientnet import EfficientNetLite0Encoder
+    return EfficientNetLite0Encoder(path, cfg.encoder_image_size)
 
 
 def _sift(path, cfg: BackendsConfig, ground_truth=None):
@@ -60,9 +84,11 @@ _owlv2 = _from_folder("owlv2", "Owlv2Detector")
 _yolo_onnx = _from_folder("yolo_onnx", "YoloOnnxDetector")
 
 
-DETECTORS: dict[str, Callable] = {"oracle": _oracle_detector, "owlv2": _owlv2, "yolo_onnx": _yolo_onnx}
-SEGMENTERS: dict[str, Callable] = {"oracle": _oracle_segmenter, "sam": _sam}
-ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "blip2": _blip2, "clip": _clip}
+DETECTORS: dict[str, Callable] = {"learned": _learned_soim, "oracle": _oracle_detector, "owlv2": _owlv2,
+                                  "yolo_onnx": _yolo_onnx}
+SEGMENTERS: dict[str, Callable] = {"learned": _learned_soim, "oracle": _oracle_segmenter, "sam": _sam}
+ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "efficientnet_lite0": _efficientnet_lite0,
+                                 "soim_classes": _soim_classes, "blip2": _blip2, "clip": _clip}
 MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}
 
 

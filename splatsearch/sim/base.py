@@ -109,10 +109,11 @@ class SimulatorBase:
         return action
 
     def goal_observation(self, episode) -> Observation:
-        """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept."""
+        """The episode's image-goal camera rendered (its RGB is I^g), with its ground truth kept. Its depth is
+        all 0 (invalid): IIN gives the goal as an RGB image only."""
         pose, K, size = episode.image_goal.camera()
         r = self.render(pose, K, size)
-        return self._truth.record(Observation(r.rgb, r.depth, pose, K, 0, False),
+        return self._truth.record(Observation(r.rgb, np.zeros_like(r.depth), pose, K, 0, False),
                                   GroundTruth(r.instance, r.semantic, pose[:3, 3].copy()))
 
     def ground_truth(self, obs: Observation) -> GroundTruth:
