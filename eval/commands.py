@@ -161,6 +161,9 @@ def _recognition_parser(s) -> None:
                         "(default runs/lab: runs/lab/robot_160x120/explore, .../views)")
     r.add_argument("--out", default="runs/lab/report", help="table.md, rows.json and failure pictures")
     r.add_argument("--num-workers", type=positive_int, default=2, help="processes for exploring and rendering")
+    r.add_argument("--perception", choices=("oracle", "learned"), default="oracle",
+                   help="SOIM while exploring and the goal images' masks: oracle (the simulator's, as every lab "
+                        "table so far; default) or learned (the default agent's segmenter); cached apart")
     r.set_defaults(func=recognition.recognition)
 
 

@@ -5,7 +5,8 @@ FEM matcher is judged at one fixed exploration per home.
    from a seeded start for ``--steps`` steps. The cache keeps D_O, the 3DGS map, the occupancy map, the
    objects' RGB-D keyframes, up to ``FRAMES_PER_OBJECT`` of the robot's frames of each object with its
    mask, and the home's val_hard goal images with the goal object's mask (ground truth of the goal
-   camera, as the oracle detector would give).
+   camera, as the oracle detector would give). ``--perception learned`` explores with the default agent's
+   learned SOIM and takes the goal masks from its detections instead (cached apart).
 2. **views** (cached per home and camera setting): for each object, NVSM's cameras are chosen once
    (geometry only: free space and line of sight in the occupancy map, no matcher), then rendered by every
    source: ``map`` (the paper's 3DGS map), ``reprojection`` and ``hybrid`` (ours,
@@ -99,16 +100,19 @@ def _atomic_pickle(obj, path: Path) -> None:
     atomic_write(path, lambda tmp: tmp.write_bytes(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)))
 
 
-def _agent_config(overrides=()):
+def _agent_config(overrides=(), perception: str = "oracle"):
+    """The lab's agent: the splatsearch preset explore-only, with ``perception`` "oracle" (the simulator's
+    masks, as every lab number before issue 28) or "learned" (the default agent's SOIM)."""
     from splatsearch.agents import load_agent_config
 
-    return load_agent_config("splatsearch", ["use_vcicn=false", "use_scs=false", "use_vcs=false", "use_nvsm=false",
+    name = "splatsearch" if perception == "learned" else f"splatsearch@{perception}"
+    return load_agent_config(name, ["use_vcicn=false", "use_scs=false", "use_vcs=false", "use_nvsm=false",
                                              "nvsm_views=hybrid", *overrides])
 
 
 def explore_home(job) -> Path:
     """Step 1 for one home (a worker process); returns the cache file."""
-    scene_id, cache, sim_cfg, steps, per_scene, seed = job
+    scene_id, cache, sim_cfg, steps, per_scene, seed, perception = job
     import cv2
 
     from splatsearch.agent import SplatSearchAgent
@@ -120,7 +124,7 @@ def explore_home(job) -> Path:
     if path.exists():
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
-    cfg = _agent_config()
+    cfg = _agent_config(perception=perception)
     sim = make_simulator(scene_id, replace(sim_cfg, max_steps=steps))
     agent = SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=sim.ground_truth))
     frames = defaultdict(list)
@@ -140,7 +144,7 @@ def explore_home(job) -> Path:
     for ep in generate_scene_episodes(scene_id, "val_hard", per_scene, seed):
         obj = sim.object(int(ep.goal_object_id))
         r = sim.render(*ep.image_goal.camera())
-        m = r.instance == obj.object_id
+        m = r.instance == obj.object_id if perception == "oracle" else _detected_mask(agent, r.rgb, obj.category)
         goals.append(LabGoal(f"{ep.scene_id}#{ep.episode_id}", obj.category, np.asarray(obj.center), r.rgb,
                              cv2.dilate(m.astype(np.uint8), kernel).astype(bool) if m.any() else None))
     agent.gmap.save(path.with_suffix(".map.pt"))
@@ -149,6 +153,16 @@ def explore_home(job) -> Path:
     agent.close()
     sim.close()
     return path
+
+
+def _detected_mask(agent, rgb: np.ndarray, category: str) -> np.ndarray:
+    """The goal object's mask in a goal image as the agent's (learned) SOIM finds it: its largest detection
+    of ``category``, all False when there is none."""
+    from splatsearch.task import Observation
+
+    obs = Observation(rgb, np.zeros(rgb.shape[:2], np.float32), np.eye(4), np.eye(3), 0, False)
+    dets = agent.backends.segmenter.segment(obs, agent.backends.detector.detect(obs, [category]))
+    return max(dets, key=lambda d: int(d.mask.sum())).mask if dets else np.zeros(rgb.shape[:2], bool)
 
 
 def render_home(job) -> Path:
@@ -506,10 +520,12 @@ def recognition(args: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
     nav = load_config(NavigateConfig, "navigate", args.config, args.overrides)
-    cache = Path(args.cache) / f"robot_{nav.sim.camera.width}x{nav.sim.camera.height}"  # explorations differ by size
+    # explorations differ by robot size and by perception
+    cache = Path(args.cache) / (f"robot_{nav.sim.camera.width}x{nav.sim.camera.height}"
+                                + ("" if args.perception == "oracle" else f"_{args.perception}"))
     homes = [f"embedded/val/{i}" for i in args.scenes]
     tag = "_".join(args.nvsm) or "default"
-    jobs = [(h, str(cache), nav.sim, args.steps, args.per_scene, args.seed) for h in homes]
+    jobs = [(h, str(cache), nav.sim, args.steps, args.per_scene, args.seed, args.perception) for h in homes]
     with ProcessPoolExecutor(args.num_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         explored = []
         for i, p in enumerate(pool.map(explore_home, jobs)):
