@@ -109,6 +109,24 @@ def goal_class_errors(soim, episodes) -> dict:
             "error_rate": wrong / max(len(rows), 1), "rows": rows}
 
 
+def prediction_grid(soim, frames, path: Path) -> Path:
+    """Rows of frame | simulator classes | predicted classes (one colour per class), for a person to look at."""
+    import cv2
+
+    palette = (np.random.default_rng(3).integers(60, 255, (len(CLASSES), 3))).astype(np.uint8)
+    palette[0] = 0
+    rows = []
+    for f in frames:
+        pred = soim.probabilities(f.rgb).argmax(0)
+        row = [cv2.resize(im, (160, 120), interpolation=cv2.INTER_NEAREST)
+               for im in (f.rgb, palette[f.semantic], palette[pred])]
+        rows.append(np.concatenate(row, 1))
+    grid = np.concatenate(rows, 0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), grid[..., ::-1])
+    return path
+
+
 def markdown(result: dict, title: str) -> str:
     lines = [f"# {title}", "", "| class | IoU | precision | recall | instances |", "|---|---|---|---|---|"]
 
@@ -148,6 +166,8 @@ def soim(args: argparse.Namespace) -> int:
     atomic_write_text(out / "soim.json", json.dumps(result, indent=2))
     text = markdown(result, f"SOIM's learned segmenter on {args.data}")
     atomic_write_text(out / "soim.md", text)
+    robot = [f for f in frames if f.rgb.shape[:2] == (240, 320)]
+    prediction_grid(soim_, robot[:: max(1, len(robot) // 6)][:6], out / "predictions.png")
     print(text)
-    print(f"wrote {out / 'soim.json'} and {out / 'soim.md'}", file=sys.stderr)
+    print(f"wrote {out / 'soim.json'}, {out / 'soim.md'} and {out / 'predictions.png'}", file=sys.stderr)
     return 0

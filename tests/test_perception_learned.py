@@ -182,3 +182,19 @@ def test_detections_match_instances_one_to_one_by_class_and_iou():
     # pixels under the wrong class; the table prediction has IoU 3/5 >= 0.5
     assert match_instances(pred, truth) == 2
     assert match_instances(pred, truth, min_iou=0.7) == 1
+
+
+def test_datagen_frames_resumes_and_writes_its_manifest(tmp_path, capsys):
+    from splatsearch.cli import main
+
+    args = ["datagen", "frames", "--scenes", "0:2", "--out", str(tmp_path), "--set", "per_home=2"]
+    assert main(args) == 0
+    first = (tmp_path / "shard-000001.tar").stat().st_mtime_ns
+    (tmp_path / "shard-000000.tar").write_bytes(b"cut short")  # home 0 is redone, home 1 kept
+    assert main(args) == 0
+    assert "1 of 2 homes already done" in capsys.readouterr().err
+    assert (tmp_path / "shard-000001.tar").stat().st_mtime_ns == first
+    assert len(list(iter_frames([tmp_path / "shard-000000.tar"]))) == 2
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["frames"] == 4 and manifest["homes"] == 2
+    assert main([*args[:-1], "per_home=3"]) == 2  # another config in the same folder is refused

@@ -1,7 +1,8 @@
 # Recognition half of SplatSearch (paper IV.B SOIM, IV.C NVSM, IV.E FEM) and its perception backends.
 # "paper" = a value the paper states; "ours" = chosen here (the paper gives no number).
 # Backends with local weights (set *_path to a local folder): detector yolo_onnx (YOLOv7 .onnx, OpenCV DNN) | owlv2,
-# segmenter sam, encoder blip2 | clip, matcher efficient_loftr (~14 s per pair on this CPU).
+# segmenter sam, encoder blip2 | clip, matcher efficient_loftr (~14 s per pair on this CPU). Encoder efficientnet_lite0
+# needs no path: its ImageNet weights ship inside a registry package.
 backends:
   # SOIM (issue 28): one network trained here stands in for YOLOv7 + MobileSAM: EfficientNet-Lite0 (ImageNet
   # weights from a registry package) + a small decoder, per-pixel classes cut into instances at depth edges,
@@ -11,7 +12,11 @@ backends:
   detector_path: null        # null: the shipped splatsearch/models/soim_embedded
   segmenter: learned
   segmenter_path: null
-  encoder: color_histogram   # stands in for BLIP-2's image encoder: HSV + gradient histograms, no semantics
+  # stands in for BLIP-2's image encoder (issue 28): SOIM's learned segmenter's mean class probabilities, L2-normalised
+  # (free on a frame SOIM has seen). On held-out train homes 500:520 its cosine with the goal image tells "the goal's
+  # class is in the frame" at ROC AUC 0.825 [0.801, 0.848], against 0.744 for the colour + gradient histograms
+  # (color_histogram, no semantics) and 0.73-0.75 for EfficientNet-Lite0's ImageNet features (docs/perception.md)
+  encoder: soim_classes
   encoder_path: null
   matcher: sift              # stands in for Efficient LoFTR: OpenCV SIFT + ratio test + RANSAC inliers
   matcher_path: null
