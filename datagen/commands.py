@@ -138,6 +138,14 @@ def check(args: argparse.Namespace) -> int:
     return check_dataset(Path(args.dir), args.repair, executor_from_args(args))
 
 
+def _add_home_args(parser, seeded: str) -> None:
+    """``--split``, ``--scenes``, ``--out`` and ``--seed`` of a command that writes one shard per home."""
+    parser.add_argument("--split", default="train", help="embedded split whose homes are used (default: train)")
+    parser.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
+    parser.add_argument("--out", required=True, help="dataset folder (shards, homes/ records, manifest.json)")
+    parser.add_argument("--seed", type=int, default=0, help=f"seed of {seeded} (default 0); same seed, same shards")
+
+
 def register_datagen(sub) -> None:
     p = sub.add_parser("datagen", help="harvest, check and export VCICN training data")
     s = p.add_subparsers(dest="datagen_command", metavar="ACTION", required=True)
@@ -145,10 +153,7 @@ def register_datagen(sub) -> None:
                      description="Run SplatSearch without VCICN over each home; every NVSM trigger becomes one "
                                  "8-view sample. Resumes: rerun the same command and homes whose shard matches "
                                  "its record are kept; a missing or changed shard is harvested again.")
-    h.add_argument("--split", default="train", help="embedded split whose homes are explored (default: train)")
-    h.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
-    h.add_argument("--out", required=True, help="dataset folder (shards, homes/ records, manifest.json)")
-    h.add_argument("--seed", type=int, default=0, help="seed of the start poses (default 0); same seed, same shards")
+    _add_home_args(h, "the start poses")
     h.add_argument("--shard", type=parse_shard, default=None, help="i/n: take every n-th home from i")
     add_executor_args(h, "home")
     add_config_args(h, "datagen", "default", "datagen.harvest:HarvestConfig")
@@ -157,10 +162,7 @@ def register_datagen(sub) -> None:
                      description="Render labelled frames of each home: robot cameras at random navigable points "
                                  "and goal cameras around objects, with the simulator's class and instance "
                                  "images. One shard per home; resumes as harvest does.")
-    f.add_argument("--split", default="train", help="embedded split (default: train; never the bench's homes)")
-    f.add_argument("--scenes", type=parse_range, required=True, help="home indices A:B")
-    f.add_argument("--out", required=True, help="dataset folder (shards, homes/ records, manifest.json)")
-    f.add_argument("--seed", type=int, default=0, help="seed of the cameras (default 0)")
+    _add_home_args(f, "the cameras")
     add_executor_args(f, "home")
     add_config_args(f, "datagen", None, "datagen.frames:FramesConfig")
     f.set_defaults(func=frames)
