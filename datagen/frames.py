@@ -26,6 +26,7 @@ import numpy as np
 from splatsearch import geometry
 from splatsearch.atomic import atomic_write, atomic_write_text
 from splatsearch.errors import UserError
+from splatsearch.shards import encode_png
 from splatsearch.sim import SimConfig, make_simulator
 from splatsearch.sim.episode_generation import EpisodeConfig, sample_goal_camera
 from splatsearch.task import CLASSES
@@ -59,18 +60,11 @@ class Frame:
             raise UserError(f"frame {self.key}: class id {self.semantic.max()} beyond the {len(CLASSES)} classes")
 
 
-def _png(img: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
-    if not ok:
-        raise ValueError(f"could not PNG-encode an image of shape {img.shape}")
-    return buf.tobytes()
-
-
 def encode_frame(f: Frame) -> dict[str, bytes]:
     f.validate()
     depth_mm = np.clip(np.round(f.depth * 1000.0), 0, 65535).astype(np.uint16)
-    return {"rgb.png": _png(f.rgb[..., ::-1]), "semantic.png": _png(f.semantic.astype(np.uint8)),
-            "instance.png": _png(f.instance.astype(np.uint16)), "depth.png": _png(depth_mm)}
+    return {"rgb.png": encode_png(f.rgb[..., ::-1]), "semantic.png": encode_png(f.semantic.astype(np.uint8)),
+            "instance.png": encode_png(f.instance.astype(np.uint16)), "depth.png": encode_png(depth_mm)}
 
 
 def decode_frame(key: str, files: dict[str, bytes], where: str) -> Frame:

@@ -44,6 +44,7 @@ def match_instances(pred: list, truth: list[tuple[str, np.ndarray]], min_iou: fl
 
 
 def true_instances(frame, min_pixels: int) -> list[tuple[str, np.ndarray]]:
+    """(class, mask) of every simulator instance of a labelled frame with at least ``min_pixels`` pixels."""
     out = []
     ids, counts = np.unique(frame.instance[frame.instance > 0], return_counts=True)
     for inst, n in zip(ids, counts):

@@ -35,12 +35,9 @@ def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
 def _goal_class(frame) -> str | None:
     from splatsearch.agent import goal_class_of
 
-    dets = []
-    for inst in np.unique(frame.instance[frame.instance > 0]):
-        m = frame.instance == inst
-        c = CLASSES[int(np.bincount(frame.semantic[m]).argmax())]
-        if c in GOAL_CLASSES:
-            dets.append(Detection(c, 1.0, box_of_mask(m), m))
+    from .soim import true_instances
+
+    dets = [Detection(c, 1.0, box_of_mask(m), m) for c, m in true_instances(frame, 1) if c in GOAL_CLASSES]
     return goal_class_of(dets, frame.semantic.shape)
 
 

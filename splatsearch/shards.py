@@ -174,11 +174,11 @@ def encode_sample(sample: HarvestedSample) -> dict[str, Any]:
     """-> a webdataset record ``{"__key__": key, "view0.render.png": bytes, ..., "json": bytes}``."""
     record: dict[str, Any] = {"__key__": sample.key, "json": sample.meta.to_json().encode()}
     for i in range(sample.num_views):
-        record[f"view{i}.render.png"] = _png(sample.renders[i][..., ::-1])
-        record[f"view{i}.mask.png"] = _png(sample.masks[i].astype(np.uint8) * 255)
-        record[f"view{i}.target.png"] = _png(sample.targets[i][..., ::-1])
+        record[f"view{i}.render.png"] = encode_png(sample.renders[i][..., ::-1])
+        record[f"view{i}.mask.png"] = encode_png(sample.masks[i].astype(np.uint8) * 255)
+        record[f"view{i}.target.png"] = encode_png(sample.targets[i][..., ::-1])
         if sample.objects is not None:
-            record[f"view{i}.{OPTIONAL_PER_VIEW}.png"] = _png(sample.objects[i].astype(np.uint8) * 255)
+            record[f"view{i}.{OPTIONAL_PER_VIEW}.png"] = encode_png(sample.objects[i].astype(np.uint8) * 255)
     record["sha256"] = sample_checksum(record).encode()
     return record
 
@@ -299,7 +299,8 @@ def shard_samples(path: str | os.PathLike) -> int:
         raise BadShardError.of(path, f"{type(e).__name__}: {e}") from None
 
 
-def _png(img: np.ndarray) -> bytes:
+def encode_png(img: np.ndarray) -> bytes:
+    """PNG bytes of an image as OpenCV writes it (BGR for 3 channels; 8 or 16 bit)."""
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
     if not ok:
         raise ValueError(f"could not PNG-encode an image of shape {img.shape}")

@@ -8,7 +8,8 @@ agent:
   nvsm_views: hybrid      # ours: the splatsearch preset's views (keyframes reprojected, the map in their holes),
                           #   chosen in the recognition lab on val homes 25:45 (docs/recognition.md)
   backends:               # SOIM on the simulator's masks while harvesting: the samples' objects and targets are
-    detector: oracle      #   ground truth either way (the agent's default is the learned segmenter)
+    detector: oracle      #   ground truth either way (the agent's default is the learned segmenter); not measured,
+                          #   it keeps the harvest what it was before issue 28
     segmenter: oracle
   nvsm:
     n_views: 8            # N_R (paper)

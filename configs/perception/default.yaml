@@ -8,6 +8,8 @@ backends:
   # weights from a registry package) + a small decoder, per-pixel classes cut into instances at depth edges,
   # trained on labelled frames of the embedded train homes (splatsearch/models/soim_embedded/MODEL_CARD.md).
   # `oracle` (the simulator's instance/class ground truth) is the diagnostic: AGENT@oracle, configs/perception/oracle.yaml
+  # Trained on train homes 200:600, its checkpoint picked on train homes 400:410, reported on train homes 500:520;
+  # the switch from oracle is the issue's requirement, not a measured choice (its tune bench: docs/perception.md)
   detector: learned
   detector_path: null        # null: the shipped splatsearch/models/soim_embedded
   segmenter: learned
@@ -15,12 +17,15 @@ backends:
   # stands in for BLIP-2's image encoder (issue 28): SOIM's learned segmenter's mean class probabilities, L2-normalised
   # (free on a frame SOIM has seen). On held-out train homes 500:520 its cosine with the goal image tells "the goal's
   # class is in the frame" at ROC AUC 0.825 [0.801, 0.848], against 0.744 for the colour + gradient histograms
-  # (color_histogram, no semantics) and 0.73-0.75 for EfficientNet-Lite0's ImageNet features (docs/perception.md)
+  # (color_histogram, no semantics) and 0.73-0.75 for EfficientNet-Lite0's ImageNet features (docs/perception.md).
+  # Chosen there, not on tune; on tune val_hard (val homes 0:50) splatsearch with it is below no_scs (docs/perception.md)
   encoder: soim_classes
   encoder_path: null
   matcher: sift              # stands in for Efficient LoFTR: OpenCV SIFT + ratio test + RANSAC inliers
   matcher_path: null
   min_pixels: 200            # ours
+  learned_min_score: 0.5     # ours, not chosen by measurement (F1 sweep on train homes 400:410: MODEL_CARD.md)
+  learned_depth_jump: 0.1    # ours, not chosen by measurement
   sift_ratio: 0.75           # Lowe's ratio
   sift_ransac_px: 3.0        # ours
 soim:

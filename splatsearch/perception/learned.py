@@ -103,11 +103,11 @@ class LearnedSOIM:
                             self.min_score, self.depth_jump)
 
     def segment(self, obs: Observation, detections: list[Detection]) -> list[Detection]:
-        out = []
+        out, label = [], None
         for d in detections:
             if d.mask is None:
                 x0, y0, x1, y1 = d.box
-                label = self.probabilities(obs.rgb).argmax(0)
+                label = self.probabilities(obs.rgb).argmax(0) if label is None else label
                 inside = np.zeros(label.shape, np.uint8)
                 inside[y0:y1, x0:x1] = label[y0:y1, x0:x1] == self.classes.index(d.category)
                 n, comp, stats, _ = cv2.connectedComponentsWithStats(inside, connectivity=8)
