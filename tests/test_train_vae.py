@@ -13,12 +13,13 @@ from splatsearch.vcicn.build import build_vae
 from splatsearch.vcicn.config import load_model_config
 from train.data import SequenceTransform, make_train_loader, make_validation_batches
 from train.synthetic import write_synthetic_shards
-from train.vae import fit_vae, vae_loss
+from train.vae import fit_vae, vae_loss, vae_lr
 
 
-def _cfg(steps, every=1000, gradient_weight=0.0, crop=None):
+def _cfg(steps, every=1000, gradient_weight=0.0, crop=None, decay=0):
     return SimpleNamespace(seed=0, vae_pretrain_steps=steps, vae_learning_rate=2e-3, vae_kl_weight=1e-6,
-                           vae_gradient_weight=gradient_weight, vae_checkpointing_steps=every, vae_crop=crop)
+                           vae_gradient_weight=gradient_weight, vae_checkpointing_steps=every, vae_crop=crop,
+                           vae_lr_decay_steps=decay)
 
 
 def _loader(tmp_path):
@@ -43,17 +44,24 @@ def test_vae_pretraining_reconstructs_and_rescales(tmp_path):
     assert not any(p.requires_grad for p in vae.parameters())
 
 
+def test_the_learning_rate_decays_along_a_half_cosine_over_the_last_steps():
+    cfg = _cfg(10, decay=4)
+    assert [vae_lr(cfg, s) for s in range(6)] == [2e-3] * 6
+    np.testing.assert_allclose([vae_lr(cfg, s) for s in (6, 8, 9)], [2e-3, 1e-3, 2e-3 * 0.5 * (1 + np.cos(0.75 * np.pi))])
+    assert vae_lr(_cfg(10), 9) == 2e-3  # no decay by default
+
+
 def test_a_stopped_pretraining_resumes_to_the_same_weights_and_logs_its_ceiling(tmp_path):
     """On 16 px crops of 32 px views, stopped after 3 of 6 steps and resumed; the ceiling is of whole views."""
     write_synthetic_shards(tmp_path / "data", 4, size=32)
     val = make_validation_batches(str(tmp_path / "data" / "shard-*.tar"), SequenceTransform(32), 2, 1)
     straight = _vae()
-    fit_vae(straight, _loader(tmp_path / "data"), _cfg(6, gradient_weight=0.5, crop=16))
-    stopped = _vae()
+    fit_vae(straight, _loader(tmp_path / "data"), _cfg(6, gradient_weight=0.5, crop=16, decay=4))
+    stopped = _vae()  # stopped by a shorter run, resumed by one that decays its learning rate from step 2 on
     fit_vae(stopped, _loader(tmp_path / "data"), _cfg(3, every=3, gradient_weight=0.5, crop=16), tmp_path / "state",
             val)
     resumed = _vae()
-    losses = fit_vae(resumed, _loader(tmp_path / "data"), _cfg(6, every=3, gradient_weight=0.5, crop=16),
+    losses = fit_vae(resumed, _loader(tmp_path / "data"), _cfg(6, every=3, gradient_weight=0.5, crop=16, decay=4),
                      tmp_path / "state", val)
     assert len(losses) == 6
     for a, b in zip(straight.state_dict().values(), resumed.state_dict().values()):

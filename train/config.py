@@ -83,6 +83,9 @@ class TrainConfig:
     vae_pretrain_steps: int = _f(0, "fit a randomly initialised VAE (tiny preset) as an autoencoder of the "
                                     "training views for this many steps first (ours; 0 = keep the VAE as loaded)")
     vae_learning_rate: float = _f(1e-3, "AdamW learning rate of the VAE pretraining")
+    vae_lr_decay_steps: int = _f(0, "decay the VAE's learning rate to 0 along a half cosine over the last N of "
+                                    "--vae_pretrain_steps (ours; 0 = constant). A function of the step, so a "
+                                    "resumed run with a longer --vae_pretrain_steps decays from where it stands")
     vae_kl_weight: float = _f(1e-6, "weight of the KL term in the VAE pretraining")
     vae_gradient_weight: float = _f(0.0, "weight of the image-gradient L1 term in the VAE pretraining (keeps edges)")
     vae_batch_size: int | None = _f(None, "sequences per VAE pretraining batch (x num_views views); "

@@ -18,6 +18,7 @@ appended to ``vae_pretrained.partial/ceiling.jsonl``. Alone, without fine-tuning
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import sys
@@ -64,6 +65,16 @@ def vae_loss(rec: torch.Tensor, x: torch.Tensor, kl: torch.Tensor | None, kl_wei
     return reconstruction + (0.0 if kl is None else kl_weight * kl.mean()), reconstruction
 
 
+def vae_lr(cfg, step: int) -> float:
+    """The VAE pretraining's learning rate at ``step`` (0-based): ``vae_learning_rate``, then a half cosine to 0
+    over the last ``vae_lr_decay_steps`` of ``vae_pretrain_steps``."""
+    decay = min(cfg.vae_lr_decay_steps, cfg.vae_pretrain_steps)
+    start = cfg.vae_pretrain_steps - decay
+    if decay <= 0 or step < start:
+        return cfg.vae_learning_rate
+    return cfg.vae_learning_rate * 0.5 * (1.0 + math.cos(math.pi * (step - start) / decay))
+
+
 def fit_vae(vae: VAE, make_loader, cfg, state_dir: Path | None = None, val_batches: list | None = None,
             progress: bool = True) -> list[float]:
     """Train ``vae`` in place for ``cfg.vae_pretrain_steps`` batches of ``make_loader(skip_batches)`` (with a
@@ -94,6 +105,8 @@ def fit_vae(vae: VAE, make_loader, cfg, state_dir: Path | None = None, val_batch
         x = _views(batch, cfg.vae_crop, noise)
         z, kl = vae_latents(vae, x, noise)
         loss, reconstruction = vae_loss(vae.decode(z).sample, x, kl, cfg.vae_kl_weight, cfg.vae_gradient_weight)
+        for group in opt.param_groups:
+            group["lr"] = vae_lr(cfg, len(losses))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
