@@ -50,6 +50,9 @@ class InpaintEvalConfig:
     # None: the harvested masks; N: also mask the object in views 1.. (its stored mask dilated by N px), so that
     # only view 0 shows it, as the trainer's --object_mask_prob 1 does (issue 27's Ref-KV test)
     object_mask_dilation: int | None = None
+    # true: each sample's view 0 (the reference) is the previous sample's, another object, so that the fills can only
+    # be right without it: does VCICN use view 0 at all, through Ref-KV or the motion modules? (issue 27)
+    swap_reference: bool = False
     grid_samples: int = 4
     seed: int = 0
 
@@ -66,6 +69,31 @@ def cover_object(sample, dilation: int):
     masks = sample.masks | covered
     return dataclasses.replace(sample, masks=masks, renders=np.where(masks[..., None], 0, sample.renders).astype(
         np.uint8))
+
+
+def swapped_references(samples):
+    """``samples`` with each one's view 0 replaced by the previous sample's (the first takes the second's);
+    views 1.., their masks and the targets stay the sample's own."""
+    def swap(sample, other):
+        if other.renders.shape[1:] != sample.renders.shape[1:]:
+            raise UserError(f"swap_reference: samples {sample.key} and {other.key} differ in size "
+                            f"({sample.renders.shape[1:3]} vs {other.renders.shape[1:3]}); use one harvest")
+        renders = sample.renders.copy()
+        renders[0] = other.renders[0]
+        return dataclasses.replace(sample, renders=renders)
+
+    it = iter(samples)
+    first, second = next(it, None), next(it, None)
+    if first is None:
+        return
+    if second is None:
+        raise UserError("swap_reference needs at least 2 samples")
+    yield swap(first, second)
+    yield swap(second, first)
+    previous = second
+    for sample in it:
+        yield swap(sample, previous)
+        previous = sample
 
 
 def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
@@ -302,8 +330,9 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
     (out / "grids").mkdir(exist_ok=True)
     oracle = SceneOracle(cfg)
     rows = []
+    samples = swapped_references(iter_samples(data)) if cfg.swap_reference else iter_samples(data)
     try:
-        for n, sample in enumerate(tqdm(iter_samples(data), desc="samples", total=limit, disable=not progress)):
+        for n, sample in enumerate(tqdm(samples, desc="samples", total=limit, disable=not progress)):
             if limit is not None and n >= limit:
                 break
             if cfg.object_mask_dilation is not None:

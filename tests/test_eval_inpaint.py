@@ -14,6 +14,7 @@ from skimage.metrics import structural_similarity
 from eval.inpaint import InpaintEvalConfig, complete
 from eval.metrics import psnr, ssim, view_consistency
 from splatsearch.cli import main
+from splatsearch.errors import UserError
 from splatsearch.gaussians.ssim import C1
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 
@@ -238,3 +239,21 @@ def test_covering_the_object_leaves_it_to_view_0():
     assert c.masks[1:][s.objects[1:]].all() and c.masks.sum() > (s.masks | s.objects).sum() - s.objects[0].sum()
     assert (c.renders[c.masks] == 0).all() and np.array_equal(c.renders[~c.masks], s.renders[~c.masks])
     assert np.array_equal(c.targets, s.targets) and (s.masks <= c.masks).all()
+
+
+def test_swapped_references_give_each_sample_the_view_0_of_another():
+    from eval.inpaint import swapped_references
+    from train.synthetic import synthetic_sample
+
+    rng = np.random.default_rng(0)
+    samples = [synthetic_sample(rng, f"k{i}", 4, 16) for i in range(4)]
+    swapped = list(swapped_references(samples))
+    assert [s.key for s in swapped] == ["k0", "k1", "k2", "k3"]
+    for s, own, donor in zip(swapped, samples, [samples[1], samples[0], samples[1], samples[2]]):
+        assert np.array_equal(s.renders[0], donor.renders[0]) and np.array_equal(s.renders[1:], own.renders[1:])
+        assert np.array_equal(s.targets, own.targets) and np.array_equal(s.masks, own.masks)
+    assert not np.array_equal(swapped[0].renders[0], samples[0].renders[0])
+    with pytest.raises(UserError, match="at least 2 samples"):
+        list(swapped_references(samples[:1]))
+    with pytest.raises(UserError, match="differ in size"):
+        list(swapped_references([samples[0], synthetic_sample(rng, "big", 4, 32)]))

@@ -47,7 +47,8 @@ def test_vae_pretraining_reconstructs_and_rescales(tmp_path):
 def test_the_learning_rate_decays_along_a_half_cosine_over_the_last_steps():
     cfg = _cfg(10, decay=4)
     assert [vae_lr(cfg, s) for s in range(6)] == [2e-3] * 6
-    np.testing.assert_allclose([vae_lr(cfg, s) for s in (6, 8, 9)], [2e-3, 1e-3, 2e-3 * 0.5 * (1 + np.cos(0.75 * np.pi))])
+    np.testing.assert_allclose([vae_lr(cfg, s) for s in (6, 8, 9)],
+                               [2e-3, 1e-3, 2e-3 * 0.5 * (1 + np.cos(0.75 * np.pi))])
     assert vae_lr(_cfg(10), 9) == 2e-3  # no decay by default
 
 
