@@ -263,8 +263,8 @@ class SplatSearchAgent:
             if not dets:
                 return []
             dets = self.backends.segmenter.segment(obs, dets)
-            sightings = [s for s in self.db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, self.gmap)
-                         if s.entry is not None]
+            sightings = self.db.observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, dets, self.gmap, self.floor_y)
+            sightings = [s for s in sightings if s.entry is not None]
             if self.keyframes is not None:
                 self.keyframes.add(obs.rgb, obs.depth, obs.K, obs.pose_c2w,
                                    [(s.entry.index, s.entry.centroid) for s in sightings])

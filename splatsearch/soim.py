@@ -82,7 +82,7 @@ class ObjectDatabase:
         return len(self.entries)
 
     def observe(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, pose_c2w: np.ndarray,
-                detections: list[Detection], gmap) -> list[Sighting]:
+                detections: list[Detection], gmap, floor_y: float | None = None) -> list[Sighting]:
         """Add one frame's segmented detections (rgb (H, W, 3) uint8, z-depth (H, W) metres, 0 = invalid)
         using ``gmap`` (an :class:`~splatsearch.gaussians.online_map.OnlineGaussianMap`, already
         updated with this frame; None without a map: centroids are then the points' means).
@@ -94,6 +94,8 @@ class ObjectDatabase:
             pose_c2w: [4, 4] float OpenCV camera-to-world pose, metres.
             detections: the frame's segmented detections, each with a mask [H, W] bool.
             gmap: the 3DGS map (its ``means`` [N, 3] world metres), or None.
+            floor_y: the floor's world height (y up); points below ``floor_clearance_m`` above it are
+                dropped as floor. None: keep every point.
 
         Returns:
             One :class:`Sighting` per detection, in order (``skipped`` says why one was not used).
@@ -105,7 +107,7 @@ class ObjectDatabase:
             raise ValueError(f"depth {depth.shape} and rgb {rgb.shape} differ in size")
         out, index = [], _MapIndex(gmap)
         for n, det in enumerate(detections):
-            points, why = self._points(det, depth, K, pose_c2w)
+            points, why = self._points(det, depth, K, pose_c2w, floor_y)
             if points is None:
                 out.append(Sighting(n, None, skipped=why))
                 continue
@@ -114,8 +116,10 @@ class ObjectDatabase:
         return out
 
     # ---- the steps of IV.B -------------------------------------------------------------------
-    def _points(self, det: Detection, depth, K, pose_c2w) -> tuple[np.ndarray | None, str | None]:
-        """Mask -> valid pixels -> world points (P) thinned to one per voxel; or None and the reason."""
+    def _points(self, det: Detection, depth, K, pose_c2w, floor_y: float | None = None
+                ) -> tuple[np.ndarray | None, str | None]:
+        """Mask -> valid pixels -> world points (P) above the floor, thinned to one per voxel; or None and
+        the reason."""
         if det.mask is None or det.mask.shape != depth.shape:
             return None, f"mask missing or of the wrong shape ({None if det.mask is None else det.mask.shape})"
         mask = det.mask.astype(bool)
@@ -129,6 +133,10 @@ class ObjectDatabase:
             return None, "no valid depth in the mask (object behind the camera or out of range)"
         v, u = np.nonzero(valid)
         points = geometry.backproject(depth, K, np.asarray(pose_c2w, np.float64), np.stack([u, v], axis=1))
+        if floor_y is not None and self.config.floor_clearance_m > 0:
+            points = points[points[:, 1] - floor_y >= self.config.floor_clearance_m]
+            if not len(points):
+                return None, "only floor in the mask"
         return self._thin(points), None
 
     def _thin(self, points: np.ndarray) -> np.ndarray:

@@ -103,3 +103,28 @@ def test_mismatched_depth_is_an_error():
     obs, dets = _segmented(frames[0])
     with pytest.raises(ValueError, match="differ in size"):
         ObjectDatabase().observe(obs.rgb, obs.depth[:10], obs.K, obs.pose_c2w, dets, gmap)
+
+
+def test_a_mask_bled_onto_the_floor_keeps_only_the_object_above_it():
+    """A mask grown 15 px over the floor around a chair stretches its points out over the floor; given the floor's
+    height, SOIM drops the points below ``floor_clearance_m`` (issue 28), and a mask of floor alone is skipped."""
+    import cv2
+
+    sim, frames, gmap = chair_frames()
+    box_lo, box_hi = (np.asarray(v)[[0, 2]] for v in (sim.scene.object(1).box_min, sim.scene.object(1).box_max))
+    obs, (det,) = _segmented(frames[0])
+    bled = cv2.dilate(det.mask.astype(np.uint8), np.ones((31, 31), np.uint8)).astype(bool)
+    bled_det = dataclasses.replace(det, mask=bled)
+
+    def outside(entry):  # metres of each point's (x, z) beyond the chair's box
+        xz = entry.points[:, [0, 2]]
+        return np.linalg.norm(np.maximum(np.maximum(box_lo - xz, xz - box_hi), 0.0), axis=1)
+
+    (plain,) = ObjectDatabase().observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, [bled_det], gmap)
+    (kept,) = ObjectDatabase().observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, [bled_det], gmap, floor_y=0.0)
+    assert outside(plain.entry).max() > 0.2 and plain.entry.points[:, 1].min() < 0.05
+    assert kept.entry.points[:, 1].min() >= 0.1 and outside(kept.entry).max() < 0.1
+    ring = bled & ~cv2.dilate(det.mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)  # floor, here
+    only_floor = dataclasses.replace(det, mask=ring)
+    (s,) = ObjectDatabase().observe(obs.rgb, obs.depth, obs.K, obs.pose_c2w, [only_floor], gmap, floor_y=0.0)
+    assert s.entry is None and s.skipped == "only floor in the mask"
