@@ -51,7 +51,8 @@ class InpaintEvalConfig:
     # only view 0 shows it, as the trainer's --object_mask_prob 1 does (issue 27's Ref-KV test)
     object_mask_dilation: int | None = None
     # true: each sample's view 0 (the reference) is the previous sample's, another object, so that the fills can only
-    # be right without it: does VCICN use view 0 at all, through Ref-KV or the motion modules? (issue 27)
+    # be right without it: does VCICN use view 0 at all, through Ref-KV or the motion modules? (issue 27). Read its
+    # masked PSNR only: the goal_* and rival_* columns then score the other object's view 0 too
     swap_reference: bool = False
     grid_samples: int = 4
     seed: int = 0
