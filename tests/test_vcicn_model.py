@@ -7,7 +7,7 @@ from diffusers.models.attention_processor import AttnProcessor2_0
 from splatsearch.vcicn.build import build_components, count_parameters
 from splatsearch.vcicn.conditioning import latent_masks, predict_noise, unet_input
 from splatsearch.vcicn.config import load_model_config
-from splatsearch.vcicn.loss import diffusion_loss
+from splatsearch.vcicn.loss import diffusion_loss, masked_mse
 from splatsearch.vcicn.ref_kv import RefKVAttnProcessor, set_ref_kv
 
 
@@ -94,6 +94,20 @@ def test_reference_mask_is_forced_empty(tiny):
             losses.append(diffusion_loss(tiny["unet"], tiny["vae"], tiny["text_encoder"], tiny["tokenizer"],
                                          tiny["scheduler"], batch, torch.Generator().manual_seed(3)).item())
     assert losses[0] == losses[1]
+
+
+def test_the_masked_weight_counts_missing_latents_more():
+    """masked_mse: the plain MSE at weight 1; at weight w a weighted mean with the missing positions w times."""
+    g = torch.Generator().manual_seed(0)
+    pred, target = torch.randn(2, 8, 4, 6, 6, generator=g), torch.randn(2, 8, 4, 6, 6, generator=g)
+    mask = (torch.rand(2, 8, 1, 6, 6, generator=g) > 0.8).float()
+    torch.testing.assert_close(masked_mse(pred, target, mask), torch.nn.functional.mse_loss(pred, target))
+    err = (pred - target) ** 2
+    hole, known = err[mask.expand_as(err) > 0], err[mask.expand_as(err) == 0]
+    expected = (10 * hole.sum() + known.sum()) / (10 * hole.numel() + known.numel())
+    torch.testing.assert_close(masked_mse(pred, target, mask, 10.0), expected)
+    in_holes = target + mask * 1.0  # errors only where latents are missing
+    assert masked_mse(in_holes, target, mask, 10.0) > 2 * masked_mse(in_holes, target, mask)
 
 
 def test_parameter_counts_of_presets():

@@ -44,6 +44,8 @@ class TrainConfig:
     object_mask_dilation: int = _f(4, "dilate those object masks by this many pixels (ours)")
     target_masked_prob: float = _f(0.0, "probability of conditioning on the target masked with the harvested mask "
                                         "instead of the render")
+    masked_loss_weight: float = _f(1.0, "weight of the missing latent positions in the training MSE, against 1 for "
+                                        "the known ones (ours; 1 = Eq. 8's plain MSE). Validation loss stays plain")
     prompt_dropout: float = _f(0.15, "probability of replacing the prompt by '' "
                                      "(classifier-free guidance; MVInpainter 0.15)")
     # Optimisation

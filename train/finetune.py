@@ -131,7 +131,7 @@ def train_micro_step(run: Run, batch: dict, micro_step: int) -> torch.Tensor:
     gen = torch.Generator(acc.device).manual_seed(int(seed))
     with acc.accumulate(run.unet):
         loss = diffusion_loss(run.unet, c["vae"], c["text_encoder"], c["tokenizer"], c["scheduler"],
-                              to_device(batch, acc.device), gen, run.cfg.prompt_dropout)
+                              to_device(batch, acc.device), gen, run.cfg.prompt_dropout, run.cfg.masked_loss_weight)
         acc.backward(loss)
         if acc.sync_gradients:
             acc.clip_grad_norm_(run.unet.parameters(), run.cfg.max_grad_norm)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from diffusers import AutoencoderKL, DDPMScheduler, UNetMotionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
@@ -33,9 +32,21 @@ def drop_prompts(prompts: list[str], p: float, generator: torch.Generator) -> li
     return [c if k else "" for c, k in zip(prompts, keep.tolist())]
 
 
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor,
+               masked_weight: float = 1.0) -> torch.Tensor:
+    """The MSE of Eq. 8 with each missing latent position weighted ``masked_weight`` times a known one (ours; 1 is
+    the paper's plain MSE): a weighted mean over every element, ``mask`` (1 = missing) broadcast over channels."""
+    err = (pred.float() - target.float()) ** 2
+    if masked_weight == 1.0:
+        return err.mean()
+    w = (1.0 + (masked_weight - 1.0) * mask.float()).expand_as(err)
+    return (w * err).sum() / w.sum()
+
+
 def diffusion_loss(unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIPTextModel,
                    tokenizer: CLIPTokenizer, scheduler: DDPMScheduler, batch: dict,
-                   generator: torch.Generator, prompt_dropout: float = 0.0) -> torch.Tensor:
+                   generator: torch.Generator, prompt_dropout: float = 0.0,
+                   masked_weight: float = 1.0) -> torch.Tensor:
     """L_D of Eq. 8 for one batch of sequences.
 
     ``batch``: ``targets`` (B, F, 3, H, W) in [-1, 1], the complete views x_0; ``inputs`` (same) the
@@ -53,6 +64,7 @@ def diffusion_loss(unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIP
             ``prompts`` [B] as above (view 0's mask is forced to 0).
         generator: random generator of the latents, noise, timesteps and prompt dropout.
         prompt_dropout: probability of replacing a prompt by "" (:func:`drop_prompts`).
+        masked_weight: weight of the missing latent positions in the MSE (:func:`masked_mse`).
 
     Returns:
         [] fp32 scalar MSE between predicted and true noise.
@@ -68,4 +80,4 @@ def diffusion_loss(unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIP
                       device=z0.device)
     z_t = scheduler.add_noise(z0, noise, t)                                        # Eq. 6
     eps = predict_noise(unet, unet_input(z_t, m, z_masked), t, text.float())
-    return F.mse_loss(eps.float(), noise.float())
+    return masked_mse(eps, noise, m, masked_weight)
