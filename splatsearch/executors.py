@@ -110,15 +110,19 @@ def _call(fn: _Guarded, job):
 
 def spawn_pool(processes: int):
     """A spawn-context ``multiprocessing.Pool`` (each worker gets its own EGL context) whose workers ignore
-    Ctrl-C: they inherit "ignore" from this process while it starts them, so only the main process gets
-    the KeyboardInterrupt, and leaving the pool's ``with`` block stops them without a traceback each."""
+    Ctrl-C: this thread blocks SIGINT while it starts them, and they keep that mask for life, so only the main
+    process gets the KeyboardInterrupt, and leaving the pool's ``with`` block stops them without a traceback
+    each. This process never ignores it: a Ctrl-C while the pool starts reaches it (another thread takes it, or
+    it waits until the mask is restored). The resource tracker starts first, as its launch unblocks SIGINT."""
     import multiprocessing as mp
+    from multiprocessing import resource_tracker
 
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    resource_tracker.ensure_running()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         return mp.get_context("spawn").Pool(processes)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def add_executor_args(parser: argparse.ArgumentParser, unit: str) -> None:
