@@ -131,6 +131,26 @@ def test_lora_trains_motion_modules_and_merges(tmp_path, shards):
     assert not torch.equal(tuned[q], base[q]) and not torch.equal(tuned[mm], base[mm])
 
 
+def test_reference_latents_train_save_and_run(tmp_path, shards):
+    """--reference_latents widens a loaded 9-channel UNet; the new channels train, and the saved pipeline
+    builds its 13-channel input (a 9-channel one would not run)."""
+    from splatsearch.vcicn.build import build_components
+    from splatsearch.vcicn.config import load_model_config
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    VCICNPipeline(**build_components(load_model_config("tiny"))).save_pretrained(tmp_path / "base")
+    _train(tmp_path / "ref", shards, "--pretrained_model_name_or_path", str(tmp_path / "base"),
+           "--reference_latents", "--max_train_steps", "2", "--checkpointing_steps", "2", "--learning_rate", "1e-2")
+    pipe = VCICNPipeline.from_pretrained(tmp_path / "ref")
+    assert pipe.unet.config.in_channels == 13
+    assert pipe.unet.conv_in.weight[:, 9:].abs().sum() > 0  # the new channels trained from 0
+    views = np.random.default_rng(0).integers(0, 256, (1, 8, 32, 32, 3), dtype=np.uint8)
+    masks = np.zeros((1, 8, 32, 32))
+    masks[:, 1:, 8:24, 8:24] = 1
+    out = pipe(views, masks, "a photo of a chair", num_inference_steps=2, guidance_scale=1.0).images
+    assert out.shape == (1, 8, 32, 32, 3) and np.array_equal(out[:, 0], views[:, 0])
+
+
 def test_overfitting_four_samples_halves_the_loss(tmp_path):
     write_synthetic_shards(tmp_path / "four", 4, size=32)
     losses = _train(tmp_path / "run", (str(tmp_path / "four" / "shard-*.tar"),), "--max_train_steps", "100",

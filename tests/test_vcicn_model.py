@@ -4,8 +4,8 @@ import pytest
 import torch
 from diffusers.models.attention_processor import AttnProcessor2_0
 
-from splatsearch.vcicn.build import build_components, count_parameters
-from splatsearch.vcicn.conditioning import latent_masks, predict_noise, unet_input
+from splatsearch.vcicn.build import build_components, build_unet, count_parameters, widen_conv_in
+from splatsearch.vcicn.conditioning import latent_masks, predict_noise, reads_reference_latents, unet_input
 from splatsearch.vcicn.config import load_model_config
 from splatsearch.vcicn.loss import diffusion_loss, masked_mse
 from splatsearch.vcicn.ref_kv import RefKVAttnProcessor, set_ref_kv
@@ -32,6 +32,39 @@ def test_channel_order_and_shapes(tiny):
     masks[:, :, :, :8, :8] = 1
     lm = latent_masks(masks, (4, 4))
     assert lm.shape == (1, 8, 1, 4, 4) and lm[0, 0, 0, 0, 0] == 1 and lm[0, 0, 0, 1, 1] == 0
+
+
+def test_reference_latents_give_every_view_view_zeros_latent(tiny):
+    """unet_input with reference latents: channels 9..12 of every view are view 0's masked latent."""
+    g = torch.Generator().manual_seed(0)
+    z_t, m, z_m = torch.randn(2, 8, 4, 4, 4, generator=g), torch.rand(2, 8, 1, 4, 4, generator=g), \
+        torch.randn(2, 8, 4, 4, 4, generator=g)
+    x = unet_input(z_t, m, z_m, reference_latents=True)
+    assert x.shape == (2, 8, 13, 4, 4)
+    torch.testing.assert_close(x[:, :, :9], unet_input(z_t, m, z_m))
+    for view in range(8):
+        torch.testing.assert_close(x[:, view, 9:], z_m[:, 0])
+    assert not reads_reference_latents(tiny["unet"])
+    unet = build_unet(load_model_config("tiny", ["reference_latents=true"]))
+    assert reads_reference_latents(unet) and unet.conv_in.in_channels == 13
+    assert predict_noise(unet, x, torch.tensor([10, 900]), torch.randn(2, 77, 32)).shape == (2, 8, 4, 4, 4)
+
+
+def test_a_widened_unet_predicts_what_it_did_whatever_the_new_channels():
+    """widen_conv_in: the added input channels start at weight 0 (InstructPix2Pix), so the 9-channel UNet's
+    prediction is unchanged until training moves them; narrowing is refused."""
+    torch.manual_seed(0)
+    unet = build_unet(load_model_config("tiny")).eval()
+    g = torch.Generator().manual_seed(2)
+    x, text, t = torch.randn(1, 8, 9, 4, 4, generator=g), torch.randn(1, 77, 32, generator=g), torch.tensor([300])
+    with torch.no_grad():
+        before = predict_noise(unet, x, t, text)
+        widen_conv_in(unet, 13)
+        after = predict_noise(unet, torch.cat([x, 5 * torch.randn(1, 8, 4, 4, 4, generator=g)], dim=2), t, text)
+    assert unet.config.in_channels == 13 and reads_reference_latents(unet)
+    torch.testing.assert_close(after, before)
+    with pytest.raises(ValueError, match="13 input channels cannot take 9"):
+        widen_conv_in(unet, 9)
 
 
 def test_ref_kv_only_on_spatial_self_attention(tiny):

@@ -31,6 +31,9 @@ class TrainConfig:
     seed: int = _f(0, "seed of everything: init, data order, masks, noise")
     resolution: int | None = _f(None, "training size in pixels (square); default: the model preset's")
     num_views: int = _f(8, "views per sequence, N_R (paper: 8)")
+    reference_latents: bool = _f(False, "concatenate view 0's latent to every view's UNet input (13 channels; ours, "
+                                        "not the paper's: a path to view 0 the UNet cannot miss). A loaded UNet of 9 "
+                                        "channels is widened, the new ones starting at 0")
     # Loader
     dataloader_num_workers: int = _f(2, "loader worker processes per training process")
     shuffle_buffer: int = _f(64, "samples held for shuffling")

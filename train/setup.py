@@ -6,8 +6,8 @@ import torch
 from diffusers import UNetMotionModel
 from diffusers.training_utils import EMAModel
 
-from splatsearch.vcicn.build import build_components
-from splatsearch.vcicn.config import load_model_config
+from splatsearch.vcicn.build import build_components, widen_conv_in
+from splatsearch.vcicn.config import load_model_config, unet_in_channels
 from train.config import TrainConfig
 
 #: Spatial attention projections (MVInpainter's LoRA targets); the negative look-ahead skips motion modules.
@@ -15,14 +15,21 @@ LORA_TARGETS = r"^(?!.*motion_modules).*attn[12]\.(to_q|to_k|to_v|to_out\.0)$"
 
 
 def load_components(cfg: TrainConfig) -> dict:
-    """unet, vae, text_encoder, tokenizer, scheduler: from a VCICN folder or the model preset."""
+    """unet, vae, text_encoder, tokenizer, scheduler: from a VCICN folder or the model preset; with
+    ``reference_latents`` the UNet takes view 0's latent too (a loaded one is widened)."""
     if cfg.pretrained_model_name_or_path is not None:
         from splatsearch.vcicn.pipeline import VCICNPipeline
 
         pipe = VCICNPipeline.from_pretrained(cfg.pretrained_model_name_or_path)
-        return {name: getattr(pipe, name) for name in ("unet", "vae", "text_encoder", "tokenizer", "scheduler")}
+        components = {name: getattr(pipe, name) for name in ("unet", "vae", "text_encoder", "tokenizer", "scheduler")}
+        if cfg.reference_latents:
+            widen_conv_in(components["unet"], unet_in_channels(True))
+        return components
     # the training resolution is the model's (its UNet's sample_size says so in the saved config)
-    return build_components(load_model_config(cfg.model, [f"resolution={cfg.resolution}"] if cfg.resolution else []))
+    overrides = [f"resolution={cfg.resolution}"] if cfg.resolution else []
+    if cfg.reference_latents:
+        overrides.append("reference_latents=true")
+    return build_components(load_model_config(cfg.model, overrides))
 
 
 def configure_trainable(unet: UNetMotionModel, cfg: TrainConfig) -> list[torch.nn.Parameter]:

@@ -1,7 +1,8 @@
 """Build the VCICN components from a :class:`VCICNModelConfig` (random init or local weights).
 
-The denoiser is diffusers' ``UNetMotionModel`` with 9 input channels: SD-inpainting spatial layers,
-AnimateDiff motion modules attending across the N_R views, and Ref-KV (``ref_kv.py``).
+The denoiser is diffusers' ``UNetMotionModel`` with 9 input channels (13 with ``reference_latents``):
+SD-inpainting spatial layers, AnimateDiff motion modules attending across the N_R views, and Ref-KV
+(``ref_kv.py``).
 """
 
 from __future__ import annotations
@@ -19,13 +20,14 @@ from diffusers import (
 )
 from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
 
-from splatsearch.vcicn.config import IN_CHANNELS, LATENT_CHANNELS, VCICNModelConfig, latent_factor
+from splatsearch.vcicn.config import IN_CHANNELS, LATENT_CHANNELS, VCICNModelConfig, latent_factor, unet_in_channels
 from splatsearch.vcicn.ref_kv import set_ref_kv
 from splatsearch.vcicn.tokenizer import build_char_tokenizer
 
 
 def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
-    """The 9-channel motion UNet: from local SD-inpainting + MotionAdapter weights, or random.
+    """The motion UNet: from local SD-inpainting + MotionAdapter weights, or random; 9 input channels, or 13
+    with ``cfg.reference_latents`` (the 4 more start at zero on loaded weights: :func:`widen_conv_in`).
 
     Args:
         cfg: the model config; ``sd_inpaint_path`` and ``motion_adapter_path`` both set (local diffusers
@@ -46,11 +48,42 @@ def build_unet(cfg: VCICNModelConfig) -> UNetMotionModel:
             raise ValueError(f"{cfg.sd_inpaint_path}/unet has {unet2d.config.in_channels} input channels; VCICN "
                              "needs an SD *inpainting* UNet (9 channels: z_t, mask, z_masked)")
         adapter = MotionAdapter.from_pretrained(_require_dir(cfg.motion_adapter_path))
-        unet = UNetMotionModel.from_unet2d(unet2d, motion_adapter=adapter)
+        unet = widen_conv_in(UNetMotionModel.from_unet2d(unet2d, motion_adapter=adapter),
+                             unet_in_channels(cfg.reference_latents))
     else:
-        unet = UNetMotionModel(in_channels=IN_CHANNELS, out_channels=LATENT_CHANNELS,
+        unet = UNetMotionModel(in_channels=unet_in_channels(cfg.reference_latents), out_channels=LATENT_CHANNELS,
                                sample_size=cfg.resolution // latent_factor(cfg.vae), **cfg.unet)
     set_ref_kv(unet, cfg.ref_kv)
+    return unet
+
+
+def widen_conv_in(unet: UNetMotionModel, in_channels: int) -> UNetMotionModel:
+    """``unet`` with ``in_channels`` inputs, the added ones weighted 0 (as diffusers' InstructPix2Pix example
+    widens SD's first convolution), so that it predicts exactly what it did until it trains on them.
+
+    Args:
+        unet: a trained UNet with at most ``in_channels`` input channels.
+        in_channels: the channels wanted.
+
+    Returns:
+        ``unet`` itself, its ``conv_in`` and ``config.in_channels`` replaced when they were fewer.
+
+    Raises:
+        ValueError: the UNet has more input channels than ``in_channels``.
+    """
+    old = unet.conv_in
+    if old.in_channels == in_channels:
+        return unet
+    if old.in_channels > in_channels:
+        raise ValueError(f"a UNet with {old.in_channels} input channels cannot take {in_channels}")
+    new = torch.nn.Conv2d(in_channels, old.out_channels, old.kernel_size, old.stride, old.padding,
+                          dtype=old.weight.dtype, device=old.weight.device)
+    with torch.no_grad():
+        new.weight.zero_()
+        new.weight[:, :old.in_channels] = old.weight
+        new.bias.copy_(old.bias)
+    unet.conv_in = new
+    unet.register_to_config(in_channels=in_channels)
     return unet
 
 

@@ -15,6 +15,8 @@ import torch.nn.functional as F
 from diffusers import AutoencoderKL, AutoencoderTiny, UNetMotionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
+from splatsearch.vcicn.config import unet_in_channels
+
 VAE = AutoencoderKL | AutoencoderTiny  # SD's KL autoencoder, or a norm-free TAESD-style one (tiny_f4)
 
 
@@ -116,18 +118,30 @@ def latent_masks(masks: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return F.interpolate(masks.flatten(0, 1), size=size, mode="nearest").unflatten(0, masks.shape[:2])
 
 
-def unet_input(z_t: torch.Tensor, mask_latents: torch.Tensor, masked_latents: torch.Tensor) -> torch.Tensor:
-    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w).
+def unet_input(z_t: torch.Tensor, mask_latents: torch.Tensor, masked_latents: torch.Tensor,
+               reference_latents: bool = False) -> torch.Tensor:
+    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w); with ``reference_latents`` (ours, issue 27) view 0's
+    masked latent, which is E(I_0) since view 0's mask is 0 (:func:`force_reference_mask`), appended to every
+    view: (B, F, 13, h, w).
 
     Args:
         z_t: [B, F, 4, h, w] noisy latents.
         mask_latents: [B, F, 1, h, w] down-sampled masks M-hat (cast to the dtype of ``z_t``).
         masked_latents: [B, F, 4, h, w] latents of the masked views (cast likewise).
+        reference_latents: append ``masked_latents[:, 0]`` to each view's channels.
 
     Returns:
-        [B, F, 9, h, w] in the dtype of ``z_t``.
+        [B, F, 9, h, w], or [B, F, 13, h, w] with ``reference_latents``, in the dtype of ``z_t``.
     """
-    return torch.cat([z_t, mask_latents.to(z_t.dtype), masked_latents.to(z_t.dtype)], dim=2)
+    parts = [z_t, mask_latents.to(z_t.dtype), masked_latents.to(z_t.dtype)]
+    if reference_latents:
+        parts.append(masked_latents[:, :1].to(z_t.dtype).expand_as(z_t))
+    return torch.cat(parts, dim=2)
+
+
+def reads_reference_latents(unet: UNetMotionModel) -> bool:
+    """Whether ``unet`` takes view 0's latent as 4 more input channels (its config: 13 instead of 9)."""
+    return unet.config.in_channels == unet_in_channels(True)
 
 
 @torch.no_grad()
@@ -149,11 +163,11 @@ def encode_prompts(tokenizer: CLIPTokenizer, text_encoder: CLIPTextModel, prompt
 
 def predict_noise(unet: UNetMotionModel, x_t: torch.Tensor, timesteps: torch.Tensor,
                   text_embeddings: torch.Tensor) -> torch.Tensor:
-    """epsilon_theta(x_t, tau_phi(c), t): x_t (B, F, 9, h, w), timesteps (B,), text (B, 77, D) -> (B, F, 4, h, w).
+    """epsilon_theta(x_t, tau_phi(c), t): x_t (B, F, C, h, w), timesteps (B,), text (B, 77, D) -> (B, F, 4, h, w).
 
     Args:
         unet: the motion UNet (Ref-KV reads ``num_views`` = F).
-        x_t: [B, F, 9, h, w] UNet input (:func:`unet_input`).
+        x_t: [B, F, C, h, w] UNet input (:func:`unet_input`; C = 9, or 13 with reference latents).
         timesteps: [B] int diffusion timestep of each sequence, shared by its views.
         text_embeddings: [B, 77, D] prompt embeddings (:func:`encode_prompts`).
 
@@ -161,7 +175,7 @@ def predict_noise(unet: UNetMotionModel, x_t: torch.Tensor, timesteps: torch.Ten
         [B, F, 4, h, w] predicted noise.
     """
     num_views = x_t.shape[1]
-    sample = x_t.permute(0, 2, 1, 3, 4)  # (B, 9, F, h, w): UNetMotionModel reads frames from dim 2
+    sample = x_t.permute(0, 2, 1, 3, 4)  # (B, C, F, h, w): UNetMotionModel reads frames from dim 2
     context = text_embeddings.repeat_interleave(num_views, dim=0)  # (B*F, 77, D)
     eps = unet(sample, timesteps, encoder_hidden_states=context,
                cross_attention_kwargs={"num_views": num_views}).sample  # (B, 4, F, h, w)

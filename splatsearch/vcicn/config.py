@@ -20,13 +20,21 @@ class VCICNModelConfig:
     resolution: int = 64                      # pixels, square; latents: resolution / latent_factor (MVInpainter-O: 256)
     num_views: int = 8                        # N_R
     ref_kv: bool = True                       # MVInpainter's Ref-KV in spatial self-attention
-    unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels is forced to 9)
+    # Ours, not the paper's (issue 27): view 0's latent E(I_0) concatenated to every view's UNet input, 13
+    # channels in all, a path to view 0 that the tiny UNet cannot miss (with Ref-KV alone it ignored view 0).
+    reference_latents: bool = False
+    unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels: unet_in_channels)
     vae: dict = field(default_factory=dict)           # AutoencoderKL kwargs
     text_encoder: dict = field(default_factory=dict)  # CLIPTextConfig kwargs
     scheduler: dict = field(default_factory=dict)     # DDPMScheduler kwargs (training noise schedule, Eq. 6)
     # Local weights (diffusers layout). None: random init of the architecture above.
     sd_inpaint_path: str | None = None        # SD1.5-inpainting folder: unet/ vae/ text_encoder/ tokenizer/
     motion_adapter_path: str | None = None    # AnimateDiff MotionAdapter folder
+
+
+def unet_in_channels(reference_latents: bool) -> int:
+    """The UNet's input channels: SD-inpainting's 9, plus view 0's 4 latent channels with ``reference_latents``."""
+    return IN_CHANNELS + (LATENT_CHANNELS if reference_latents else 0)
 
 
 def latent_factor(vae_config) -> int:

@@ -13,6 +13,7 @@ from splatsearch.vcicn.conditioning import (
     latent_masks,
     masked_views,
     predict_noise,
+    reads_reference_latents,
     unet_input,
 )
 
@@ -79,5 +80,5 @@ def diffusion_loss(unet: UNetMotionModel, vae: AutoencoderKL, text_encoder: CLIP
     t = torch.randint(0, scheduler.config.num_train_timesteps, (z0.shape[0],), generator=generator,
                       device=z0.device)
     z_t = scheduler.add_noise(z0, noise, t)                                        # Eq. 6
-    eps = predict_noise(unet, unet_input(z_t, m, z_masked), t, text.float())
+    eps = predict_noise(unet, unet_input(z_t, m, z_masked, reads_reference_latents(unet)), t, text.float())
     return masked_mse(eps, noise, m, masked_weight)

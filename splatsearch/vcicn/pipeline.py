@@ -26,6 +26,7 @@ from splatsearch.vcicn.conditioning import (
     latent_masks,
     masked_views,
     predict_noise,
+    reads_reference_latents,
     reconstruct_views,
     unet_input,
 )
@@ -52,7 +53,7 @@ class VCICNPipeline(DiffusionPipeline):
         """Register the components (as :func:`~splatsearch.vcicn.build.build_components` makes them).
 
         Args:
-            unet: the 9-channel ``UNetMotionModel`` epsilon_theta.
+            unet: the ``UNetMotionModel`` epsilon_theta (9 input channels, or 13 with reference latents).
             vae: the ``AutoencoderKL``.
             text_encoder: the CLIP text encoder tau_phi.
             tokenizer: its tokenizer.
@@ -123,8 +124,9 @@ class VCICNPipeline(DiffusionPipeline):
         latents = latents * scheduler.init_noise_sigma
 
         # 5. Denoising loop
+        reference = reads_reference_latents(self.unet)
         for t in self.progress_bar(scheduler.timesteps):
-            x = unet_input(scheduler.scale_model_input(latents, t), m_lat, z_masked)
+            x = unet_input(scheduler.scale_model_input(latents, t), m_lat, z_masked, reference)
             if cfg:
                 x = torch.cat([x, x])
             eps = predict_noise(self.unet, x, t.expand(x.shape[0]), text)
