@@ -237,7 +237,18 @@ def summarize(rows: list[dict]) -> dict:
             "near_goal_no_success": sum(r["distance_to_goal"] < metrics.NEAR_GOAL_M and not r["success"] for r in ok),
             "explored_stops": sum(r.get("agent_stop_reason") == "explored" for r in ok),
             "unreachable_stops": sum(r.get("agent_stop_reason") in UNREACHABLE_STOPS for r in ok),
+            **budget_summary(ok),
             **recognition_summary(ok)}
+
+
+def budget_summary(rows: list[dict]) -> dict:
+    """The episodes that ran out of steps (``budget_outs``), and the share of their steps without moving
+    (``budget_still_share``: turns, look-arounds, blocked moves; :func:`metrics.steps_without_moving`)."""
+    out = [r for r in rows if r.get("stop_reason") == "step_budget" and "trajectory" in r]
+    still, steps = (sum(x) for x in zip(*(metrics.steps_without_moving(r["trajectory"]) for r in out))) \
+        if out else (0, 0)
+    return {"budget_outs": sum(r.get("stop_reason") == "step_budget" for r in rows),
+            "budget_still_share": still / steps if steps else None}
 
 
 def module_step_seconds(rows: list[dict]) -> dict[str, dict[str, float]]:

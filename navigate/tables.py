@@ -216,12 +216,16 @@ def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[st
     lines += ["", f"Episodes lost at the goal: FEM matched (the goal or another instance) but the agent never called "
               f"STOP; the episode ended within {NEAR_GOAL_M} m of a goal view point without success. Stops without a "
               "match: the agent stopped with no frontier left (explored), or with frontiers on its map that the "
-              "planner could not reach (unreachable).", "",
+              "planner could not reach (unreachable). Out of steps: the episodes that used the whole step budget, "
+              "and the share of their steps after which the robot stood where it was (turns, look-arounds, "
+              "blocked moves).", "",
               f"| agent | split | episodes | matched, no STOP | within {NEAR_GOAL_M} m, no success | "
-              "stopped: explored | stopped: unreachable |", "|---|---|---|---|---|---|---|"]
+              "stopped: explored | stopped: unreachable | out of steps | their steps without moving |",
+              "|---|---|---|---|---|---|---|---|---|"]
     lines += [f"| {a} | {s} | {c['episodes']} | {_num(c.get('matched_no_stop'), '{}')} | "
               f"{_num(c.get('near_goal_no_success'), '{}')} | {_num(c.get('explored_stops'), '{}')} | "
-              f"{_num(c.get('unreachable_stops'), '{}')} |"
+              f"{_num(c.get('unreachable_stops'), '{}')} | {_num(c.get('budget_outs'), '{}')} | "
+              f"{_num(c.get('budget_still_share'), '{:.2f}')} |"
               for a in agents for s in splits if (c := summary[a].get(s))]
     return lines
 

@@ -134,6 +134,24 @@ def test_stops_without_a_match_are_counted_by_reason():
     assert (s["explored_stops"], s["unreachable_stops"], s["homes"]) == (2, 2, 6)
 
 
+def test_episodes_out_of_steps_and_their_steps_without_moving_by_hand():
+    """budget_outs counts the episodes that used the whole budget; budget_still_share is the share of their
+    steps after which the position did not change, over those episodes only (a stopped one does not count)."""
+    from navigate.metrics import steps_without_moving
+    from navigate.runner import summarize
+
+    spin = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.25, 0.0], [0.25, 0.0]]  # 3 of 4 steps in place
+    walk = [[0.0, 0.0], [0.25, 0.0], [0.5, 0.0], [0.5, 0.25], [0.5, 0.25]]  # 1 of 4
+    assert steps_without_moving(spin) == (3, 4) and steps_without_moving(walk) == (1, 4)
+    assert steps_without_moving([[1.0, 2.0]]) == (0, 0)
+    rows = [{**_row("s/0", 0, 0, 0.0, stopped=False), "trajectory": spin},
+            {**_row("s/1", 1, 0, 0.0, stopped=False), "trajectory": walk},
+            {**_row("s/2", 2, 1, 0.5), "trajectory": spin}]
+    s = summarize(rows)
+    assert s["budget_outs"] == 2 and s["budget_still_share"] == 4 / 8
+    assert summarize(rows[2:])["budget_still_share"] is None
+
+
 def test_module_seconds_per_step_by_hand(tmp_path):
     """Per module: the median over episodes of each episode's median, and the mean over all steps (an
     episode weighs by its steps); a module an episode never ran counts 0 there; summary.md tabulates it."""

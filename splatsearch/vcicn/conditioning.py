@@ -140,8 +140,9 @@ def unet_input(z_t: torch.Tensor, mask_latents: torch.Tensor, masked_latents: to
 
 
 def reads_reference_latents(unet: UNetMotionModel) -> bool:
-    """Whether ``unet`` takes view 0's latent as 4 more input channels (its config: 13 instead of 9)."""
-    return unet.config.in_channels == unet_in_channels(True)
+    """Whether ``unet`` takes view 0's latent as 4 more input channels (its config: 13 instead of 9); a UNet
+    wrapped for data-parallel training (``DistributedDataParallel``) is read through its ``module``."""
+    return getattr(unet, "module", unet).config.in_channels == unet_in_channels(True)
 
 
 @torch.no_grad()
