@@ -30,8 +30,9 @@ def steps_without_moving(trajectory) -> tuple[int, int]:
     """(steps after which the robot stood where it was before: turns, look-arounds, blocked moves; all steps)
     of a trajectory of per-step positions (ours, for reports)."""
     pts = np.asarray(trajectory, dtype=np.float64).reshape(-1, 2)
-    return int((np.abs(np.diff(pts, axis=0)).max(axis=1, initial=0.0) == 0.0).sum()) if len(pts) > 1 else 0, \
-        max(len(pts) - 1, 0)
+    if len(pts) < 2:
+        return 0, 0
+    return int((np.diff(pts, axis=0) == 0.0).all(axis=1).sum()), len(pts) - 1
 
 
 def success(called_stop: bool, distance: float, success_distance: float = SUCCESS_DISTANCE) -> float:

@@ -244,11 +244,10 @@ def summarize(rows: list[dict]) -> dict:
 def budget_summary(rows: list[dict]) -> dict:
     """The episodes that ran out of steps (``budget_outs``), and the share of their steps without moving
     (``budget_still_share``: turns, look-arounds, blocked moves; :func:`metrics.steps_without_moving`)."""
-    out = [r for r in rows if r.get("stop_reason") == "step_budget" and "trajectory" in r]
-    still, steps = (sum(x) for x in zip(*(metrics.steps_without_moving(r["trajectory"]) for r in out))) \
-        if out else (0, 0)
-    return {"budget_outs": sum(r.get("stop_reason") == "step_budget" for r in rows),
-            "budget_still_share": still / steps if steps else None}
+    outs = [r for r in rows if r.get("stop_reason") == "step_budget"]
+    counts = [metrics.steps_without_moving(r["trajectory"]) for r in outs if "trajectory" in r]
+    still, steps = sum(c[0] for c in counts), sum(c[1] for c in counts)
+    return {"budget_outs": len(outs), "budget_still_share": still / steps if steps else None}
 
 
 def module_step_seconds(rows: list[dict]) -> dict[str, dict[str, float]]:
