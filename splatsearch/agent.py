@@ -20,6 +20,7 @@ truth: the oracle perception backends get the simulator's (``make_backends(..., 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from collections import defaultdict
@@ -72,6 +73,14 @@ class AgentConfig:
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
     frontier_min_cells: int = 8
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
+    # ours: keep going to the last frontier chosen while the robot turns in place towards it (up to a full
+    # turn), or while its Eq. 9 utility has fallen by no more than keep_frontier_drop since the last step
+    # (VLFM's itm_policy rule and its 0.01, not tuned here); False re-picks the argmax of Eq. 9 at every step,
+    # as the paper reads. Issue 28: each frame writes its score over its field of view, so the frontier the
+    # robot turns to lost value as it came into view and the choice flipped every step, the robot turning
+    # left, right, left until its steps ran out (tune val_hard, embedded/val/12 episode 0)
+    keep_frontier: bool = True
+    keep_frontier_drop: float = 0.01
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
     map_every: int = 1  # update the 3DGS map every N steps
     # what NVSM renders: "map" the 3DGS map (paper); ours: "reprojection" the object's RGB-D keyframes
@@ -97,6 +106,17 @@ class AgentConfig:
         w = self.utility
         return UtilityWeights(w.alpha, w.beta if self.use_vcs else 0.0, w.delta if self.use_scs else 0.0, w.C,
                               w.min_object_distance)
+
+
+@dataclass
+class FrontierChoice:
+    """The frontier EP goes to (``point``, world x-z), its Eq. 9 utility at the last step, and where and
+    at which step the robot was when it chose it."""
+
+    point: np.ndarray
+    utility: float
+    xz: np.ndarray
+    step: int
 
 
 def goal_class_of(detections: list, shape: tuple[int, int], sigma: float = 0.5) -> str | None:
@@ -132,6 +152,7 @@ NVSM_VIEWS = ("map", "reprojection", "hybrid", "simulator")
 
 class SplatSearchAgent:
     name = "splatsearch"
+    MOVED_M = 0.05  # the robot has moved when its x-z changed by more than this (a step is 0.25 m)
 
     def __init__(self, cfg: AgentConfig, backends: Backends | None = None, pipeline=None, view_source=None):
         """``view_source``: what NVSM renders instead of the 3DGS map (``perception.oracle.OracleViews``
@@ -196,6 +217,7 @@ class SplatSearchAgent:
         self.matched: ObjectEntry | None = None
         self.visited_frontiers: list[np.ndarray] = []  # reached: set aside for the episode
         self.frontiers_left = 0  # frontiers the last choice saw (none left: the home is explored)
+        self.last_frontier: FrontierChoice | None = None
         self.verified: set[int] = set()
         self.steps, self.last_action, self.last_position = 0, None, None
         self.module_seconds: dict[str, float] = defaultdict(float)
@@ -538,4 +560,26 @@ class SplatSearchAgent:
         u = frontier_utilities(dist, E, V, w)
         if not np.isfinite(u).any():
             return None
-        return pts[int(np.argmax(u))]
+        i = self._kept_frontier(pts, u, xz)
+        if i is None:
+            i = int(np.argmax(u))
+            self.last_frontier = FrontierChoice(pts[i], float(u[i]), np.array(xz, float), self.steps)
+        else:
+            self.last_frontier = dataclasses.replace(self.last_frontier, point=pts[i], utility=float(u[i]))
+        return pts[i]
+
+    def _kept_frontier(self, pts: np.ndarray, u: np.ndarray, xz: np.ndarray) -> int | None:
+        """The index in ``pts`` of the last frontier chosen (the nearest within ``frontier_reached_m``: frontiers
+        are detected anew each step) if the robot has only turned since choosing it, for at most a full turn,
+        or if its utility ``u`` has fallen by no more than ``keep_frontier_drop`` since the last step; else None,
+        and Eq. 9's argmax decides."""
+        last = self.last_frontier
+        if not self.cfg.keep_frontier or last is None:
+            return None
+        d = np.linalg.norm(pts - last.point, axis=1)
+        i = int(np.argmin(d))
+        if d[i] > self.cfg.frontier_reached_m or not np.isfinite(u[i]):
+            return None
+        turning = (np.linalg.norm(np.asarray(xz) - last.xz) < self.MOVED_M
+                   and self.steps - last.step <= self.initial_turns + 1)
+        return i if turning or u[i] + self.cfg.keep_frontier_drop >= last.utility else None

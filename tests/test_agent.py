@@ -424,6 +424,39 @@ def test_a_frontier_unreachable_now_is_set_aside_for_this_step_only(monkeypatch)
     assert agent._ep(here, 0.0) != Action.STOP  # reachable again: chosen again
 
 
+def test_the_last_frontier_is_kept_while_the_robot_turns_to_it_or_its_utility_holds(monkeypatch):
+    """Issue 28: Eq. 9's argmax re-picked every step flipped between two frontiers as each came into view and
+    lost value, and the robot turned left, right, left in place. The last frontier (found again within
+    frontier_reached_m) is kept while the robot turns in place towards it (up to a full turn), then while its
+    utility falls by no more than keep_frontier_drop a step; with keep_frontier off, the argmax decides."""
+    import splatsearch.agent as agent_module
+
+    agent = _two_rooms(1.0)
+    g = agent.occupancy.grid
+    a, b = g.to_cells(np.array([[1.9, -1.0], [1.9, 1.0]]))
+    cells = [a, b]
+    u = np.array([0.9, 0.5])
+    monkeypatch.setattr(agent_module, "detect_frontiers", lambda *_: [type("F", (), {"cell": tuple(c)}) for c in cells])
+    monkeypatch.setattr(agent_module, "frontier_utilities", lambda *_: u)
+
+    def choose(u_now, x: float, steps: int = 1) -> np.ndarray:
+        u[:] = u_now
+        agent.steps += steps
+        return agent._best_frontier(np.array([x, 0.0]))
+
+    A, B = g.to_world(a[None])[0], g.to_world(b[None])[0]
+    assert np.allclose(choose([0.9, 0.5], -1.0), A)
+    assert np.allclose(choose([0.5, 0.95], -1.0), A)  # turning in place towards A: kept, however far A fell
+    assert np.allclose(choose([0.495, 0.95], -0.75), A)  # moved; A fell by 0.005 since the last step: kept
+    cells[0] = a + np.array([4, 0])  # A detected 0.2 m away: still the same frontier
+    A = g.to_world(cells[0][None])[0]
+    assert np.allclose(choose([0.49, 0.95], -0.5), A)
+    assert np.allclose(choose([0.47, 0.95], -0.25), B)  # A fell by 0.02: Eq. 9's argmax
+    assert np.allclose(choose([0.96, 0.5], -0.25, steps=agent.initial_turns + 2), A)  # a full turn in place: argmax
+    agent.cfg.keep_frontier = False
+    assert np.allclose(choose([0.955, 0.96], -0.25), B)  # off: the argmax, however little A fell, in place too
+
+
 def test_explored_means_no_frontier_left():
     from splatsearch.task import Action
 
