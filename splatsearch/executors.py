@@ -112,17 +112,34 @@ def spawn_pool(processes: int):
     """A spawn-context ``multiprocessing.Pool`` (each worker gets its own EGL context) whose workers ignore
     Ctrl-C: this thread blocks SIGINT while it starts them, and they keep that mask for life, so only the main
     process gets the KeyboardInterrupt, and leaving the pool's ``with`` block stops them without a traceback
-    each. This process never ignores it: a Ctrl-C while the pool starts reaches it (another thread takes it, or
-    it waits until the mask is restored). The resource tracker starts first, as its launch unblocks SIGINT."""
+    each. A Ctrl-C while the pool starts is held, not lost: another thread of this process (torch's, tqdm's)
+    can take the signal while this one blocks it, and its KeyboardInterrupt then broke the start half-way
+    (the workers died on a half-sent start-up, each with a traceback). So, in the main thread, a handler
+    that only records it stands in meanwhile, and a recorded Ctrl-C is raised again, to the handler that was
+    there before, once the pool is up (the pool is stopped if that raises). The resource tracker starts
+    first, as its launch unblocks SIGINT."""
     import multiprocessing as mp
+    import threading
     from multiprocessing import resource_tracker
 
     resource_tracker.ensure_running()
+    caught: list[int] = []
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, lambda sig, frame: caught.append(sig)) if main else None
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        return mp.get_context("spawn").Pool(processes)
+        pool = mp.get_context("spawn").Pool(processes)
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # one blocked till now arrives: recorded
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    if caught:
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except BaseException:
+            pool.terminate()
+            raise
+    return pool
 
 
 def add_executor_args(parser: argparse.ArgumentParser, unit: str) -> None:
