@@ -218,7 +218,7 @@ def test_check_names_the_bad_home_and_repair_redoes_it(harvested, tmp_path, caps
     assert _renders(copy) == _renders(harvested)
 
 
-def test_ctrl_c_during_a_harvest_is_one_line_exit_130_and_no_partial_file(tmp_path):
+def test_ctrl_c_during_a_harvest_is_one_line_exit_130_and_no_partial_file(tmp_path, ctrl_c_raises):
     import os
     import signal
     import subprocess

@@ -22,7 +22,7 @@ def _pool_hit_by_ctrl_c(monkeypatch):
     monkeypatch.setattr(mp, "get_context", lambda kind: ctx)
 
 
-def test_a_ctrl_c_while_the_pool_starts_reaches_the_main_process(monkeypatch):
+def test_a_ctrl_c_while_the_pool_starts_reaches_the_main_process(monkeypatch, ctrl_c_raises):
     """The pool's workers start with Ctrl-C ignored; one that comes meanwhile must not be dropped (CI saw a
     harvest run to its end through a Ctrl-C sent as its pool started)."""
     import signal
@@ -36,7 +36,7 @@ def test_a_ctrl_c_while_the_pool_starts_reaches_the_main_process(monkeypatch):
     assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
 
 
-def test_a_ctrl_c_taken_by_another_thread_waits_till_the_pool_is_up(monkeypatch, capfd):
+def test_a_ctrl_c_taken_by_another_thread_waits_till_the_pool_is_up(monkeypatch, capfd, ctrl_c_raises):
     """With SIGINT blocked in the main thread, the kernel hands a Ctrl-C to another thread (here a waiting
     one, as tqdm's monitor or torch's workers are); its KeyboardInterrupt then broke the pool's start half-way,
     and each worker died on its half-sent start-up with a traceback (EOFError). Now it is raised once the
