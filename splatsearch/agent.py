@@ -20,7 +20,6 @@ truth: the oracle perception backends get the simulator's (``make_backends(..., 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import time
 from collections import defaultdict
@@ -178,7 +177,12 @@ class SplatSearchAgent:
     @property
     def initial_turns(self) -> int:
         """TURN_LEFTs that look once around at the start (``look_around``): a full circle of headings."""
-        return round(360.0 / self.cfg.planner.turn_deg) - 1 if self.cfg.look_around else 0
+        return self.full_turn - 1 if self.cfg.look_around else 0
+
+    @property
+    def full_turn(self) -> int:
+        """Turns that bring the robot back to its heading."""
+        return round(360.0 / self.cfg.planner.turn_deg)
 
     @staticmethod
     def uses_nvsm(cfg: AgentConfig) -> bool:
@@ -565,7 +569,7 @@ class SplatSearchAgent:
             i = int(np.argmax(u))
             self.last_frontier = FrontierChoice(pts[i], float(u[i]), np.array(xz, float), self.steps)
         else:
-            self.last_frontier = dataclasses.replace(self.last_frontier, point=pts[i], utility=float(u[i]))
+            self.last_frontier.point, self.last_frontier.utility = pts[i], float(u[i])
         return pts[i]
 
     def _kept_frontier(self, pts: np.ndarray, u: np.ndarray, xz: np.ndarray) -> int | None:
@@ -581,5 +585,5 @@ class SplatSearchAgent:
         if d[i] > self.cfg.frontier_reached_m or not np.isfinite(u[i]):
             return None
         turning = (np.linalg.norm(np.asarray(xz) - last.xz) < self.MOVED_M
-                   and self.steps - last.step <= self.initial_turns + 1)
+                   and self.steps - last.step <= self.full_turn)
         return i if turning or u[i] + self.cfg.keep_frontier_drop >= last.utility else None
