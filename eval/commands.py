@@ -134,6 +134,9 @@ def register_perception(sub) -> None:
     v.add_argument("--encoders", default="color_histogram,efficientnet_lite0@120,efficientnet_lite0@224",
                    help="comma list of NAME[@SIZE] (SIZE: backends.encoder_image_size)")
     v.add_argument("--min-pixels", type=positive_int, default=200, help="the goal's class counts from this many pixels")
+    v.add_argument("--ahead-m", type=float, default=3.0,
+                   help="where the frames have ahead labels, also the AUC for the goal's class within this many "
+                        "metres ahead (the context head's label; default 3)")
     v.add_argument("--out", required=True, help="folder for encoders.json and encoders.md")
     v.set_defaults(func=value_encoder.encoder_bench)
 
@@ -164,6 +167,9 @@ def _recognition_parser(s) -> None:
     r.add_argument("--perception", choices=("oracle", "learned"), default="oracle",
                    help="SOIM while exploring and the goal images' masks: oracle (the simulator's, as every lab "
                         "table so far; default) or learned (the default agent's segmenter); cached apart")
+    r.add_argument("--vcicn", metavar="CHECKPOINT",
+                   help="also score the map and hybrid views as VCICN completes them (sources map+vcicn, "
+                        "hybrid+vcicn), with this VCICN folder, or 'shipped' for the package's; cached per checkpoint")
     r.set_defaults(func=recognition.recognition)
 
 

@@ -12,6 +12,9 @@ FEM matcher is judged at one fixed exploration per home.
    source: ``map`` (the paper's 3DGS map), ``reprojection`` and ``hybrid`` (ours,
    :mod:`splatsearch.reprojection`), and ``simulator`` (perfect views at the same cameras, a bound).
    ``frames`` are the robot's own frames of the object.
+   With ``--vcicn CHECKPOINT``, VCICN completes each object's ``map`` and ``hybrid`` views as the agent
+   calls it (view 0 the NVSM crop, the missing pixels masked), as two more sources ``map+vcicn`` and
+   ``hybrid+vcicn`` (cached per checkpoint): the paper's path, inpainting map renders to make them matchable.
 3. **score** (seconds to minutes): for every goal image whose instance was mapped, each matcher's s_max
    of every same-class object. Reported per source and matcher: the share of goals ranked first among
    their same-class rivals (goals with at least one rival), the true-positive rate (goal s_max >= tau_m)
@@ -37,7 +40,8 @@ from splatsearch.errors import UserError
 from splatsearch.task import nearest_instance
 
 SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
-RENDERED = ("map", "reprojection", "hybrid")
+INPAINTED = ("map", "hybrid")  # the render sources ``--vcicn`` completes, each as a source "<name>+vcicn"
+VIEW_KEYS = ("poses", "radius", "occluded")  # the entries of an object's views that are not a source
 
 @dataclass(frozen=True)
 class Variant:
@@ -217,6 +221,55 @@ def render_home(job) -> Path:
     return path
 
 
+def checkpoint_tag(checkpoint: str) -> str:
+    """``vcicn_`` and a digest of every file in a VCICN folder: its completions' cache key."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for f in sorted(p for p in Path(checkpoint).rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(checkpoint)).encode())
+        h.update(f.read_bytes())
+    return f"vcicn_{h.hexdigest()[:10]}"
+
+
+def inpaint_home(job) -> Path:
+    """Step 2, ``--vcicn``, for one home: VCICN's completion of each object's :data:`INPAINTED` views (their
+    missing pixels; view 0, NVSM's crop, is known), with the agent's DDIM steps, guidance, seed and prompt
+    (``SplatSearchAgent.complete_views``); writes the views with sources "<name>+vcicn" added and returns
+    that cache file."""
+    explore_path, views_path, checkpoint, tag = job
+    import torch
+
+    from splatsearch.task import prompt_for
+    from splatsearch.vcicn.pipeline import VCICNPipeline
+
+    views_path = Path(views_path)
+    path = views_path.parent.parent / f"{views_path.parent.name}+{tag}" / views_path.name
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    category = {o.index: o.category for o in pickle.loads(Path(explore_path).read_bytes())["objects"]}
+    views = pickle.loads(views_path.read_bytes())
+    run = _agent_config().vcicn
+    pipe = VCICNPipeline.from_pretrained(checkpoint)
+    pipe.set_progress_bar_config(disable=True)
+    for index, v in views.items():
+        for source in INPAINTED:
+            images, objects, missing = v[source]
+            out = pipe(images[None], missing[None], prompt_for(category[index]),
+                       num_inference_steps=run.num_inference_steps, guidance_scale=run.guidance_scale,
+                       generator=torch.Generator().manual_seed(run.seed)).images[0]
+            v[f"{source}+vcicn"] = (out, objects, missing)
+    _atomic_pickle(views, path)
+    return path
+
+
+def sources_of(views: dict) -> tuple[str, ...]:
+    """The sources a home's views can be scored under: the robot's frames, then each rendered source."""
+    rendered = next(iter(views.values()), dict.fromkeys(SOURCES[1:]))
+    return ("frames", *(k for k in rendered if k not in VIEW_KEYS))
+
+
 def _matcher(variant: str):
     from splatsearch.perception.sift import SiftMatcher
 
@@ -299,7 +352,7 @@ def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0:
             if true is None:
                 continue
             side = scorer.goal(variant, matcher, goal)
-            for source in SOURCES:
+            for source in sources_of(views):
                 scores = {o.index: max(scorer.counts(variant, matcher, side, o, source)[1])
                           for o in same if source == "frames" or o.index in views}
                 if true.index not in scores:
@@ -319,7 +372,9 @@ def fidelity_home(explore_path: Path, views_path: Path) -> dict:
     out = defaultdict(list)
     for v in views.values():
         sim_rgb = v["simulator"][0]
-        for source in RENDERED:
+        for source in sources_of(views)[1:]:
+            if source == "simulator":
+                continue
             rgb, _, missing = v[source]
             for k in range(1, len(rgb)):
                 seen = ~missing[k]
@@ -339,7 +394,7 @@ def summarize(rows: list[dict], taus: dict[str, int]) -> list[dict]:
     table = []
     for variant in dict.fromkeys(r["matcher"] for r in rows):
         tau = taus[variant]
-        for source in SOURCES:
+        for source in dict.fromkeys(r["source"] for r in rows):
             sel = [r for r in rows if r["matcher"] == variant and r["source"] == source]
             if not sel:
                 continue
@@ -520,6 +575,17 @@ def recognition(args: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"unknown --matchers {sorted(unknown)}; known: {sorted(MATCHERS)}")
     nav = load_config(NavigateConfig, "navigate", args.config, args.overrides)
+    checkpoint = args.vcicn
+    if checkpoint == "shipped":
+        from splatsearch.agents import shipped_vcicn
+
+        checkpoint = shipped_vcicn()
+        if checkpoint is None:
+            raise UserError("--vcicn shipped: this installation ships no VCICN; give a VCICN folder's path")
+    if checkpoint:
+        from splatsearch.vcicn.pipeline import check_vcicn_folder
+
+        check_vcicn_folder(checkpoint)
     # explorations differ by robot size and by perception
     cache = Path(args.cache) / (f"robot_{nav.sim.camera.width}x{nav.sim.camera.height}"
                                 + ("" if args.perception == "oracle" else f"_{args.perception}"))
@@ -533,6 +599,11 @@ def recognition(args: argparse.Namespace) -> int:
             print(f"explored {i + 1}/{len(jobs)}: {p.name}", flush=True)
         rendered = list(pool.map(render_home, [(p, tuple(args.nvsm), tag) for p in explored]))
         print(f"views rendered ({tag})", flush=True)
+        if checkpoint:
+            completed = checkpoint_tag(checkpoint)
+            rendered = list(pool.map(inpaint_home, [(e, v, checkpoint, completed) for e, v in zip(explored, rendered)]))
+            tag += f"+{completed}"
+            print(f"views completed by VCICN {checkpoint} ({tag})", flush=True)
         scored = list(pool.map(_score_job, [(e, v, matchers, args.view0) for e, v in zip(explored, rendered)]))
     rows, fidelity = [], defaultdict(list)
     for home_rows, home_fidelity in scored:
@@ -554,7 +625,7 @@ def recognition(args: argparse.Namespace) -> int:
     if comparisons:
         text += "\n" + fpr_markdown(comparisons)
     pics = [failure_picture(explored, rendered, rows, s, m, out / f"failures_{s}_{m}.png", view0=args.view0)
-            for s in SOURCES for m in matchers]
+            for s in dict.fromkeys(r["source"] for r in rows) for m in matchers]
     (out / "table.md").write_text(text)
     (out / "rows.json").write_text(json.dumps({"taus": taus, "rows": rows}, indent=1))
     print(text)

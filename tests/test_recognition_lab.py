@@ -148,3 +148,42 @@ def test_rendered_sources_share_the_whole_reference_frame_as_view_0():
     imgs, ms = _object_views(o, views, "hybrid", "crop")
     assert imgs[0].shape == (8, 8, 3) and not ms[0].any()
     assert _object_views(o, views, "frames", "frame")[0] == [frame]
+
+
+def test_vcicn_completes_the_map_and_hybrid_views_as_new_sources_cached_per_checkpoint(tmp_path):
+    """--vcicn: each object's map and hybrid views come back completed (known pixels kept, holes filled) as
+    sources map+vcicn and hybrid+vcicn; a second call reads the cache, and the cache key follows the weights."""
+    import pickle
+    import shutil
+
+    from eval.recognition import checkpoint_tag, inpaint_home, sources_of
+    from splatsearch.agents import shipped_vcicn
+
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 255, (3, 64, 64, 3), dtype=np.uint8)
+    missing = np.zeros((3, 64, 64), bool)
+    missing[1:, 20:44, 20:44] = True
+    images[missing] = 0
+    objects = np.zeros((3, 64, 64), bool)
+    views = {4: {"poses": None, "radius": 1.5, "occluded": None, **{s: (images, objects, missing) for s in
+                                                                   ("map", "reprojection", "hybrid", "simulator")}}}
+    explore, views_path = tmp_path / "explore" / "home.pkl", tmp_path / "views" / "default" / "home.pkl"
+    for p, obj in ((explore, {"objects": [LabObject(4, "chair", None, None, None, [])]}), (views_path, views)):
+        p.parent.mkdir(parents=True)
+        p.write_bytes(pickle.dumps(obj))
+    ckpt = tmp_path / "vcicn"
+    shutil.copytree(shipped_vcicn(), ckpt)
+    tag = checkpoint_tag(ckpt)
+    out = inpaint_home((explore, views_path, str(ckpt), tag))
+    assert out == tmp_path / "views" / f"default+{tag}" / "home.pkl"
+    done = pickle.loads(out.read_bytes())
+    assert sources_of(done) == ("frames", "map", "reprojection", "hybrid", "simulator", "map+vcicn", "hybrid+vcicn")
+    for source in ("map+vcicn", "hybrid+vcicn"):
+        filled, masks, holes = done[4][source]
+        assert filled.shape == images.shape and np.array_equal(holes, missing)
+        assert np.array_equal(filled[~missing], images[~missing])  # known pixels kept
+        assert filled[missing].mean() > 5  # the holes were black; VCICN drew something there
+    written = out.stat().st_mtime_ns
+    assert inpaint_home((explore, views_path, str(ckpt), tag)) == out and out.stat().st_mtime_ns == written
+    (ckpt / "model_index.json").write_text((ckpt / "model_index.json").read_text() + " ")
+    assert checkpoint_tag(ckpt) != tag
