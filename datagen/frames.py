@@ -7,7 +7,10 @@ own sampler, so the goal images' viewpoints are in the data too). One shard per 
 then recorded as the VCICN harvest does (``datagen.harvest``: resumable, checked by SHA-256).
 
 Shard entries per frame ``<key>``: ``rgb.png`` (H, W, 3), ``semantic.png`` (uint8 class ids of
-``splatsearch.task.CLASSES``), ``instance.png`` (uint16 instance ids, 0 none), ``depth.png`` (uint16 mm).
+``splatsearch.task.CLASSES``), ``instance.png`` (uint16 instance ids, 0 none), ``depth.png`` (uint16 mm),
+and ``ahead.json``: per object class, the horizontal distance to its nearest instance inside the camera's
+horizontal field of view, seen or not (null: none), the label of the value map's context head
+(:mod:`splatsearch.perception.context`). Shards harvested before it have no ``ahead.json``.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 from splatsearch import geometry
 from splatsearch.atomic import atomic_write, atomic_write_text
 from splatsearch.errors import UserError
+from splatsearch.perception.context import classes_ahead
 from splatsearch.shards import encode_png
 from splatsearch.sim import SimConfig, make_simulator
 from splatsearch.sim.episode_generation import EpisodeConfig, sample_goal_camera
@@ -50,6 +54,7 @@ class Frame:
     semantic: np.ndarray  # (H, W) uint8 class ids
     instance: np.ndarray  # (H, W) uint16
     depth: np.ndarray  # (H, W) float32 metres, 0 = nothing
+    ahead: np.ndarray | None = None  # (len(CLASSES) - 1,) float32 metres to each class ahead, inf = none
 
     def validate(self) -> None:
         h, w = self.rgb.shape[:2]
@@ -58,13 +63,19 @@ class Frame:
                 raise UserError(f"frame {self.key}: {name} is {getattr(self, name).shape}, rgb is {(h, w)}")
         if self.semantic.max(initial=0) >= len(CLASSES):
             raise UserError(f"frame {self.key}: class id {self.semantic.max()} beyond the {len(CLASSES)} classes")
+        if self.ahead is not None and np.shape(self.ahead) != (len(CLASSES) - 1,):
+            raise UserError(f"frame {self.key}: ahead has shape {np.shape(self.ahead)}, not ({len(CLASSES) - 1},)")
 
 
 def encode_frame(f: Frame) -> dict[str, bytes]:
     f.validate()
     depth_mm = np.clip(np.round(f.depth * 1000.0), 0, 65535).astype(np.uint16)
-    return {"rgb.png": encode_png(f.rgb[..., ::-1]), "semantic.png": encode_png(f.semantic.astype(np.uint8)),
-            "instance.png": encode_png(f.instance.astype(np.uint16)), "depth.png": encode_png(depth_mm)}
+    out = {"rgb.png": encode_png(f.rgb[..., ::-1]), "semantic.png": encode_png(f.semantic.astype(np.uint8)),
+           "instance.png": encode_png(f.instance.astype(np.uint16)), "depth.png": encode_png(depth_mm)}
+    if f.ahead is not None:
+        out["ahead.json"] = json.dumps({c: None if not np.isfinite(d) else round(float(d), 3)
+                                        for c, d in zip(CLASSES[1:], f.ahead)}).encode()
+    return out
 
 
 def decode_frame(key: str, files: dict[str, bytes], where: str) -> Frame:
@@ -82,6 +93,9 @@ def decode_frame(key: str, files: dict[str, bytes], where: str) -> Frame:
     f = Frame(key, read("rgb.png", cv2.IMREAD_COLOR)[..., ::-1].copy(), read("semantic.png", cv2.IMREAD_GRAYSCALE),
               read("instance.png", cv2.IMREAD_UNCHANGED), read("depth.png", cv2.IMREAD_UNCHANGED) / 1000.0)
     f.depth = f.depth.astype(np.float32)
+    if "ahead.json" in files:
+        d = json.loads(files["ahead.json"])
+        f.ahead = np.array([np.inf if d.get(c) is None else d[c] for c in CLASSES[1:]], np.float32)
     f.validate()
     return f
 
@@ -122,7 +136,7 @@ def home_frames(sim, cfg: FramesConfig, rng: np.random.Generator, prefix: str) -
             obj = objects[rng.integers(len(objects))]
             pose = sample_goal_camera(np.asarray(obj.center), cfg.episodes, rng, bool(rng.random() < 0.5),
                                       sim.camera.height_m)
-            r = sim.render(pose, goal_K, (size, size))
+            r, K, width = sim.render(pose, goal_K, (size, size)), goal_K, size
         else:
             p = sim.random_navigable_point(rng)
             yaw = float(rng.uniform(-math.pi, math.pi))
@@ -131,9 +145,10 @@ def home_frames(sim, cfg: FramesConfig, rng: np.random.Generator, prefix: str) -
                 eye = np.array([p[0], sim.camera.height_m, p[2]])
                 yaw = geometry.yaw_from_pose(geometry.look_at(eye, [c[0], eye[1], c[2]]))
                 yaw += math.radians(rng.uniform(-20, 20))
-            r = sim.render(sim.camera_pose(p, yaw), sim.K, (sim.camera.width, sim.camera.height))
+            pose = sim.camera_pose(p, yaw)
+            r, K, width = sim.render(pose, sim.K, (sim.camera.width, sim.camera.height)), sim.K, sim.camera.width
         frames.append(Frame(f"{prefix}_{i:04d}", r.rgb, r.semantic.astype(np.uint8), r.instance.astype(np.uint16),
-                            r.depth.astype(np.float32)))
+                            r.depth.astype(np.float32), classes_ahead(objects, pose, K, width)))
     return frames
 
 

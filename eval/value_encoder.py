@@ -4,9 +4,11 @@ class is (issue 28), measured on labelled frames of unseen homes (``datagen fram
 Each goal-camera frame of a home (256x256, as the episodes' goal images) stands for a goal image; its
 class is that of the largest instance near its centre (``splatsearch.agent.goal_class_of`` on the
 simulator's instances). Every robot frame of the same home is a positive when that class covers at
-least ``min_pixels`` of it. The score of a frame is the cosine of its embedding with the goal image's
-(Eq. 2's input, as VLFM scores frames with BLIP-2); reported is the ROC AUC per goal image, averaged,
-with a bootstrap interval over homes.
+least ``min_pixels`` of it; with ``--ahead-m`` (frames with ``ahead`` labels), a second AUC counts a robot
+frame positive when an instance of that class stands within that many metres inside its field of view,
+seen or not: VLFM's question, "is the goal that way", which the context head is trained for. The score
+of a frame is the cosine of its embedding with the goal image's (Eq. 2's input, as VLFM scores frames with
+BLIP-2); reported is the ROC AUC per goal image, averaged, with a bootstrap interval over homes.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from splatsearch.atomic import atomic_write_text
-from splatsearch.perception.base import Detection, box_of_mask
+from splatsearch.perception.base import Detection, box_of_mask, encode_goal
 from splatsearch.task import CLASSES, GOAL_CLASSES
 
 
@@ -41,8 +43,10 @@ def _goal_class(frame) -> str | None:
     return goal_class_of(dets, frame.semantic.shape)
 
 
-def goal_aucs(frames, encoder, min_pixels: int = 200) -> dict[str, list[float]]:
-    """Per home, the AUC of every goal image whose class is present in some but not all robot frames."""
+def goal_aucs(frames, encoder, min_pixels: int = 200, ahead_m: float | None = None) -> dict[str, list[float]]:
+    """Per home, the AUC of every goal image whose class is present in some but not all robot frames:
+    in the frame (at least ``min_pixels``), or with ``ahead_m`` within that many metres inside the frame's
+    field of view, seen or not (the frames' ``ahead`` labels: the context head's target)."""
     homes = defaultdict(list)
     for f in frames:
         homes[f.key.rsplit("_", 1)[0]].append(f)
@@ -53,10 +57,12 @@ def goal_aucs(frames, encoder, min_pixels: int = 200) -> dict[str, list[float]]:
         if not goals or not robot:
             continue
         e_robot = encoder.encode(np.stack([f.rgb for f in robot]))
-        e_goal = encoder.encode(np.stack([g.rgb for g, _ in goals]))
+        e_goal = encode_goal(encoder, np.stack([g.rgb for g, _ in goals]))
         aucs = []
         for (_, c), eg in zip(goals, e_goal):
-            positive = np.array([(f.semantic == CLASSES.index(c)).sum() >= min_pixels for f in robot])
+            k = CLASSES.index(c)
+            positive = np.array([(f.semantic == k).sum() >= min_pixels if ahead_m is None else
+                                 f.ahead[k - 1] <= ahead_m for f in robot])
             if 0 < positive.sum() < len(robot):
                 s = e_robot @ eg
                 aucs.append(roc_auc(s[positive], s[~positive]))
@@ -86,6 +92,7 @@ def encoder_bench(args: argparse.Namespace) -> int:
 
     data = str(Path(args.data) / "shard-*.tar") if Path(args.data).is_dir() else args.data
     frames = list(iter_frames(expand_shards(data)))
+    ahead = all(f.ahead is not None for f in frames)  # frames harvested with ahead.json
     rows = {}
     for spec in args.encoders.split(","):
         name, _, size = spec.partition("@")
@@ -97,13 +104,19 @@ def encoder_bench(args: argparse.Namespace) -> int:
             enc.encode(robot[None])
         ms = 200 * (time.perf_counter() - t0)
         rows[spec] = {**summarize(goal_aucs(frames, enc, args.min_pixels)), "ms_per_frame": ms}
+        if ahead:
+            rows[spec]["ahead"] = summarize(goal_aucs(frames, enc, args.min_pixels, args.ahead_m))
         print(f"{spec}: AUC {rows[spec]['auc']:.3f} [{rows[spec]['ci95'][0]:.3f}, {rows[spec]['ci95'][1]:.3f}] over "
               f"{rows[spec]['goals']} goal images in {rows[spec]['homes']} homes; {ms:.1f} ms per frame",
               file=sys.stderr)
-    lines = ["| encoder | AUC (goal class in the frame) | 95% CI (homes) | goal images | ms per frame |",
-             "|---|---|---|---|---|"]
-    lines += [f"| {k} | {r['auc']:.3f} | [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] | {r['goals']} | "
-              f"{r['ms_per_frame']:.1f} |" for k, r in rows.items()]
+    extra = f" AUC (goal class within {args.ahead_m:g} m ahead) | 95% CI |" if ahead else ""
+    lines = ["| encoder | AUC (goal class in the frame) | 95% CI (homes) | goal images |" + extra + " ms per frame |",
+             "|---|---|---|---|" + ("---|---|" if ahead else "") + "---|"]
+    for k, r in rows.items():
+        a = r.get("ahead")
+        cells = f" {a['auc']:.3f} | [{a['ci95'][0]:.3f}, {a['ci95'][1]:.3f}] |" if a else ""
+        lines.append(f"| {k} | {r['auc']:.3f} | [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] | {r['goals']} |{cells} "
+                     f"{r['ms_per_frame']:.1f} |")
     out = Path(args.out)
     atomic_write_text(out / "encoders.json", json.dumps({"data": args.data, "rows": rows}, indent=2))
     atomic_write_text(out / "encoders.md", "\n".join(lines) + "\n")

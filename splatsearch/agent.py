@@ -36,7 +36,7 @@ from .gaussians.online_map import MapConfig, OnlineGaussianMap
 from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
 from .mapping.grid import disk_mask
 from .nvsm import NovelViews, camera_in_free_space, synthesize_views
-from .perception.base import dilate_mask
+from .perception.base import dilate_mask, encode_goal
 from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
 from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
@@ -213,7 +213,7 @@ class SplatSearchAgent:
                               if goal_image is not None else None)
         self.goal_appearance = (object_appearance(goal_image, self.goal_mask)
                                 if goal_image is not None and cfg.fem.appearance_min > 0 else None)
-        self.goal_embedding = (self.backends.encoder.encode(goal_image[None])[0]
+        self.goal_embedding = (encode_goal(self.backends.encoder, goal_image[None])[0]
                                if goal_image is not None and cfg.use_scs else None)
         self.scores: dict[int, int] = {}
         self.recognitions: list[Recognition] = []

@@ -37,8 +37,16 @@ class Segmenter(Protocol):
 
 
 class ImageEncoder(Protocol):
+    """The value map's scorer: v_t is the dot product of a frame's embedding with the goal image's. An
+    encoder may embed the goal image apart (``encode_goal``, read by :func:`encode_goal`)."""
+
     def encode(self, images: np.ndarray) -> np.ndarray:
         """Images (N, H, W, 3) uint8 -> L2-normalised embeddings (N, D) float32 (cosine = dot)."""
+
+
+def encode_goal(encoder: ImageEncoder, images: np.ndarray) -> np.ndarray:
+    """The goal images' embeddings: the encoder's ``encode_goal`` where it has one, else its ``encode``."""
+    return getattr(encoder, "encode_goal", encoder.encode)(images)
 
 
 class Matcher(Protocol):

@@ -52,6 +52,13 @@ def _soim_classes(path, cfg: BackendsConfig, ground_truth=None):
     return _learned_soim(path or cfg.detector_path, cfg)
 
 
+def _soim_context(path, cfg: BackendsConfig, ground_truth=None):
+    """The context head (``encoder_path``, default the shipped one) on the learned SOIM's class statistics."""
+    from .context import SHIPPED, ContextHead, SoimContextEncoder
+
+    return SoimContextEncoder(_learned_soim(cfg.detector_path, cfg), ContextHead.from_pretrained(path or SHIPPED))
+
+
 def _color_histogram(path, cfg: BackendsConfig, ground_truth=None):
     from .color_histogram import ColorHistogramEncoder
     return ColorHistogramEncoder()
@@ -88,7 +95,8 @@ DETECTORS: dict[str, Callable] = {"learned": _learned_soim, "oracle": _oracle_de
                                   "yolo_onnx": _yolo_onnx}
 SEGMENTERS: dict[str, Callable] = {"learned": _learned_soim, "oracle": _oracle_segmenter, "sam": _sam}
 ENCODERS: dict[str, Callable] = {"color_histogram": _color_histogram, "efficientnet_lite0": _efficientnet_lite0,
-                                 "soim_classes": _soim_classes, "blip2": _blip2, "clip": _clip}
+                                 "soim_classes": _soim_classes, "soim_context": _soim_context, "blip2": _blip2,
+                                 "clip": _clip}
 MATCHERS: dict[str, Callable] = {"sift": _sift, "efficient_loftr": _efficient_loftr}
 
 
