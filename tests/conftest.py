@@ -18,3 +18,14 @@ def ctrl_c_raises():
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
     signal.signal(signal.SIGINT, previous)
+
+
+@pytest.fixture(scope="session")
+def frames_dir(tmp_path_factory):
+    """Labelled frames (``datagen frames``) of train homes 0 and 1, 6 a home, one shard each."""
+    from datagen.frames import FramesConfig, harvest_frames_home
+
+    out = tmp_path_factory.mktemp("frames")
+    for i in range(2):
+        harvest_frames_home((f"embedded/train/{i}", str(out), FramesConfig(per_home=6), 0, i))
+    return out

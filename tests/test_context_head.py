@@ -9,18 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from datagen.frames import Frame, FramesConfig, decode_frame, encode_frame, harvest_frames_home, iter_frames
+from datagen.frames import Frame, decode_frame, encode_frame, iter_frames
 from splatsearch.errors import UserError
 from splatsearch.sim.base import ObjectInfo
 from splatsearch.task import CLASSES
-
-
-@pytest.fixture(scope="module")
-def frames_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("context_frames")
-    for i in range(2):
-        harvest_frames_home((f"embedded/train/{i}", str(out), FramesConfig(per_home=8), 0, i))
-    return out
 
 
 def _obj(category, x, z):

@@ -15,14 +15,6 @@ from splatsearch.perception.learned import depth_edges, instances_of
 from splatsearch.task import CLASSES
 
 
-@pytest.fixture(scope="module")
-def frames_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("frames")
-    for i in range(2):
-        harvest_frames_home((f"embedded/train/{i}", str(out), FramesConfig(per_home=6), 0, i))
-    return out
-
-
 def test_frames_are_the_simulators_labels_and_read_back_whole(frames_dir):
     from splatsearch.sim import make_simulator
 
