@@ -100,6 +100,18 @@ def decode_frame(key: str, files: dict[str, bytes], where: str) -> Frame:
     return f
 
 
+def frame_shards(spec: str) -> list[Path]:
+    """The shards of a frames folder (its ``shard-*.tar``) or of a glob; a clear error where none match."""
+    from splatsearch.shards import expand_shards
+
+    if Path(spec).is_dir():
+        spec = str(Path(spec) / "shard-*.tar")
+    paths = expand_shards(spec)
+    if not paths:
+        raise UserError(f"no frame shards match {spec!r}; make them with splatsearch datagen frames")
+    return paths
+
+
 def iter_frames(paths) -> Iterator[Frame]:
     """Every frame of the given shard files, in order."""
     for path in paths:

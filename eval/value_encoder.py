@@ -85,13 +85,10 @@ def summarize(per_home: dict[str, list[float]], seed: int = 0, draws: int = 2000
 
 
 def encoder_bench(args: argparse.Namespace) -> int:
-    from datagen.frames import iter_frames
+    from datagen.frames import frame_shards, iter_frames
     from splatsearch.perception import make_encoder
     from splatsearch.perception.config import BackendsConfig
-    from splatsearch.shards import expand_shards
-
-    data = str(Path(args.data) / "shard-*.tar") if Path(args.data).is_dir() else args.data
-    frames = list(iter_frames(expand_shards(data)))
+    frames = list(iter_frames(frame_shards(args.data)))
     ahead = all(f.ahead is not None for f in frames)  # frames harvested with ahead.json
     rows = {}
     for spec in args.encoders.split(","):

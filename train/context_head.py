@@ -27,7 +27,6 @@ if __package__ in (None, ""):  # `python train/context_head.py`
 import numpy as np
 
 from splatsearch.errors import UserError
-from splatsearch.shards import expand_shards
 from train.config import run_main
 
 
@@ -51,14 +50,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def load_features(spec: str, soim, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(features (N, 2C), labels (N, C - 1) float) of the robot frames of ``spec``."""
-    from datagen.frames import iter_frames
+    from datagen.frames import frame_shards, iter_frames
     from splatsearch.perception.context import context_features
 
-    if Path(spec).is_dir():
-        spec = str(Path(spec) / "shard-*.tar")
-    paths = expand_shards(spec)
-    if not paths:
-        raise UserError(f"no frame shards match {spec!r}; make them with splatsearch datagen frames")
+    paths = frame_shards(spec)
     from tqdm import tqdm
 
     x, y = [], []

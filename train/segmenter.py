@@ -30,8 +30,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from splatsearch.errors import UserError
-from splatsearch.shards import expand_shards
 from train.checkpoints import EarlyStopping, checkpoint_step, resolve_resume, save_checkpoint
 from train.config import run_main
 
@@ -58,15 +56,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def load_frames(spec: str, scale: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """(rgb (h, w, 3) uint8, class ids (h, w) uint8) of every frame, resized by ``scale``."""
-    from datagen.frames import iter_frames
+    from datagen.frames import frame_shards, iter_frames
 
-    if Path(spec).is_dir():
-        spec = str(Path(spec) / "shard-*.tar")
-    paths = expand_shards(spec)
-    if not paths:
-        raise UserError(f"no frame shards match {spec!r}; make them with splatsearch datagen frames")
     out = []
-    for f in iter_frames(paths):
+    for f in iter_frames(frame_shards(spec)):
         h, w = f.semantic.shape
         size = (max(16, int(round(w * scale / 16)) * 16), max(16, int(round(h * scale / 16)) * 16))
         out.append((cv2.resize(f.rgb, size, interpolation=cv2.INTER_AREA),
