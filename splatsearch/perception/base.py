@@ -41,7 +41,8 @@ class ImageEncoder(Protocol):
     encoder may embed the goal image apart (``encode_goal``, read by :func:`encode_goal`)."""
 
     def encode(self, images: np.ndarray) -> np.ndarray:
-        """Images (N, H, W, 3) uint8 -> L2-normalised embeddings (N, D) float32 (cosine = dot)."""
+        """Images (N, H, W, 3) uint8 -> embeddings (N, D) float32, L2-normalised (cosine = dot) except where
+        the encoder says otherwise (``soim_context``'s frames: probabilities)."""
 
 
 def encode_goal(encoder: ImageEncoder, images: np.ndarray) -> np.ndarray:

@@ -65,8 +65,10 @@ class ContextHead:
 
         self.classes, self.radius_m, self.hidden = tuple(classes), float(radius_m), int(hidden)
         c = len(self.classes)
-        torch.manual_seed(seed)
-        self.net = torch.nn.Sequential(torch.nn.Linear(2 * c, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, c - 1))
+        with torch.random.fork_rng():  # seeded initial weights, the caller's random state untouched
+            torch.manual_seed(seed)
+            self.net = torch.nn.Sequential(torch.nn.Linear(2 * c, hidden), torch.nn.ReLU(),
+                                           torch.nn.Linear(hidden, c - 1))
 
     def probabilities(self, features: np.ndarray) -> np.ndarray:
         """(N, 2C) features -> (N, C - 1) probabilities."""
