@@ -102,7 +102,7 @@ def test_a_navigation_run_on_ray_gives_the_local_rows(local_ray, tmp_path):
         timing = ("seconds", "_s", "module_s_per_step", "step_module_seconds")
         out = [json.loads(line) for line in (tmp_path / folder / "episodes.jsonl").read_text().splitlines()]
         return sorted(({k: v for k, v in r.items() if not any(t in k for t in timing)} for r in out),
-                      key=lambda r: r["episode_id"])
+                      key=lambda r: (r["scene_id"], r["episode_id"]))
 
     local = rows("local")
     assert len(local) == 4 and not any("error" in r for r in local)
