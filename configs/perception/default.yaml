@@ -14,12 +14,15 @@ backends:
   detector_path: null        # null: the shipped splatsearch/models/soim_embedded
   segmenter: learned
   segmenter_path: null
-  # stands in for BLIP-2's image encoder (issue 28): SOIM's learned segmenter's mean class probabilities, L2-normalised
-  # (free on a frame SOIM has seen). On held-out train homes 500:520 its cosine with the goal image tells "the goal's
-  # class is in the frame" at ROC AUC 0.825 [0.801, 0.848], against 0.744 for the colour + gradient histograms
-  # (color_histogram, no semantics) and 0.73-0.75 for EfficientNet-Lite0's ImageNet features (docs/perception.md).
-  # Chosen there, not on tune; on tune val_hard (val homes 0:50) splatsearch with it is below no_scs (docs/perception.md)
-  encoder: soim_classes
+  # stands in for BLIP-2's image encoder (issue 28), ours: the context head (splatsearch/models/context_embedded), a
+  # 1,066-parameter MLP on the learned SOIM's class statistics of a frame, trained on train homes 600:800 to predict
+  # each class within 3 m ahead, seen or not; a frame's score is its probabilities dotted with the goal image's SOIM
+  # class distribution. On held-out train homes 900:920 it tells "the goal's class within 3 m ahead" at ROC AUC 0.827,
+  # against 0.764 for soim_classes (the segmenter's mean class probabilities, the preset before) and 0.657 for
+  # color_histogram. Chosen on tune val_hard (val homes 0:50, 100 episodes, paired against soim_classes at 8f4471a):
+  # SR 0.770 against 0.740 (+0.030 [-0.030, +0.090], 6 wins / 3 losses), SPL 0.369 against 0.398 (-0.029
+  # [-0.074, +0.005]): kept on SR, the project's rule, with its SPL loss on record (docs/perception.md)
+  encoder: soim_context
   encoder_path: null
   matcher: sift              # stands in for Efficient LoFTR: OpenCV SIFT + ratio test + RANSAC inliers
   matcher_path: null

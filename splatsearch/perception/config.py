@@ -21,7 +21,7 @@ class BackendsConfig:
     detector_path: str | None = None  # None: the shipped segmenter
     segmenter: str = "learned"
     segmenter_path: str | None = None
-    encoder: str = "soim_classes"  # paper: BLIP-2 image encoder; ours: the learned SOIM's class probabilities
+    encoder: str = "soim_context"  # paper: BLIP-2 image encoder; ours: a head on the learned SOIM (perception preset)
     encoder_path: str | None = None
     encoder_image_size: int = 120  # ours: efficientnet_lite0 resizes an image's shorter side to this
     matcher: str = "sift"  # paper: Efficient LoFTR
