@@ -14,7 +14,7 @@ from splatsearch.sim.scene import SPLITS
 
 from . import views
 from .config import NavigateConfig
-from .tables import DOC_BEGIN, DOC_END
+from .tables import DOC_BEGIN, DOC_END, doc_markers
 
 
 def _navigate_config(args: argparse.Namespace) -> NavigateConfig:
@@ -182,7 +182,7 @@ def report(args: argparse.Namespace) -> int:
                             "table" if baseline == default else f"table_vs_{baseline}")
     print(md)
     if args.doc:
-        update_doc(Path(args.doc), md)
+        update_doc(Path(args.doc), md, table)
         print(f"rewrote the bench tables in {args.doc}")
     return 0
 
@@ -218,7 +218,9 @@ def _report_args(p) -> None:
                    help="tabulate cells of different code versions or navigate configs, listing them under the "
                         "table (cells of different episode sets are refused always)")
     p.add_argument("--doc", default=None, help=f"also write the tables into this page between {DOC_BEGIN} and "
-                                               f"{DOC_END} (e.g. docs/bench.md)")
+                                               f"{DOC_END}, or with a table (II, III) between "
+                                               f"{doc_markers('II')[0]} and {doc_markers('II')[1]} and so on, "
+                                               "so that one page holds both (e.g. docs/bench.md)")
 
 
 def register_navigate(sub) -> None:

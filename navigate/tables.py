@@ -25,6 +25,12 @@ from .runner import paired_differences, read_results, summarize
 
 DOC_BEGIN, DOC_END = "<!-- bench:begin -->", "<!-- bench:end -->"
 
+
+def doc_markers(table: str | None = None) -> tuple[str, str]:
+    """The lines a page puts around a report: ``<!-- bench:II:begin -->`` ... for the paper's Table II or III
+    (so that one page holds both), else ``DOC_BEGIN`` ... ``DOC_END``."""
+    return (f"<!-- bench:{table}:begin -->", f"<!-- bench:{table}:end -->") if table else (DOC_BEGIN, DOC_END)
+
 #: The paper's numbers (its Tables II and III: HM3D-val SR, SPL, HM3D-val-hard SR, SPL) for our agents
 #: that stand for its rows: Mod-IIN is our frontier_greedy.
 PAPER = {
@@ -230,10 +236,14 @@ def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[st
     return lines
 
 
-def update_doc(doc: Path, md: str) -> None:
-    """Replace what lies between ``DOC_BEGIN`` and ``DOC_END`` in ``doc`` by ``md``, the rest untouched."""
-    text = doc.read_text()
-    i, j = text.find(DOC_BEGIN), text.find(DOC_END)
-    if i < 0 or j < i:
-        raise UserError(f"{doc}: needs the lines {DOC_BEGIN} and {DOC_END} (in that order) around the tables")
-    doc.write_text(text[:i + len(DOC_BEGIN)] + "\n" + md + text[j:])
+def update_doc(doc: Path, md: str, table: str | None = None) -> None:
+    """Replace what lies between the marker lines of ``table`` (:func:`doc_markers`, each a line of its own,
+    so that prose may name them) in ``doc`` by ``md``, the rest untouched."""
+    begin, end = doc_markers(table)
+    lines = doc.read_text().split("\n")
+    i = lines.index(begin) if begin in lines else -1
+    j = lines.index(end, i + 1) if i >= 0 and end in lines[i + 1:] else -1
+    if j < 0:
+        raise UserError(f"{doc}: needs the lines {begin} and {end} (in that order) around the "
+                        + (f"Table {table} report" if table else "tables"))
+    doc.write_text("\n".join([*lines[:i + 1], md.rstrip("\n"), *lines[j:]]))

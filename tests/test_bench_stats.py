@@ -109,6 +109,24 @@ def test_report_tables_and_doc_region(tmp_path, capsys):
     assert main(args) == 2 and "needs the lines <!-- bench:begin -->" in capsys.readouterr().err  # a UserError
 
 
+def test_one_page_holds_table_ii_and_table_iii_each_between_its_own_markers(tmp_path, capsys):
+    for name in ("frontier_greedy", "splatsearch"):
+        write_cell(tmp_path / "t2", name, "val_hard", [_row("s/0", i, s, 0.5 * s) for i, s in enumerate([1, 0])])
+    doc = tmp_path / "bench.md"
+    page = ("top: prose may name `<!-- bench:II:begin -->`\n<!-- bench:begin -->\ntune\n<!-- bench:end -->\n"
+            "<!-- bench:II:begin -->\nstale two\n"
+            "<!-- bench:II:end -->\nmiddle\n<!-- bench:III:begin -->\nstale three\n<!-- bench:III:end -->\nend\n")
+    doc.write_text(page)
+    assert main(["navigate", "report", "--out", str(tmp_path / "t2"), "--table", "II", "--doc", str(doc)]) == 0
+    text = doc.read_text()
+    assert "stale two" not in text and "stale three" in text and "**Table II**" in text
+    assert text.replace((tmp_path / "t2" / "table.md").read_text(), "stale two\n") == page  # nothing else moved
+    doc.write_text("top\n<!-- bench:begin -->\ntune\n<!-- bench:end -->\n")
+    capsys.readouterr()
+    assert main(["navigate", "report", "--out", str(tmp_path / "t2"), "--table", "III", "--doc", str(doc)]) == 2
+    assert "needs the lines <!-- bench:III:begin --> and <!-- bench:III:end -->" in capsys.readouterr().err
+
+
 def test_report_pools_a_second_episode_set_pairing_within_each(tmp_path, capsys):
     """--pool: a second folder with the same episode ids (another episode set) joins the cells; each
     episode is paired with the baseline's in its own folder, and nothing is written under --out."""

@@ -107,6 +107,7 @@ def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards
     assert main(["--config", "tiny", "--train_data", shards[0], "--output_dir", str(out), "--report_to", "none",
                  "--resume_from_checkpoint", "checkpoint-7"]) == 2
     assert "checkpoint-7 is incomplete" in capsys.readouterr().err
+    assert not (out / "vae_pretrained").exists()  # both refused before the VAE's pretraining (a tiny default)
 
 
 def test_lora_trains_motion_modules_and_merges(tmp_path, shards):

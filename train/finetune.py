@@ -83,6 +83,8 @@ def setup(cfg: TrainConfig) -> Run:
         log_with=None if cfg.report_to == "none" else cfg.report_to,
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
     set_seed(cfg.seed)
+    if cfg.resume_from_checkpoint != "latest":
+        resolve_resume(out, cfg.resume_from_checkpoint)  # a wrong name fails now, not after the VAE's pretraining
     shards, samples = readable_shards(cfg.train_data, cfg.bad_shards)
     components = load_components(cfg)
     if (warning := view_size_warning(shards, _transform(cfg, components).resolution)) is not None:
