@@ -6,7 +6,8 @@
 - Cells are put in one table only when their provenance agrees: the same episode set per split (always
   refused otherwise) and the same code version and navigate config (refused unless ``allow_mixed``, which
   lists the cells that differ under the table).
-- ``table``: the paper's Table II or III, with the paper's numbers beside ours.
+- ``table``: the paper's Table II or III, with the paper's numbers beside ours and whether each of its SR
+  orderings against the baseline holds here (:func:`ordering_verdict`).
 """
 
 from __future__ import annotations
@@ -157,8 +158,12 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
               + (" Paper: the paper's HM3D-val / HM3D-val-hard numbers for the row it stands for "
                  "(Mod-IIN for frontier_greedy)." if paper else "")]
     lines += _paired_table(summary, agents, splits, baseline)
+    lines += _paper_orderings(summary, agents, baseline, paper)
     lines += _diagnostics(summary, agents, splits)
-    lines += ["", *notes]
+    hours = sum(r.get("seconds") or 0.0 for c in cells.values() for cell in c.values() for r in cell.rows) / 3600
+    lines += ["", f"Time: the table's {sum(len(cell.rows) for c in cells.values() for cell in c.values())} episodes "
+              f"took {hours:.1f} h of one process in all (the sum of their rows' seconds: each episode's loop, "
+              "without loading its home); `--num-workers N` runs N at once.", "", *notes]
     md = "\n".join(lines) + "\n"
     if not pool:
         (out / f"{name}.md").write_text(md)
@@ -200,6 +205,45 @@ def _paired_table(summary: dict, agents: list[str], splits: list[str], baseline:
         return lines + ["", f"No agent shares a split with {baseline}."]
     return lines + ["", "| agent | split | n paired (h) | ΔSR [95% CI] | wins / losses | McNemar p | ΔSPL [95% CI] |",
                     "|---|---|---|---|---|---|---|", *rows]
+
+
+def ordering_verdict(paper_delta: float, ours: dict) -> str:
+    """Whether the paper's ordering of an agent against the baseline (the sign of ``paper_delta``, its SR
+    difference) holds in ``ours`` (a paired SR difference: mean, low, high): ``holds`` when our 95%
+    interval lies wholly on the paper's side of 0, ``reversed`` when wholly on the other side, else
+    ``not resolved`` with the side our mean falls on."""
+    if math.isnan(ours["mean"]):
+        return "not resolved (no pairs)"
+    if paper_delta == 0:
+        return "not resolved (the paper ties them)"
+    side = 1.0 if paper_delta > 0 else -1.0
+    low, high = sorted((side * ours["low"], side * ours["high"]))  # on the paper's side: > 0 (NaN: no interval)
+    if low > 0:
+        return "holds"
+    if high < 0:
+        return "reversed"
+    return "not resolved (our mean on the paper's side)" if side * ours["mean"] > 0 else \
+        "not resolved (our mean on the other side)"
+
+
+def _paper_orderings(summary: dict, agents: list[str], baseline: str, paper: dict) -> list[str]:
+    """Each of the paper's SR orderings against the baseline (agents with a paper row, on the paper's splits)
+    beside ours, with :func:`ordering_verdict`."""
+    if baseline not in paper:
+        return []
+    rows = []
+    for a in agents:
+        for k, s in enumerate(PAPER_SPLITS):
+            if a in paper and a != baseline and (p := summary[a].get(s, {}).get("paired")):
+                delta = paper[a][1 + 2 * k] - paper[baseline][1 + 2 * k]
+                rows.append(f"| {a} | {s} | {paper[a][1 + 2 * k]:.2f} - {paper[baseline][1 + 2 * k]:.2f} = "
+                            f"{delta:+.2f} | {_signed_ci(p['success'])} | {ordering_verdict(delta, p['success'])} |")
+    if not rows:
+        return []
+    return ["", f"The paper's orderings against {baseline} (its SR difference) and ours: holds where our paired "
+            "95% interval lies wholly on the paper's side of 0, reversed where wholly on the other side, else not "
+            "resolved.", "", "| agent | split | paper ΔSR | our ΔSR [95% CI] | the paper's ordering |",
+            "|---|---|---|---|---|", *rows]
 
 
 def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[str]:

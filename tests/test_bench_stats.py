@@ -1,5 +1,6 @@
 """The bench's paired statistics against hand-computed cases, the episodes lost at the goal, and
-`navigate report --doc` rewriting only the region between the bench markers."""
+`navigate report` (the paper's orderings, the episode hours, `--doc` rewriting only the region between the
+bench markers)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from navigate.runner import paired_differences, write_summary
+from navigate.tables import ordering_verdict
 from splatsearch.cli import main
 from splatsearch.stats import paired_difference_ci95
 
@@ -188,3 +190,30 @@ def test_module_seconds_per_step_by_hand(tmp_path):
     write_summary(rows, tmp_path, "t")
     assert "| map | 0.2000 | 0.2667 |" in (tmp_path / "summary.md").read_text()
 
+
+
+def test_ordering_verdict_by_hand():
+    nan = float("nan")
+    assert ordering_verdict(+0.41, {"mean": 0.2, "low": 0.05, "high": 0.35}) == "holds"
+    assert ordering_verdict(-0.20, {"mean": -0.2, "low": -0.35, "high": -0.05}) == "holds"  # an ablation below
+    assert ordering_verdict(-0.20, {"mean": 0.2, "low": 0.05, "high": 0.35}) == "reversed"
+    assert ordering_verdict(+0.41, {"mean": 0.08, "low": -0.04, "high": 0.20}) == \
+        "not resolved (our mean on the paper's side)"
+    assert ordering_verdict(-0.05, {"mean": 0.08, "low": -0.04, "high": 0.20}) == \
+        "not resolved (our mean on the other side)"
+    assert ordering_verdict(+0.41, {"mean": 1.0, "low": nan, "high": nan}).startswith("not resolved")  # one home
+    assert ordering_verdict(+0.41, {"mean": nan, "low": nan, "high": nan}) == "not resolved (no pairs)"
+
+
+def test_table_report_gives_the_paper_orderings_and_the_episode_hours(tmp_path, capsys):
+    """Table II: splatsearch succeeds in 4 homes where frontier_greedy fails (the paper's ordering holds,
+    every paired difference +1); no_nvsm has no paper row in Table II, so no ordering. 12 rows of 600 s: 2 h."""
+    rows = {"frontier_greedy": [0, 0, 0, 0], "splatsearch": [1, 1, 1, 1], "no_nvsm": [1, 0, 1, 0]}
+    for name, succ in rows.items():
+        write_cell(tmp_path / "t2", name, "val_hard",
+                   [{**_row(f"s/{i}", 0, s, 0.5 * s), "seconds": 600.0} for i, s in enumerate(succ)])
+    assert main(["navigate", "report", "--out", str(tmp_path / "t2"), "--table", "II"]) == 0
+    out = capsys.readouterr().out
+    assert "| splatsearch | val_hard | 0.63 - 0.22 = +0.41 | +1.000 [+1.000, +1.000] | holds |" in out
+    assert "| no_nvsm | val_hard | 0." not in out and "| splatsearch | val |" not in out  # no row, no cell
+    assert "the table's 12 episodes took 2.0 h of one process" in out
