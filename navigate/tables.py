@@ -32,6 +32,7 @@ def doc_markers(table: str | None = None) -> tuple[str, str]:
     (so that one page holds both), else ``DOC_BEGIN`` ... ``DOC_END``."""
     return (f"<!-- bench:{table}:begin -->", f"<!-- bench:{table}:end -->") if table else (DOC_BEGIN, DOC_END)
 
+
 #: The paper's numbers (its Tables II and III: HM3D-val SR, SPL, HM3D-val-hard SR, SPL) for our agents
 #: that stand for its rows: Mod-IIN is our frontier_greedy.
 PAPER = {
@@ -160,10 +161,11 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     lines += _paired_table(summary, agents, splits, baseline)
     lines += _paper_orderings(summary, agents, baseline, paper)
     lines += _diagnostics(summary, agents, splits)
-    hours = sum(r.get("seconds") or 0.0 for c in cells.values() for cell in c.values() for r in cell.rows) / 3600
-    lines += ["", f"Time: the table's {sum(len(cell.rows) for c in cells.values() for cell in c.values())} episodes "
-              f"took {hours:.1f} h of one process in all (the sum of their rows' seconds: each episode's loop, "
-              "without loading its home); `--num-workers N` runs N at once.", "", *notes]
+    rows = [r for c in cells.values() for cell in c.values() for r in cell.rows]
+    hours = sum(r.get("seconds") or 0.0 for r in rows) / 3600
+    lines += ["", f"Time: the table's {len(rows)} episodes took {hours:.1f} h of one process in all (the sum of their "
+              "rows' seconds: each episode's loop, without loading its home); `--num-workers N` runs N at once.", "",
+              *notes]
     md = "\n".join(lines) + "\n"
     if not pool:
         (out / f"{name}.md").write_text(md)
@@ -232,12 +234,12 @@ def _paper_orderings(summary: dict, agents: list[str], baseline: str, paper: dic
     if baseline not in paper:
         return []
     rows = []
-    for a in agents:
+    for a in (a for a in agents if a in paper and a != baseline):
         for k, s in enumerate(PAPER_SPLITS):
-            if a in paper and a != baseline and (p := summary[a].get(s, {}).get("paired")):
-                delta = paper[a][1 + 2 * k] - paper[baseline][1 + 2 * k]
-                rows.append(f"| {a} | {s} | {paper[a][1 + 2 * k]:.2f} - {paper[baseline][1 + 2 * k]:.2f} = "
-                            f"{delta:+.2f} | {_signed_ci(p['success'])} | {ordering_verdict(delta, p['success'])} |")
+            if p := summary[a].get(s, {}).get("paired"):
+                sr, base_sr = paper[a][1 + 2 * k], paper[baseline][1 + 2 * k]  # PAPER: (row, SR, SPL) per split
+                rows.append(f"| {a} | {s} | {sr:.2f} - {base_sr:.2f} = {sr - base_sr:+.2f} | "
+                            f"{_signed_ci(p['success'])} | {ordering_verdict(sr - base_sr, p['success'])} |")
     if not rows:
         return []
     return ["", f"The paper's orderings against {baseline} (its SR difference) and ours: holds where our paired "

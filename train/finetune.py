@@ -73,6 +73,7 @@ class Run:
     log_path: Path
     train_shards: list[str]  # the readable ones (--bad_shards skip leaves the others out)
     train_samples: int
+    resume_path: Path | None  # the checkpoint --resume_from_checkpoint names (None: a new run)
 
 
 def setup(cfg: TrainConfig) -> Run:
@@ -83,8 +84,7 @@ def setup(cfg: TrainConfig) -> Run:
         log_with=None if cfg.report_to == "none" else cfg.report_to,
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
     set_seed(cfg.seed)
-    if cfg.resume_from_checkpoint != "latest":
-        resolve_resume(out, cfg.resume_from_checkpoint)  # a wrong name fails now, not after the VAE's pretraining
+    resume_path = resolve_resume(out, cfg.resume_from_checkpoint)  # a wrong name fails before the VAE's pretraining
     shards, samples = readable_shards(cfg.train_data, cfg.bad_shards)
     components = load_components(cfg)
     if (warning := view_size_warning(shards, _transform(cfg, components).resolution)) is not None:
@@ -108,12 +108,12 @@ def setup(cfg: TrainConfig) -> Run:
     stopper = EarlyStopping(cfg.early_stopping_patience, cfg.early_stopping_min_delta)
     accelerator.register_for_checkpointing(stopper)
     return Run(cfg, accelerator, components, prepared, optimizer, lr_scheduler, ema, stopper, out / "losses.jsonl",
-               shards, samples)
+               shards, samples, resume_path)
 
 
 def resume(run: Run) -> int:
     """Load the checkpoint named by ``--resume_from_checkpoint``; returns the global step to continue from."""
-    path = resolve_resume(run.cfg.output_dir, run.cfg.resume_from_checkpoint)
+    path = run.resume_path
     if path is None:
         if run.cfg.resume_from_checkpoint is not None:
             logger.info(f"no checkpoint in {run.cfg.output_dir}: starting a new run")
