@@ -164,7 +164,8 @@ def bench(args: argparse.Namespace) -> int:
 def report(args: argparse.Namespace) -> int:
     """Write (and print) the bench's tables from the cells under ``--out``; with ``--doc``, also
     into that page between its bench markers. The table (II or III) comes from ``--table``, or from the
-    ``bench.json`` that ``navigate bench --table`` left in the folder; its baseline from the protocol."""
+    ``bench.json`` that ``navigate bench --table`` left in the folder; its baseline, agents and set from the
+    protocol. A table whose cells lack some of the set's episodes says so at its top, and ``--doc`` refuses it."""
     import json
 
     from .protocol import load_protocol
@@ -174,14 +175,22 @@ def report(args: argparse.Namespace) -> int:
     meta = json.loads((out / "bench.json").read_text()) if (out / "bench.json").is_file() else {}
     table = args.table or meta.get("table")
     protocol_file = meta.get("protocol_file")
-    default = load_protocol(protocol_file if protocol_file and Path(protocol_file).is_file() else None
-                            ).table(table).baseline if table else BASELINE
+    expected, table_agents, default = None, (), BASELINE
+    if table:
+        proto = load_protocol(protocol_file if protocol_file and Path(protocol_file).is_file() else None)
+        spec = proto.table(table)
+        default, table_agents = spec.baseline, spec.agents
+        expected = {s: v.episodes for s, v in proto.split_specs(meta.get("protocol") or spec.set).items()}
     baseline = args.baseline or default
-    md = write_bench_tables(out, [a for a in args.agents.split(",") if a], [s for s in args.splits.split(",") if s],
-                            baseline, [Path(d) for d in args.pool], table, args.allow_mixed,
-                            "table" if baseline == default else f"table_vs_{baseline}")
+    name = "table" if baseline == default else f"table_vs_{baseline}"
+    md, lacking = write_bench_tables(
+        out, [a for a in args.agents.split(",") if a], [s for s in args.splits.split(",") if s], baseline,
+        [Path(d) for d in args.pool], table, args.allow_mixed, name, expected, table_agents)
     print(md)
     if args.doc:
+        if lacking:
+            raise UserError(f"{args.doc}: not writing Table {table} from partial cells ({'; '.join(lacking)}); run "
+                            f"`navigate bench --table {table}` until every cell is whole (it resumes)")
         update_doc(Path(args.doc), md, table)
         print(f"rewrote the bench tables in {args.doc}")
     return 0

@@ -7,7 +7,8 @@
   refused otherwise) and the same code version and navigate config (refused unless ``allow_mixed``, which
   lists the cells that differ under the table).
 - ``table``: the paper's Table II or III, with the paper's numbers beside ours and whether each of its SR
-  orderings against the baseline holds here (:func:`ordering_verdict`).
+  orderings against the baseline holds here (:func:`ordering_verdict`). Until every cell holds its protocol
+  set's episodes the table says it is partial (:func:`missing_episodes`), and no page takes it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from splatsearch.atomic import atomic_write_text
 from splatsearch.errors import UserError
 from splatsearch.stats import format_ci
 
@@ -127,8 +129,19 @@ def _num(v, fmt="{:.3f}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
+def missing_episodes(cells: dict[str, dict[str, Cell]], agents, expected: dict[str, int]) -> list[str]:
+    """What a protocol table still lacks: ``"<agent> <split>: n of N"`` for each of ``agents`` (the table's)
+    and each agent with a cell, on each split of ``expected`` (the set's episodes per split) that some cell
+    runs, where the agent's cell holds fewer than N rows (or is absent: 0)."""
+    splits = [s for s in expected if any(s in c for c in cells.values())]
+    held = {(a, s): len(cells[a][s].rows) if s in cells.get(a, {}) else 0
+            for a in dict.fromkeys([*agents, *cells]) for s in splits}
+    return [f"{a} {s}: {n} of {expected[s]}" for (a, s), n in held.items() if n < expected[s]]
+
+
 def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str, pool: list[Path] = (),
-                       table: str | None = None, allow_mixed: bool = False, name: str = "table") -> str:
+                       table: str | None = None, allow_mixed: bool = False, name: str = "table",
+                       expected: dict[str, int] | None = None, table_agents=()) -> tuple[str, list[str]]:
     """table.md / table.json over every finished cell under ``out``, so benches run in parts share one
     table; a missing cell is -. Each cell is summarised again from its ``episodes.jsonl``, so the intervals
     are always today's. Every agent's cell gets its SR and SPL minus ``baseline``'s over the episodes both
@@ -138,7 +151,11 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     with the baseline's in its own folder, and clustered by its home, which two folders may share. The
     pooled tables are returned only: nothing is written under ``out``; otherwise ``<name>.md`` and
     ``<name>.json`` (the caller names a table against another baseline than the default one
-    ``table_vs_<baseline>``, so that the default table is never overwritten)."""
+    ``table_vs_<baseline>``, so that the default table is never overwritten).
+
+    ``expected`` (a protocol set's episodes per split) with ``table_agents``: the cells the table needs;
+    the table opens by saying it is partial while any lacks episodes. Returns the markdown and what is
+    lacking (:func:`missing_episodes`; empty without ``expected``)."""
     cells = read_cells(out, pool)
     if not cells:
         raise UserError(f"{out}: no <agent>/<split>/summary.json (run navigate bench --out {out})")
@@ -151,8 +168,12 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
             if a != baseline and s in cells.get(baseline, {}):
                 summary[a][s]["paired"] = {"baseline": baseline,
                                            **paired_differences(cells[a][s].rows, cells[baseline][s].rows)}
+    lacking = missing_episodes(cells, table_agents, expected) if expected else []
+    lines = ["**Partial, not a result:** these cells hold fewer episodes than the protocol's set ("
+             + "; ".join(lacking) + "). No number below is to be read or published until every cell is whole; "
+             "`navigate bench` resumes them.", ""] if lacking else []
     paper = PAPER.get(table or "", {})
-    lines = [f"**Table {table}**, in the paper's layout, with the paper's numbers beside ours.", ""] if table else []
+    lines += [f"**Table {table}**, in the paper's layout, with the paper's numbers beside ours.", ""] if table else []
     lines += _main_table(summary, agents, splits, paper)
     lines += ["", "[low, high]: 95% home-clustered bootstrap intervals (homes resampled with their episodes, BCa, "
               "9999 resamples, seed 0); (n) episodes, over (h) homes."
@@ -168,9 +189,9 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
               *notes]
     md = "\n".join(lines) + "\n"
     if not pool:
-        (out / f"{name}.md").write_text(md)
-        (out / f"{name}.json").write_text(json.dumps(summary, indent=2))
-    return md
+        atomic_write_text(out / f"{name}.md", md)
+        atomic_write_text(out / f"{name}.json", json.dumps(summary, indent=2))
+    return md, lacking
 
 
 def _main_table(summary: dict, agents: list[str], splits: list[str], paper: dict) -> list[str]:
@@ -292,4 +313,4 @@ def update_doc(doc: Path, md: str, table: str | None = None) -> None:
     if j < 0:
         raise UserError(f"{doc}: needs the lines {begin} and {end} (in that order) around the "
                         + (f"Table {table} report" if table else "tables"))
-    doc.write_text("\n".join([*lines[:i + 1], md.rstrip("\n"), *lines[j:]]))
+    atomic_write_text(doc, "\n".join([*lines[:i + 1], md.rstrip("\n"), *lines[j:]]))

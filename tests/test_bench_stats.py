@@ -1,11 +1,12 @@
 """The bench's paired statistics against hand-computed cases, the episodes lost at the goal, and
 `navigate report` (the paper's orderings, the episode hours, `--doc` rewriting only the region between the
-bench markers)."""
+bench markers, a paper table refused for a page until its cells are whole)."""
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -111,7 +112,21 @@ def test_report_tables_and_doc_region(tmp_path, capsys):
     assert main(args) == 2 and "needs the lines <!-- bench:begin -->" in capsys.readouterr().err  # a UserError
 
 
+def tiny_protocol(folder, episodes, agents=("frontier_greedy", "splatsearch")):
+    """A protocol file whose set ``tiny`` has ``episodes`` val_hard episodes (one per home) and whose Tables II
+    and III list ``agents``, with the bench.json that `navigate bench --table II` leaves in ``folder``."""
+    pfile = folder.parent / "protocol.yaml"
+    pfile.write_text(
+        "version: 1\nsets:\n  tiny:\n"
+        f"    val_hard: {{scenes: '0:{episodes}', per_scene: 1, seed: 0, sha256: {'e' * 64}}}\ntables:\n"
+        + "".join(f"  {t}: {{set: tiny, baseline: {agents[0]}, agents: [{', '.join(agents)}]}}\n"
+                  for t in ("II", "III")))
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "bench.json").write_text(json.dumps({"protocol": "tiny", "table": "II", "protocol_file": str(pfile)}))
+
+
 def test_one_page_holds_table_ii_and_table_iii_each_between_its_own_markers(tmp_path, capsys):
+    tiny_protocol(tmp_path / "t2", 2)
     for name in ("frontier_greedy", "splatsearch"):
         write_cell(tmp_path / "t2", name, "val_hard", [_row("s/0", i, s, 0.5 * s) for i, s in enumerate([1, 0])])
     doc = tmp_path / "bench.md"
@@ -127,6 +142,32 @@ def test_one_page_holds_table_ii_and_table_iii_each_between_its_own_markers(tmp_
     capsys.readouterr()
     assert main(["navigate", "report", "--out", str(tmp_path / "t2"), "--table", "III", "--doc", str(doc)]) == 2
     assert "needs the lines <!-- bench:III:begin --> and <!-- bench:III:end -->" in capsys.readouterr().err
+
+
+def test_a_paper_table_says_it_is_partial_and_no_page_takes_it_until_every_cell_is_whole(tmp_path, capsys):
+    """The protocol's set has 3 episodes: splatsearch holds 2 of them and no_nvsm, one of the table's
+    agents, none; the table opens by saying so, and --doc refuses it (rc 2) without touching the page."""
+    out = tmp_path / "t2"
+    tiny_protocol(out, 3, ("frontier_greedy", "splatsearch", "no_nvsm"))
+    write_cell(out, "frontier_greedy", "val_hard", [_row(f"s/{i}", 0, 1, 0.5) for i in range(3)])
+    write_cell(out, "splatsearch", "val_hard", [_row(f"s/{i}", 0, 1, 0.5) for i in range(2)])
+    doc = tmp_path / "bench.md"
+    page = "<!-- bench:II:begin -->\nNot yet.\n<!-- bench:II:end -->\n"
+    doc.write_text(page)
+    capsys.readouterr()
+    assert main(["navigate", "report", "--out", str(out), "--doc", str(doc)]) == 2
+    captured = capsys.readouterr()
+    assert "not writing Table II from partial cells (splatsearch val_hard: 2 of 3; no_nvsm val_hard: 0 of 3)" \
+        in captured.err
+    assert (out / "table.md").read_text().startswith("**Partial, not a result:** these cells hold fewer episodes "
+                                                     "than the protocol's set (splatsearch val_hard: 2 of 3; no_nvsm")
+    assert doc.read_text() == page
+    for name in ("splatsearch", "no_nvsm"):
+        shutil.rmtree(out / name, ignore_errors=True)
+        write_cell(out, name, "val_hard", [_row(f"s/{i}", 0, 1, 0.5) for i in range(3)])
+    assert main(["navigate", "report", "--out", str(out), "--doc", str(doc)]) == 0
+    text = doc.read_text()
+    assert "**Table II**" in text and "Partial" not in text and "Not yet." not in text
 
 
 def test_report_pools_a_second_episode_set_pairing_within_each(tmp_path, capsys):
