@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -19,8 +21,11 @@ def _export(folder, rows):
             return torch.tensor(rows, dtype=torch.float32)[None] + 0 * x.mean()
 
     folder.mkdir()
-    torch.onnx.export(Fixed(), torch.zeros(1, 3, 64, 64), str(folder / "model.onnx"), dynamo=False,
-                      input_names=["images"], output_names=["output"])
+    with warnings.catch_warnings():  # the legacy exporter (dynamo=False needs no onnxscript) warns that it is legacy,
+        warnings.simplefilter("ignore", DeprecationWarning)  # and tracing warns that the fixed rows are constants:
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # both are what this fixture wants
+        torch.onnx.export(Fixed(), torch.zeros(1, 3, 64, 64), str(folder / "model.onnx"), dynamo=False,
+                          input_names=["images"], output_names=["output"])
     (folder / "classes.txt").write_text("chair\ncouch\npotted plant\n")
 
 
