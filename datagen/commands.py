@@ -216,6 +216,9 @@ def register_episodes(sub) -> None:
     r.add_argument("--out", required=True, help="folder of the sets (<out>/<set>/<split>/content/*.json.gz)")
     r.add_argument("--sets", default="", help="comma list of the protocol's sets (default: all: tune,test)")
     r.add_argument("--protocol", default=None, help="a protocol file (default: configs/bench/protocol.yaml)")
+    r.add_argument("--regenerate", action="store_true",
+                   help="generate the episodes on this machine instead of copying the ones the protocol ships, "
+                        "and say whether they match (a check of this machine's generator)")
     r.set_defaults(func=episodes.protocol)
     h = s.add_parser("resample-hard", help="the paper's val-hard from val episodes (ours or habitat-lab's): the "
                                            "same starts and goals, goal images re-sampled at 0.5-2.5 m, 1-2 m high")

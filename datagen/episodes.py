@@ -59,18 +59,24 @@ def write_split(root: Path, split: str, scenes: range, per_scene: int, seed: int
 
 def protocol(args: argparse.Namespace) -> int:
     """Every split of the protocol's sets (``--sets``, default all) under ``<out>/<set>/<split>``, each
-    checked against the protocol's hash; a mismatch is an error naming the split (the bench refuses it)."""
+    checked against the protocol's hash; a mismatch is an error naming the split (the bench refuses it).
+    A protocol that ships its episodes (version 2 on) is copied from them; ``--regenerate`` generates them
+    on this machine instead, which tells whether this machine's generator reproduces the shipped ones."""
     from navigate.protocol import load_protocol, set_folder, split_episodes
     from splatsearch.config import load_config
 
     proto = load_protocol(args.protocol)
     names = [s for s in args.sets.split(",") if s] if args.sets else list(proto.sets)
+    generate_here = args.regenerate or proto.episodes is None
     cfg = load_config(EpisodesCommandConfig, "episodes", "default")  # the protocol's episodes: the default preset
     rows = ["| set | split | homes | per home | seed | episodes | sha256 | protocol's |", "|---|" * 7 + "---|"]
     bad = []
     for name in names:
         for split, spec in proto.split_specs(name).items():
-            write_split(set_folder(args.out, name), split, spec.scenes, spec.per_scene, spec.seed, cfg)
+            if generate_here:
+                write_split(set_folder(args.out, name), split, spec.scenes, spec.per_scene, spec.seed, cfg)
+            else:
+                copy_split(set_folder(proto.episodes, name) / split, set_folder(args.out, name) / split)
             episodes, got = split_episodes(args.out, name, split)
             ok = got == spec.sha256
             bad += [] if ok else [f"{name}/{split}"]
@@ -78,12 +84,33 @@ def protocol(args: argparse.Namespace) -> int:
                         f"{spec.seed} | {len(episodes)} | {got[:12]} | "
                         f"{'same' if ok else 'DIFFERS ' + spec.sha256[:12]} |")
     print("\n".join(rows))
+    if bad and not generate_here:
+        raise UserError(f"the episodes of {', '.join(bad)} under {args.out} differ from {proto.path}'s: the folder "
+                        f"held other files before, or {proto.episodes} was edited; write them into an empty folder "
+                        "from a clean checkout")
     if bad:
+        shipped = (f"; the protocol's own episodes ship in {proto.episodes}: write them without --regenerate"
+                   if proto.episodes else "")
         raise UserError(f"the episodes of {', '.join(bad)} under {args.out} differ from {proto.path}'s: this machine's "
                         "generator is not the one that froze the protocol (another version of the code or of its "
-                        "libraries), and `navigate bench --protocol` will refuse them")
+                        f"libraries, or another machine), and `navigate bench --protocol` will refuse them{shipped}")
     print(f"wrote the protocol's episodes under {args.out}; every split matches {proto.path}")
     return 0
+
+
+def copy_split(src: Path, dst: Path) -> None:
+    """A shipped split folder copied to ``dst`` whole (through a temporary folder, so that a stopped copy
+    leaves nothing half-written); a ``dst`` that exists is kept, and the caller's hash check judges it."""
+    import shutil
+
+    if dst.exists():
+        return
+    if not (src / "content").is_dir():
+        raise UserError(f"{src} holds no content/ folder of episodes: restore it from the checkout")
+    tmp = dst.with_name(dst.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(src, tmp)
+    tmp.rename(dst)
 
 
 def resample_hard(args: argparse.Namespace) -> int:

@@ -5,6 +5,9 @@ the settings every table runs at, and the paper's tables.
 - Each set's splits (val, val_hard) are generated from (homes, episodes per home, seed) and pinned by
   :func:`~splatsearch.sim.episodes.episodes_sha256`, so a bench on another machine runs the same episodes
   or refuses to run.
+- Since version 2 the episode files themselves ship beside the protocol (``episodes:``, a folder laid out
+  as ``episodes protocol --out`` writes it): version 1 only pinned their hashes, and on another machine
+  the same code generated other episodes (docs/bench.md, "Protocol versions").
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ class Protocol:
     config: str  # the navigate preset of every table
     agent_set: tuple[str, ...]  # agent overrides of every table
     tables: dict[str, Table] = field(default_factory=dict)
+    episodes: Path | None = None  # the shipped episode files (version 2 on), or None: generate them
 
     def split_specs(self, set_name: str) -> dict[str, SplitSpec]:
         if set_name not in self.sets:
@@ -85,10 +89,15 @@ def load_protocol(path: str | os.PathLike | None = None) -> Protocol:
         tables = {str(k): Table(str(k), str(t["set"]), str(t["baseline"]), tuple(t["agents"]))
                   for k, t in (d.get("tables") or {}).items()}
         bench = d.get("bench") or {}
-        return Protocol(int(d["version"]), p, sets, purposes, str(bench.get("config", "default")),
-                        tuple(bench.get("agent_set") or ()), tables)
+        proto = Protocol(int(d["version"]), p, sets, purposes, str(bench.get("config", "default")),
+                         tuple(bench.get("agent_set") or ()), tables,
+                         p.parent / str(d["episodes"]) if d.get("episodes") else None)
     except (KeyError, TypeError, ValueError, AttributeError, yaml.YAMLError) as e:
         raise UserError(f"{p} is not a bench protocol file ({type(e).__name__}: {e}); see {PROTOCOL_FILE}") from None
+    if proto.episodes is not None and not proto.episodes.is_dir():
+        raise UserError(f"{p} ships its episodes in {proto.episodes}, which does not exist: restore that folder "
+                        "from the checkout")
+    return proto
 
 
 def set_folder(root: str | os.PathLike, set_name: str) -> Path:

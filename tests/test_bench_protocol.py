@@ -68,6 +68,45 @@ def test_protocol_with_another_seed_is_an_error(tiny, tmp_path, capsys):
     assert "tune/val under" in capsys.readouterr().err
 
 
+def test_the_shipped_episode_files_hash_to_the_protocols_values():
+    from navigate.protocol import split_episodes
+
+    p = load_protocol()
+    assert p.version == 2 and p.episodes is not None and p.episodes.is_dir()
+    for name, specs in p.sets.items():
+        for split, spec in specs.items():
+            episodes, got = split_episodes(p.episodes, name, split)
+            assert (len(episodes), got) == (spec.episodes, spec.sha256), f"{name}/{split}"
+
+
+def test_a_protocol_that_ships_its_episodes_is_copied_and_checked(tiny, tmp_path, capsys):
+    """`episodes protocol` copies the shipped files byte for byte; --regenerate generates them here (this
+    machine reproduces the tiny set); a folder that held other episodes before is refused."""
+    shipped = tmp_path / "protocol.yaml"
+    shipped.write_text(yaml.safe_dump({**TINY, "episodes": str(tiny / "eps")}))
+    assert main(["episodes", "protocol", "--protocol", str(shipped), "--out", str(tmp_path / "copy")]) == 0
+    files = sorted(p.relative_to(tiny / "eps") for p in (tiny / "eps").rglob("*.json.gz"))
+    assert files and all((tiny / "eps" / f).read_bytes() == (tmp_path / "copy" / f).read_bytes() for f in files)
+    assert not list((tmp_path / "copy").rglob("*.tmp"))
+    regenerate = ["episodes", "protocol", "--protocol", str(shipped), "--regenerate", "--out", str(tmp_path / "gen")]
+    assert main(regenerate) == 0
+    assert "| tune | val | 0:2 | 1 | 0 | 2 |" in capsys.readouterr().out
+    other = tmp_path / "stale" / "tune" / "val"
+    assert main(["episodes", "generate", "--split", "val", "--scenes", "0:2", "--per-scene", "1", "--seed", "3",
+                 "--out", str(other.parent)]) == 0
+    capsys.readouterr()
+    assert main(["episodes", "protocol", "--protocol", str(shipped), "--out", str(tmp_path / "stale")]) == 2
+    err = capsys.readouterr().err
+    assert "tune/val under" in err and "into an empty folder" in err
+
+
+def test_a_protocol_whose_shipped_folder_is_gone_names_it(tmp_path, capsys):
+    gone = tmp_path / "protocol.yaml"
+    gone.write_text(yaml.safe_dump({**TINY, "episodes": "nowhere"}))
+    assert main(["episodes", "protocol", "--protocol", str(gone), "--out", str(tmp_path / "e")]) == 2
+    assert f"ships its episodes in {tmp_path / 'nowhere'}, which does not exist" in capsys.readouterr().err
+
+
 def test_bench_refuses_episodes_that_are_not_the_protocols(tiny, tmp_path, capsys):
     (tmp_path / "other" / "tune").mkdir(parents=True)
     assert main(["episodes", "generate", "--split", "val", "--scenes", "0:2", "--per-scene", "1", "--seed", "3",
