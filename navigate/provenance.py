@@ -1,6 +1,7 @@
 """Where a navigation run's cell came from: ``provenance.json`` beside its ``episodes.jsonl``.
 
-It records the code (commit, and whether the tree was dirty, with a hash of the difference), the
+It records the code (commit, and whether the tree was dirty, with a hash of the difference), the machine
+each run ran on (CPU, libraries, OpenGL renderer: protocol version 1's episodes moved with the machine), the
 resolved navigate and agent configs with their hashes, the VCICN checkpoint's hash when VCICN runs, and
 the hash of the episode set the cell's episodes were selected from. A cell that is resumed keeps one
 record per run, and a run during which the checkout changed says so (run benches from a checkout that
@@ -48,6 +49,48 @@ def code_version(source: Path | None = None) -> dict:
             "diff_sha256": hashlib.sha256(diff.encode()).hexdigest() if status else None}
 
 
+#: The libraries whose releases can move a cell's rows (numerics, image processing, learning, rendering).
+LIBRARIES = ("numpy", "scipy", "opencv-python-headless", "torch", "diffusers", "moderngl", "scikit-fmm", "numba")
+
+
+def machine() -> dict:
+    """What besides the code a run's rows may depend on: the CPU model and count, Python, the versions of
+    :data:`LIBRARIES` and the embedded simulator's OpenGL renderer (None where no context opens)."""
+    import os
+    import platform
+    from importlib import metadata
+
+    cpuinfo = Path("/proc/cpuinfo")
+    fields = dict(ln.split(":", 1) for ln in (cpuinfo.read_text().split("\n\n")[0].splitlines()
+                                               if cpuinfo.is_file() else []) if ":" in ln)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    cpu = (f"{fields['model name']} (family {fields.get('cpu family')}, model {fields.get('model')})"
+           if "model name" in fields else platform.processor() or platform.machine())
+    libraries = {}
+    for name in LIBRARIES:
+        try:
+            libraries[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            libraries[name] = None
+    try:
+        from splatsearch.sim.renderer import SceneRenderer
+
+        info = SceneRenderer.context().info
+        gl = f"{info['GL_RENDERER']}; {info['GL_VERSION']}"
+    except Exception:  # no EGL here: the record says so rather than failing the bench
+        gl = None
+    return {"cpu": cpu, "cpus": os.cpu_count(),
+            "python": platform.python_version(), "libraries": libraries, "gl": gl}
+
+
+def machine_id(m: dict | None) -> str:
+    """A short name of a :func:`machine` record: ``CPU xN, GL renderer, numpy V, torch V``."""
+    if not m:
+        return "unknown"
+    lib = m.get("libraries") or {}
+    return f"{m['cpu']} x{m['cpus']}, {m['gl'] or 'no GL'}, numpy {lib.get('numpy')}, torch {lib.get('torch')}"
+
+
 def code_id(version: dict) -> str:
     """A short name of a code version: ``abc1234``, ``abc1234+dirty.<diff>``, or ``version 0.1.0``."""
     if version.get("commit") is None:
@@ -92,7 +135,8 @@ def record_run(out: str | Path, cell: dict, rows_before: int) -> dict:
     return the whole record. ``rows_before``: rows ``episodes.jsonl`` already holds."""
     out = Path(out)
     old = read(out)
-    run = {**code_version(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "rows_before": rows_before}
+    run = {**code_version(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "rows_before": rows_before,
+           "machine": machine()}
     if old is None:
         rec = {**cell, "runs": [run]}
     else:
@@ -119,13 +163,24 @@ def finish_run(out: str | Path) -> None:
         atomic_write_text(out / FILE, json.dumps(rec, indent=2))
 
 
-def code_ids(rec: dict | None, rows: int) -> list[str]:
-    """The code versions whose rows a cell of ``rows`` rows holds: every run that added rows (``unknown``
-    for rows written before the cell had a record)."""
+def _row_run_ids(rec: dict | None, rows: int, name) -> list[str]:
+    """``name(run)`` of each run of a cell of ``rows`` rows that added rows, in order and without repeats;
+    ``unknown`` for rows written before the cell had a record, or for a cell without one."""
     if rec is None:
         return ["unknown"]
     runs = rec["runs"]
     ends = [r["rows_before"] for r in runs[1:]] + [rows]
-    ids = [code_id(r) + (f" (changed to {r['code_changed']} while it ran)" if r.get("code_changed") else "")
-           for r, end in zip(runs, ends) if end > r["rows_before"]]
+    ids = [name(r) for r, end in zip(runs, ends) if end > r["rows_before"]]
     return (["unknown"] if runs[0]["rows_before"] else []) + sorted(set(ids), key=ids.index)
+
+
+def code_ids(rec: dict | None, rows: int) -> list[str]:
+    """The code versions whose rows a cell of ``rows`` rows holds."""
+    return _row_run_ids(rec, rows, lambda r: code_id(r) + (f" (changed to {r['code_changed']} while it ran)"
+                                                          if r.get("code_changed") else ""))
+
+
+def machine_ids(rec: dict | None, rows: int) -> list[str]:
+    """The machines (:func:`machine_id`) whose rows a cell of ``rows`` rows holds (``unknown`` for runs
+    recorded before runs named their machine)."""
+    return _row_run_ids(rec, rows, lambda r: machine_id(r.get("machine")))

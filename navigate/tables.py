@@ -84,9 +84,10 @@ def read_cells(out: Path, pool: list[Path] = ()) -> dict[str, dict[str, Cell]]:
 def check_provenance(cells: dict[str, dict[str, Cell]], allow_mixed: bool) -> list[str]:
     """Refuse cells of one split (per folder) from different episode sets; refuse, unless ``allow_mixed``,
     cells of different code versions or navigate configs (and cells without a record). Returns the
-    lines that state the table's provenance (and, when mixed, which cells differ)."""
+    lines that state the table's provenance (and, when mixed, which cells differ), and the machines the
+    rows ran on (a machine is not refused: the same code may move with it, which the line lets a reader see)."""
     by_folder: dict[tuple[int, str], dict[str, list[str]]] = {}
-    codes, configs = {}, {}
+    codes, configs, machines = {}, {}, {}
     for agent, splits in cells.items():
         for split, cell in splits.items():
             for i, rec, n in cell.records:
@@ -94,6 +95,7 @@ def check_provenance(cells: dict[str, dict[str, Cell]], allow_mixed: bool) -> li
                 sha = rec["episodes_sha256"] if rec else "unknown"
                 by_folder.setdefault((i, split), {}).setdefault(sha, []).append(name)
                 codes[name] = provenance.code_ids(rec, n)
+                machines[name] = provenance.machine_ids(rec, n)
                 configs[name] = provenance.config_sha256(rec["navigate_config"]) if rec else "unknown"
     for (_, split), shas in by_folder.items():
         known = [s for s in shas if s != "unknown"]
@@ -114,10 +116,27 @@ def check_provenance(cells: dict[str, dict[str, Cell]], allow_mixed: bool) -> li
     episode_sets = "; ".join(f"{split} {next(iter(shas))[:12]}" for (i, split), shas in sorted(by_folder.items())
                              if i == 0)
     if mixed:
-        return ["**Mixed cells** (tabulated with --allow-mixed): they differ as follows.", "", *mixed, "",
-                f"Episode sets (sha256): {episode_sets}."]
-    return [f"Every cell: code {next(iter(code_set))}, navigate config {next(iter(configs.values()))[:12]}; "
-            f"episode sets (sha256): {episode_sets}."]
+        lines = ["**Mixed cells** (tabulated with --allow-mixed): they differ as follows.", "", *mixed, "",
+                 f"Episode sets (sha256): {episode_sets}."]
+    else:
+        lines = [f"Every cell: code {next(iter(code_set))}, navigate config {next(iter(configs.values()))[:12]}; "
+                 f"episode sets (sha256): {episode_sets}."]
+    return lines + machine_lines(machines)
+
+
+def machine_lines(machines: dict[str, list[str]]) -> list[str]:
+    """``Machines: ...`` under a table, from each cell's :func:`~navigate.provenance.machine_ids`: one machine
+    named once, several each with the cells whose rows ran on it; nothing when no run named its machine."""
+    cells_of: dict[str, list[str]] = {}
+    for name, ids in machines.items():
+        for m in ids:
+            cells_of.setdefault(m, []).append(name)
+    if set(cells_of) <= {"unknown"}:
+        return []
+    if len(cells_of) == 1:
+        return ["", f"Machine: {next(iter(cells_of))}."]
+    return ["", "Machines (the same code may move with the machine):",
+            *[f"- {m}: {', '.join(names)}" for m, names in cells_of.items()]]
 
 
 def _signed_ci(d: dict) -> str:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 
+import numpy as np
 import pytest
 import yaml
 
@@ -137,10 +138,14 @@ def test_a_protocol_bench_records_provenance_and_refuses_a_changed_resume(tiny, 
     assert rec["episodes_sha256"] == TINY["sets"]["tune"]["val"]["sha256"] and rec["split_episodes"] == 2
     assert rec["navigate_config"]["sim"]["max_steps"] == 400  # the protocol's bench preset, cpu_bench
     assert rec["selection"] == {"shard": None, "limit": 1} and rec["checkpoint_sha256"] is None
-    assert rec["runs"][0] == {**provenance.code_version(), "started": rec["runs"][0]["started"], "rows_before": 0}
+    here = provenance.machine()
+    assert rec["runs"][0] == {**provenance.code_version(), "started": rec["runs"][0]["started"], "rows_before": 0,
+                              "machine": here}
+    assert here["cpus"] >= 1 and here["libraries"]["numpy"] == np.__version__ and "llvmpipe" in here["gl"]
     assert json.loads((out / "bench.json").read_text())["table"] == "II"
     table = (out / "table.md").read_text()
     assert "**Table II**" in table and "Every cell: code " in table
+    assert f"Machine: {provenance.machine_id(here)}." in table
     capsys.readouterr()
     assert main([*args, "--set", "sim.max_steps=300"]) == 2  # the same cell at another budget: refused
     assert "differs from this one in navigate_config.sim.max_steps" in capsys.readouterr().err
@@ -160,6 +165,23 @@ def test_code_ids_name_only_the_runs_that_added_rows():
     assert provenance.code_id(dirty) == "ddddddd+dirty.ffffffff"
     assert provenance.code_ids({"runs": [{**dirty, "rows_before": 2}]}, 4) == ["unknown", "ddddddd+dirty.ffffffff"]
     assert provenance.code_ids(None, 4) == ["unknown"]
+
+
+def test_machines_under_a_table_name_the_cells_of_each():
+    from navigate.tables import machine_lines
+
+    a = {"cpu": "CPU A", "cpus": 2, "gl": "llvmpipe", "libraries": {"numpy": "2.4.6", "torch": "2.13.0"}}
+    b = {**a, "cpu": "CPU B"}
+    rec = {"runs": [{"commit": "a" * 40, "rows_before": 0, "machine": a}, {"commit": "a" * 40, "rows_before": 3,
+                                                                          "machine": b}]}
+    assert provenance.machine_ids(rec, 3) == ["CPU A x2, llvmpipe, numpy 2.4.6, torch 2.13.0"]
+    both = provenance.machine_ids(rec, 5)
+    assert both == [provenance.machine_id(a), provenance.machine_id(b)]
+    lines = machine_lines({"x/val": both, "y/val": provenance.machine_ids(rec, 3)})
+    assert lines[1].startswith("Machines") and lines[2] == f"- {provenance.machine_id(a)}: x/val, y/val"
+    assert lines[3] == f"- {provenance.machine_id(b)}: x/val"
+    assert machine_lines({"x/val": ["unknown"]}) == []  # cells recorded before runs named their machine
+    assert provenance.machine_ids({"runs": [{"rows_before": 0}]}, 2) == ["unknown"]
 
 
 def test_differing_keys_name_nested_fields():
