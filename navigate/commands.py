@@ -180,7 +180,7 @@ def report(args: argparse.Namespace) -> int:
         proto = load_protocol(protocol_file if protocol_file and Path(protocol_file).is_file() else None)
         spec = proto.table(table)
         default, table_agents = spec.baseline, spec.agents
-        expected = {s: v.episodes for s, v in proto.split_specs(meta.get("protocol") or spec.set).items()}
+        expected = proto.split_specs(meta.get("protocol") or spec.set)
     baseline = args.baseline or default
     name = "table" if baseline == default else f"table_vs_{baseline}"
     md, lacking = write_bench_tables(

@@ -24,6 +24,7 @@ from splatsearch.stats import format_ci
 
 from . import provenance
 from .metrics import NEAR_GOAL_M
+from .protocol import SplitSpec
 from .runner import paired_differences, read_results, summarize
 
 DOC_BEGIN, DOC_END = "<!-- bench:begin -->", "<!-- bench:end -->"
@@ -148,19 +149,24 @@ def _num(v, fmt="{:.3f}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
-def missing_episodes(cells: dict[str, dict[str, Cell]], agents, expected: dict[str, int]) -> list[str]:
+def missing_episodes(cells: dict[str, dict[str, Cell]], agents, expected: dict[str, SplitSpec]) -> list[str]:
     """What a protocol table still lacks: ``"<agent> <split>: n of N"`` for each of ``agents`` (the table's)
-    and each agent with a cell, on each split of ``expected`` (the set's episodes per split) that some cell
-    runs, where the agent's cell holds fewer than N rows (or is absent: 0)."""
+    and each agent with a cell, on each split of ``expected`` (the set's splits) that some cell runs, where
+    the agent's cell holds fewer than N rows (or is absent: 0); and ``"<agent> <split>: episodes X, not the
+    protocol's Y"`` for a cell run on another episode set (another protocol version's, say)."""
     splits = [s for s in expected if any(s in c for c in cells.values())]
     held = {(a, s): len(cells[a][s].rows) if s in cells.get(a, {}) else 0
             for a in dict.fromkeys([*agents, *cells]) for s in splits}
-    return [f"{a} {s}: {n} of {expected[s]}" for (a, s), n in held.items() if n < expected[s]]
+    short = [f"{a} {s}: {n} of {expected[s].episodes}" for (a, s), n in held.items() if n < expected[s].episodes]
+    foreign = [f"{a} {s}: episodes {rec['episodes_sha256'][:12]}, not the protocol's {expected[s].sha256[:12]}"
+               for a, by_split in cells.items() for s, cell in by_split.items() if s in expected
+               for i, rec, _ in cell.records if i == 0 and rec and rec["episodes_sha256"] != expected[s].sha256]
+    return short + foreign
 
 
 def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline: str, pool: list[Path] = (),
                        table: str | None = None, allow_mixed: bool = False, name: str = "table",
-                       expected: dict[str, int] | None = None, table_agents=()) -> tuple[str, list[str]]:
+                       expected: dict[str, SplitSpec] | None = None, table_agents=()) -> tuple[str, list[str]]:
     """table.md / table.json over every finished cell under ``out``, so benches run in parts share one
     table; a missing cell is -. Each cell is summarised again from its ``episodes.jsonl``, so the intervals
     are always today's. Every agent's cell gets its SR and SPL minus ``baseline``'s over the episodes both
@@ -172,7 +178,7 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     ``<name>.json`` (the caller names a table against another baseline than the default one
     ``table_vs_<baseline>``, so that the default table is never overwritten).
 
-    ``expected`` (a protocol set's episodes per split) with ``table_agents``: the cells the table needs;
+    ``expected`` (a protocol set's splits) with ``table_agents``: the cells the table needs;
     the table opens by saying it is partial while any lacks episodes. Returns the markdown and what is
     lacking (:func:`missing_episodes`; empty without ``expected``)."""
     cells = read_cells(out, pool)
@@ -188,7 +194,7 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
                 summary[a][s]["paired"] = {"baseline": baseline,
                                            **paired_differences(cells[a][s].rows, cells[baseline][s].rows)}
     lacking = missing_episodes(cells, table_agents, expected) if expected else []
-    lines = ["**Partial, not a result:** these cells hold fewer episodes than the protocol's set ("
+    lines = ["**Partial, not a result:** these cells do not hold the protocol set's episodes yet ("
              + "; ".join(lacking) + "). No number below is to be read or published until every cell is whole; "
              "`navigate bench` resumes them.", ""] if lacking else []
     paper = PAPER.get(table or "", {})

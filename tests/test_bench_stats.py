@@ -159,8 +159,9 @@ def test_a_paper_table_says_it_is_partial_and_no_page_takes_it_until_every_cell_
     captured = capsys.readouterr()
     assert "not writing Table II from partial cells (splatsearch val_hard: 2 of 3; no_nvsm val_hard: 0 of 3)" \
         in captured.err
-    assert (out / "table.md").read_text().startswith("**Partial, not a result:** these cells hold fewer episodes "
-                                                     "than the protocol's set (splatsearch val_hard: 2 of 3; no_nvsm")
+    assert (out / "table.md").read_text().startswith(
+        "**Partial, not a result:** these cells do not hold the protocol set's episodes yet (splatsearch val_hard: "
+        "2 of 3; no_nvsm")
     assert doc.read_text() == page
     for name in ("splatsearch", "no_nvsm"):
         shutil.rmtree(out / name, ignore_errors=True)
@@ -168,6 +169,23 @@ def test_a_paper_table_says_it_is_partial_and_no_page_takes_it_until_every_cell_
     assert main(["navigate", "report", "--out", str(out), "--doc", str(doc)]) == 0
     text = doc.read_text()
     assert "**Table II**" in text and "Partial" not in text and "Not yet." not in text
+
+
+def test_a_paper_table_of_another_episode_set_is_partial_too(tmp_path, capsys):
+    """Whole cells run on other episodes than the protocol's (another protocol version's): the table says
+    so at its top and --doc refuses it."""
+    out = tmp_path / "t2"
+    tiny_protocol(out, 2)
+    for name in ("frontier_greedy", "splatsearch"):
+        write_cell(out, name, "val_hard", [_row(f"s/{i}", 0, 1, 0.5) for i in range(2)], episodes="f" * 64)
+    doc = tmp_path / "bench.md"
+    doc.write_text("<!-- bench:II:begin -->\nNot yet.\n<!-- bench:II:end -->\n")
+    capsys.readouterr()
+    assert main(["navigate", "report", "--out", str(out), "--doc", str(doc)]) == 2
+    err = capsys.readouterr().err
+    assert "frontier_greedy val_hard: episodes ffffffffffff, not the protocol's eeeeeeeeeeee" in err
+    assert "splatsearch val_hard: episodes ffffffffffff" in err and "Not yet." in doc.read_text()
+    assert (out / "table.md").read_text().startswith("**Partial, not a result:**")
 
 
 def test_report_pools_a_second_episode_set_pairing_within_each(tmp_path, capsys):
