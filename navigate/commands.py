@@ -12,7 +12,7 @@ from splatsearch.executors import LOCAL, Executor, add_executor_args, executor_f
 from splatsearch.sim import SCENES_DIR, SIMULATORS
 from splatsearch.sim.scene import SPLITS
 
-from . import views
+from . import replay, views
 from .config import NavigateConfig
 from .tables import DOC_BEGIN, DOC_END, doc_markers
 
@@ -267,6 +267,12 @@ def register_navigate(sub) -> None:
                         "each episode paired within its own folder; repeatable; writes no table files")
     _report_args(t)
     t.set_defaults(func=report)
+    c = s.add_parser("replay-check", help="whether two bench folders hold the same rows for the same agent, split "
+                                          "and episode (outcome fields, not timings): a reproducibility check")
+    c.add_argument("--out", required=True, help="a navigate bench --out folder")
+    c.add_argument("--against", required=True, help="another bench folder (another machine, commit or protocol "
+                                                    "version) with cells of the same agents and splits")
+    c.set_defaults(func=replay.replay_check)
 
     _views_parser(s)
 
