@@ -54,7 +54,7 @@ def test_help_exits_zero_from_the_console(tmp_path):
     run = subprocess.run([sys.executable, "-m", "splatsearch.cli", "navigate", "--help"],
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    assert "95% intervals" in run.stdout and "Traceback" not in run.stderr
+    assert "95% intervals" in re.sub(r"\s+", " ", run.stdout) and "Traceback" not in run.stderr  # as wrapped
 
 
 def test_agent_help_lists_every_preset():
