@@ -68,7 +68,8 @@ def protocol(args: argparse.Namespace) -> int:
     proto = load_protocol(args.protocol)
     names = [s for s in args.sets.split(",") if s] if args.sets else list(proto.sets)
     generate_here = args.regenerate or proto.episodes is None
-    cfg = load_config(EpisodesCommandConfig, "episodes", "default")  # the protocol's episodes: the default preset
+    # the protocol's episodes: the default preset (read only when they are generated here)
+    cfg = load_config(EpisodesCommandConfig, "episodes", "default") if generate_here else None
     rows = ["| set | split | homes | per home | seed | episodes | sha256 | protocol's |", "|---|" * 7 + "---|"]
     bad = []
     for name in names:
