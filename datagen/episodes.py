@@ -70,7 +70,7 @@ def protocol(args: argparse.Namespace) -> int:
     generate_here = args.regenerate or proto.episodes is None
     # the protocol's episodes: the default preset (read only when they are generated here)
     cfg = load_config(EpisodesCommandConfig, "episodes", "default") if generate_here else None
-    rows = ["| set | split | homes | per home | seed | episodes | sha256 | protocol's |", "|---|" * 7 + "---|"]
+    rows = ["| set | split | homes | per home | seed | episodes | sha256 | protocol's |", "|" + "---|" * 8]
     bad = []
     for name in names:
         for split, spec in proto.split_specs(name).items():

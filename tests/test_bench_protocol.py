@@ -73,7 +73,7 @@ def test_the_shipped_episode_files_hash_to_the_protocols_values():
     from navigate.protocol import split_episodes
 
     p = load_protocol()
-    assert p.version == 2 and p.episodes is not None and p.episodes.is_dir()
+    assert p.version == 3 and p.episodes is not None and p.episodes.is_dir()
     for name, specs in p.sets.items():
         for split, spec in specs.items():
             episodes, got = split_episodes(p.episodes, name, split)
@@ -91,7 +91,9 @@ def test_a_protocol_that_ships_its_episodes_is_copied_and_checked(tiny, tmp_path
     assert not list((tmp_path / "copy").rglob("*.tmp"))
     regenerate = ["episodes", "protocol", "--protocol", str(shipped), "--regenerate", "--out", str(tmp_path / "gen")]
     assert main(regenerate) == 0
-    assert "| tune | val | 0:2 | 1 | 0 | 2 |" in capsys.readouterr().out
+    table = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
+    assert "| tune | val | 0:2 | 1 | 0 | 2 |" in table[2]
+    assert table[1] == "|---|---|---|---|---|---|---|---|" and {line.count("|") for line in table} == {9}
     other = tmp_path / "stale" / "tune" / "val"
     assert main(["episodes", "generate", "--split", "val", "--scenes", "0:2", "--per-scene", "1", "--seed", "3",
                  "--out", str(other.parent)]) == 0
