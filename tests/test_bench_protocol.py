@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -289,3 +290,19 @@ def test_navigate_run_into_a_folder_of_another_agent_is_refused(tiny, tmp_path, 
     assert main([*base, "--agent", "frontier_greedy"]) == 2
     assert "differs from this one in agent, " in capsys.readouterr().err
     assert (tmp_path / "episodes.jsonl").read_text() == rows
+
+
+def test_the_bench_constraints_pin_every_library_the_wave_recorded():
+    """configs/bench/constraints.txt pins each library a run records, at the versions the committed
+    cells of the wave recorded (their local build tags aside: torch 2.13.0+cpu is torch==2.13.0)."""
+    from splatsearch.config import CONFIG_ROOT
+
+    lines = [ln for ln in (CONFIG_ROOT / "bench" / "constraints.txt").read_text().splitlines()
+             if ln and not ln.startswith("#")]
+    pins = dict(ln.split("==") for ln in lines)
+    assert set(provenance.LIBRARIES) <= set(pins) and len(pins) == len(lines)
+    records = [run["machine"] for p in (Path(__file__).parents[1] / "results" / "bench").rglob("provenance.json")
+               for run in json.loads(p.read_text())["runs"] if run.get("machine")]
+    assert records, "no committed cell records its machine"
+    for m in records:
+        assert {k: v.split("+")[0] for k, v in m["libraries"].items()} == {k: pins[k] for k in provenance.LIBRARIES}
