@@ -237,8 +237,17 @@ def summarize(rows: list[dict]) -> dict:
             "near_goal_no_success": sum(r["distance_to_goal"] < metrics.NEAR_GOAL_M and not r["success"] for r in ok),
             "explored_stops": sum(r.get("agent_stop_reason") == "explored" for r in ok),
             "unreachable_stops": sum(r.get("agent_stop_reason") in UNREACHABLE_STOPS for r in ok),
+            "goal_class_wrong": goal_class_wrong(ok),
             **budget_summary(ok),
             **recognition_summary(ok)}
+
+
+def goal_class_wrong(rows: list[dict]) -> float | None:
+    """The share of episodes whose agent searched for another class than the goal's (``agent_goal_class``,
+    the class SOIM detected in I^g, against the episode's ``object_category``); None where no row records
+    the agent's class."""
+    told = [r for r in rows if r.get("agent_goal_class") is not None]
+    return sum(r["agent_goal_class"] != r["object_category"] for r in told) / len(told) if told else None
 
 
 def budget_summary(rows: list[dict]) -> dict:

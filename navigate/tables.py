@@ -295,18 +295,21 @@ def _paper_orderings(summary: dict, agents: list[str], baseline: str, paper: dic
 
 
 def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[str]:
-    lines = ["", "How FEM decided, per agent and split: the share of episodes whose goal instance entered D_O, whose "
+    lines = ["", "How FEM decided, per agent and split: the share of episodes whose goal class, detected in I^g, was "
+             "wrong (the agent searched for another class), whose goal instance entered D_O, whose "
              "goal entry got s_max > 0, and whose match was the goal or another instance of its class (judged with "
              "the simulator's ground truth, for this report only); NVSM calls per episode and the seconds of NVSM + "
              "VCICN per call; the main loop's median seconds per step (VCICN excluded); episodes per hour of one "
              "process (3600 s over the mean seconds an episode's agent loop took).", "",
-             "| agent | split | goal in D_O | goal s_max > 0 | matched goal | matched other | NVSM calls / ep | "
-             "NVSM+VCICN s / call | main loop s / step | episodes / h |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| agent | split | goal class wrong | goal in D_O | goal s_max > 0 | matched goal | matched other | "
+             "NVSM calls / ep | NVSM+VCICN s / call | main loop s / step | episodes / h |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for a in agents:
         for s in splits:
             if s in summary[a]:
                 c = summary[a][s]
-                lines.append(f"| {a} | {s} | {_num(c.get('goal_in_db'))} | {_num(c.get('goal_scored'))} | "
+                lines.append(f"| {a} | {s} | {_num(c.get('goal_class_wrong'))} | {_num(c.get('goal_in_db'))} | "
+                             f"{_num(c.get('goal_scored'))} | "
                              f"{_num(c.get('matched_goal'))} | {_num(c.get('matched_other'))} | "
                              f"{_num(c.get('nvsm_calls_per_episode'), '{:.1f}')} | "
                              f"{_num(c.get('nvsm_vcicn_s_per_call'), '{:.2f}')} | "

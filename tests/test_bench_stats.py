@@ -101,6 +101,7 @@ def test_report_tables_and_doc_region(tmp_path, capsys):
     assert "| +0.000 [-] | 1 / 1 | 1.000 | +0.175 [-] |" in paired
     assert "Every cell: code c0ffeec, navigate config" in table
     assert "| splatsearch | val | 4 | 1 | 2 |" in table  # 1 matched without STOP; 2 within 0.5 m, no success
+    assert "| splatsearch | val | - | 0.000 |" in table  # no row records the goal class; goal in D_O: none of 4
     assert "| frontier_greedy | val | 4 | 0 | 0 |" in table
     assert json.loads((tmp_path / "nav" / "table.json").read_text())["splatsearch"]["val"]["paired"]["n"] == 4
     assert main(args) == 0 and doc.read_text() == text  # regenerating changes nothing
@@ -211,6 +212,16 @@ def test_stops_without_a_match_are_counted_by_reason():
     rows = [{**_row(f"s/{i}", 0, 0, 0.0), **({"agent_stop_reason": r} if r else {})} for i, r in enumerate(reasons)]
     s = summarize(rows)
     assert (s["explored_stops"], s["unreachable_stops"], s["homes"]) == (2, 2, 6)
+
+
+def test_the_share_of_episodes_that_searched_for_a_wrong_goal_class_by_hand():
+    from navigate.runner import summarize
+
+    rows = [_row("s/0", i, 0, 0.0) | {"object_category": "chair"} for i in range(5)]
+    for r, told in zip(rows, ["chair", "bed", "chair", None, "sofa"]):  # one row records no class
+        r["agent_goal_class"] = told
+    assert summarize(rows)["goal_class_wrong"] == 2 / 4
+    assert summarize(rows[3:4])["goal_class_wrong"] is None
 
 
 def test_episodes_out_of_steps_and_their_steps_without_moving_by_hand():
