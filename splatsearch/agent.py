@@ -67,6 +67,9 @@ class AgentConfig:
     # detector finds it in I^g, as Mod-IIN and the paper do (IIN gives the agent only the goal image); the
     # splatsearch preset detects it (issue 28)
     goal_class: str = "episode"
+    # ours: how near the image centre a detection must sit to name the goal's class (goal_class_of's sigma, over
+    # the half diagonal)
+    goal_class_sigma: float = 0.5
     camera_height_m: float = 0.88  # the camera above the floor (habitat IIN); AgentFactory checks the simulator's
     look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / planner.turn_deg - 1 turns
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
@@ -307,7 +310,8 @@ class SplatSearchAgent:
             h, w = goal_image.shape[:2]
             goal_obs = Observation(goal_image, np.zeros((h, w), np.float32), np.eye(4), np.eye(3), 0, False)
         dets = self.backends.detector.detect(goal_obs, list(GOAL_CLASSES))
-        return goal_class_of(self.backends.segmenter.segment(goal_obs, dets) if dets else [], goal_image.shape[:2])
+        return goal_class_of(self.backends.segmenter.segment(goal_obs, dets) if dets else [], goal_image.shape[:2],
+                             self.cfg.goal_class_sigma)
 
     def _goal_mask(self, goal_obs: Observation | None) -> np.ndarray | None:
         """The goal object's mask in I^g: SOIM's detector and segmenter on the goal camera, the largest
