@@ -16,6 +16,7 @@ from . import (
     bench_sim,
     bench_vcicn,
     check_habitat,
+    goal_class,
     quickstart,
     recognition,
     soim,
@@ -128,6 +129,21 @@ def register_perception(sub) -> None:
     m.add_argument("--split", default="val_hard", help="its split (default: val_hard)")
     m.add_argument("--out", required=True, help="folder for soim.json and soim.md")
     m.set_defaults(func=soim.soim)
+    g = s.add_parser("goal-class", help="the goal's class detected in each episode's goal image against its category, "
+                                        "for each centre weight sigma of the agent's rule (goal_class_sigma)")
+    g.add_argument("--episodes", required=True, help="a protocol folder (episodes protocol --out)")
+    g.add_argument("--set-name", default="tune", help="the protocol set (default: tune, where choices are made)")
+    g.add_argument("--splits", type=lambda v: v.split(","), default=["val_hard", "val"],
+                   help="comma list of its splits (default: val_hard,val)")
+    g.add_argument("--sigmas", type=lambda v: [float(x) for x in v.split(",")], default=[0.5, 0.35, 0.25, 0.15, 0.1],
+                   help="comma list of sigmas; the first is the one the others are compared with "
+                        "(default: 0.5,0.35,0.25,0.15,0.1)")
+    g.add_argument("--segmenter", default=None, help="segmenter folder (default: the shipped one)")
+    g.add_argument("--min-pixels", type=positive_int, default=200, help="SOIM's min-pixel rule (default 200)")
+    g.add_argument("--min-score", type=float, default=0.5, help="backends.learned_min_score (default 0.5)")
+    g.add_argument("--depth-jump", type=float, default=0.1, help="backends.learned_depth_jump (default 0.1)")
+    g.add_argument("--out", required=True, help="folder for goal_class.json and goal_class.md")
+    g.set_defaults(func=goal_class.goal_class)
     v = s.add_parser("encoder", help="value-map encoders: ROC AUC of cosine(frame, goal image) for the goal's class "
                                      "being in the frame, on labelled frames of unseen homes; ms per frame")
     v.add_argument("--data", required=True, help="frames folder or shard glob (splatsearch datagen frames)")

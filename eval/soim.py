@@ -6,7 +6,8 @@ On labelled frames of homes it never saw (``datagen frames``):
   ``min_pixels`` visible pixels against the learned detections, one-to-one, same class, mask IoU >= 0.5;
 - milliseconds per frame of the learned detector + segmenter (one network call and the instance cut).
 With ``--episodes ROOT --set-name S``: how often the goal class detected in each episode's goal image
-(``splatsearch.agent.goal_class_of``) is not the episode's category.
+(``splatsearch.agent.goal_class_of`` at the agent's default sigma) is not the episode's category
+(``eval.goal_class``, which ``perception goal-class`` runs over several sigmas).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from splatsearch.atomic import atomic_write_text
-from splatsearch.task import CLASSES, GOAL_CLASSES, Observation
+from splatsearch.task import CLASSES, Observation
 
 
 def match_instances(pred: list, truth: list[tuple[str, np.ndarray]], min_iou: float = 0.5) -> int:
@@ -89,27 +90,6 @@ def evaluate_frames(soim, frames) -> dict:
                                                              if f.rgb.shape[:2] == (240, 320)] or [np.nan]))}}
 
 
-def goal_class_errors(soim, episodes) -> dict:
-    """The goal class SOIM detects in each episode's goal image (the agent's rule) against its category."""
-    from splatsearch.agent import goal_class_of
-    from splatsearch.sim import make_simulator
-
-    wrong, none, rows, sims = 0, 0, [], {}
-    for ep in episodes:
-        sim = sims.get(ep.scene_id) or sims.setdefault(ep.scene_id, make_simulator(ep.scene_id))
-        goal = sim.goal_observation(ep)
-        goal_obs = Observation(goal.rgb, np.zeros(goal.depth.shape, np.float32), np.eye(4), np.eye(3), 0, False)
-        dets = soim.segment(goal_obs, soim.detect(goal_obs, list(GOAL_CLASSES)))
-        got = goal_class_of(dets, goal.rgb.shape[:2])
-        none += got is None
-        wrong += got != ep.object_category
-        rows.append({"episode": f"{ep.scene_id}#{ep.episode_id}", "category": ep.object_category, "detected": got})
-    for sim in sims.values():
-        sim.close()
-    return {"episodes": len(rows), "wrong": wrong, "none_detected": none,
-            "error_rate": wrong / max(len(rows), 1), "rows": rows}
-
-
 def prediction_grid(soim, frames, path: Path) -> Path:
     """Rows of frame | simulator classes | predicted classes (one colour per class), for a person to look at."""
     import cv2
@@ -159,10 +139,13 @@ def soim(args: argparse.Namespace) -> int:
     result = {"segmenter": str(soim_.path), "data": args.data, "min_pixels": args.min_pixels,
               "min_score": args.min_score, "depth_jump": args.depth_jump, "frames": evaluate_frames(soim_, frames)}
     if args.episodes:
+        from eval.goal_class import goal_class_errors, goal_image_detections
         from navigate.protocol import split_episodes
+        from splatsearch.agent import AgentConfig
 
         episodes, _ = split_episodes(args.episodes, args.set_name, args.split)
-        result["goal_class"] = goal_class_errors(soim_, episodes)
+        result["goal_class"] = goal_class_errors(goal_image_detections(soim_, episodes),
+                                                 AgentConfig.goal_class_sigma)
     out = Path(args.out)
     atomic_write_text(out / "soim.json", json.dumps(result, indent=2))
     text = markdown(result, f"SOIM's learned segmenter on {args.data}")

@@ -72,6 +72,33 @@ def test_goal_class_is_the_largest_instance_near_the_centre():
     assert goal_class_of([corner, centre], (100, 100)) == "chair"
     assert goal_class_of([corner, det("chair", 45, 55, 45, 55)], (100, 100)) == "table"  # 100 px: too small
     assert goal_class_of([], (100, 100)) is None
+    assert goal_class_of([corner, det("chair", 45, 55, 45, 55)], (100, 100), sigma=0.15) == "chair"  # nearer wins
+
+
+def test_goal_class_errors_and_the_episodes_another_sigma_changes_by_hand():
+    from types import SimpleNamespace
+
+    from eval.goal_class import changed, goal_class_errors
+
+    def det(cat, y0, y1, x0, x1):
+        m = np.zeros((100, 100), bool)
+        m[y0:y1, x0:x1] = True
+        return Detection(cat, 1.0, (x0, y0, x1, y1), m)
+
+    small_centre, corner = det("chair", 45, 55, 45, 55), det("table", 0, 22, 0, 22)
+
+    def ep(i, category):
+        return SimpleNamespace(scene_id="s", episode_id=str(i), object_category=category)
+
+    detected = [(ep(0, "chair"), [corner, small_centre], (100, 100)),  # 0.5: table (wrong); 0.15: chair
+                (ep(1, "table"), [corner, small_centre], (100, 100)),  # 0.5: table; 0.15: chair (wrong)
+                (ep(2, "table"), [corner], (100, 100)),  # table at both
+                (ep(3, "bed"), [], (100, 100))]  # nothing detected: wrong at both
+    wide, narrow = goal_class_errors(detected, 0.5), goal_class_errors(detected, 0.15)
+    assert (wide["wrong"], wide["none_detected"], narrow["wrong"]) == (2, 1, 2)
+    assert [r["detected"] for r in narrow["rows"]] == ["chair", "chair", "table", None]
+    c = changed(wide, narrow)
+    assert (c["changed"], c["fixed"], c["broken"], c["still_wrong"]) == (2, 1, 1, 0) and c["episodes"] == ["s#0", "s#1"]
 
 
 def test_segnet_round_trips_and_a_folder_without_weights_is_named(tmp_path):
@@ -190,3 +217,18 @@ def test_datagen_frames_resumes_and_writes_its_manifest(tmp_path, capsys):
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["frames"] == 4 and manifest["homes"] == 2
     assert main([*args[:-1], "per_home=3"]) == 2  # another config in the same folder is refused
+
+
+def test_perception_goal_class_scores_each_sigma_over_a_protocol_set(tmp_path, capsys):
+    from splatsearch.cli import main
+
+    assert main(["episodes", "generate", "--split", "val", "--scenes", "0:2", "--per-scene", "1", "--seed", "0",
+                 "--out", str(tmp_path / "eps" / "tune")]) == 0
+    assert main(["perception", "goal-class", "--episodes", str(tmp_path / "eps"), "--splits", "val",
+                 "--sigmas", "0.5,0.15", "--out", str(tmp_path / "gc")]) == 0
+    result = json.loads((tmp_path / "gc" / "goal_class.json").read_text())["results"]["val"]
+    assert [r["sigma"] for r in result] == [0.5, 0.15] and all(r["episodes"] == 2 for r in result)
+    for r in result:
+        assert r["wrong"] == sum(x["detected"] != x["category"] for x in r["rows"])
+    table = [ln for ln in (tmp_path / "gc" / "goal_class.md").read_text().splitlines() if ln.startswith("| val |")]
+    assert len(table) == 2 and table[0].endswith("| 0 (0 / 0 / 0) |")
