@@ -230,6 +230,13 @@ def register_episodes(sub) -> None:
     h.add_argument("--out", required=True, help="dataset folder (<out>/val_hard/content/*.json.gz)")
     add_config_args(h, "episodes", "default", "datagen.episodes:EpisodesCommandConfig")
     h.set_defaults(func=episodes.resample_hard)
+    e = s.add_parser("select", help="some episodes of a split, named by id, as a dataset of their own")
+    e.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
+    e.add_argument("--split", required=True, help="split inside a dataset folder")
+    e.add_argument("--ids", required=True, help="comma list of scene#episode_id, or @FILE with one a line "
+                                                "(e.g. perception goal-class's changed_*.txt)")
+    e.add_argument("--out", required=True, help="dataset folder (<out>/<split>/content/*.json.gz)")
+    e.set_defaults(func=episodes.select)
     w = s.add_parser("show", help="write an episode's goal image and a top-down map")
     w.add_argument("--episodes", required=True, help="dataset folder, split folder or content file")
     w.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")

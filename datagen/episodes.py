@@ -150,6 +150,34 @@ def resample_hard(args: argparse.Namespace) -> int:
     return 0
 
 
+def select(args: argparse.Namespace) -> int:
+    """The episodes of ``--split`` named by ``--ids`` (``scene#episode_id``, the form `perception goal-class`
+    and the bench's rows name them; a comma list or ``@FILE``, one a line) as a dataset of their own, one
+    content file per scene under ``<out>/<split>``; an id that is not there is an error naming it."""
+    from collections import defaultdict
+
+    from splatsearch.sim.episodes import load_episodes, save_scene_episodes, scene_basename, write_split_index
+
+    text = Path(args.ids[1:]).read_text() if args.ids.startswith("@") else args.ids.replace(",", "\n")
+    wanted = [line.strip() for line in text.splitlines() if line.strip()]
+    if not wanted:
+        raise UserError(f"--ids {args.ids!r} names no episode")
+    episodes = {f"{ep.scene_id}#{ep.episode_id}": ep for ep in load_episodes(args.episodes, args.split)}
+    if missing := [i for i in wanted if i not in episodes]:
+        raise UserError(f"{args.episodes} ({args.split}) holds no episode {', '.join(missing)} "
+                        f"(ids are scene#episode_id, e.g. {next(iter(episodes), 'embedded/val/0#0')})")
+    by_scene = defaultdict(list)
+    for i in dict.fromkeys(wanted):
+        by_scene[episodes[i].scene_id].append(episodes[i])
+    root = Path(args.out)
+    write_split_index(root, args.split)
+    for scene_id, eps in by_scene.items():
+        save_scene_episodes(eps, root / args.split / "content" / f"{scene_basename(scene_id)}.json.gz")
+    print(f"wrote {sum(map(len, by_scene.values()))} {args.split} episodes of {len(by_scene)} homes to "
+          f"{root / args.split}")
+    return 0
+
+
 def show(args: argparse.Namespace) -> int:
     from navigate.visualize import episode_picture, episode_title, save_rgb
     from splatsearch.sim import make_simulator

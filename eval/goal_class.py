@@ -4,8 +4,9 @@ The agent names the class it searches for from SOIM's detections in I^g (``splat
 the largest mask weighted by exp(-r^2 / (2 sigma^2)), r its centroid's distance from the image centre over the
 half diagonal). For each ``sigma`` this scores how often that class is not the episode's category, over a
 protocol set's episodes, each goal image rendered and segmented once; and which episodes another sigma
-changes against the first (fixed: now right; broken: now wrong). An episode whose class is wrong searches for
-other objects, so only these episodes can move when sigma moves.
+changes against the first (fixed: now right; broken: now wrong), also written one id a line
+(``changed_<split>_sigma<s>.txt``) for ``episodes select``. The class is the only thing sigma changes, so only
+these episodes can move when sigma moves, and a bench of them at both sigmas measures its effect on SR.
 """
 
 from __future__ import annotations
@@ -88,6 +89,10 @@ def goal_class(args: argparse.Namespace) -> int:
     out = Path(args.out)
     atomic_write_text(out / "goal_class.json", json.dumps({"segmenter": str(soim.path), "episodes": args.episodes,
                                                            "set": args.set_name, "results": results}, indent=2))
+    for split, per_sigma in results.items():  # the episodes each sigma changes, for `episodes select --ids @FILE`
+        for res in per_sigma[1:]:
+            ids = changed(per_sigma[0], res)["episodes"]
+            atomic_write_text(out / f"changed_{split}_sigma{res['sigma']:g}.txt", "".join(f"{i}\n" for i in ids))
     text = markdown(results, f"The goal's class from I^g: {args.episodes} {args.set_name}")
     atomic_write_text(out / "goal_class.md", text)
     print(text)

@@ -34,13 +34,18 @@ def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
     return float(greater / (len(pos) * len(neg)))
 
 
+#: The centre weight of the lab's label for a goal-camera frame's class (the agent's rule as it stood when the
+#: encoders were measured; the agent's own goal_class_sigma is chosen apart, on tune's goal images).
+LABEL_SIGMA = 0.5
+
+
 def _goal_class(frame) -> str | None:
     from splatsearch.agent import goal_class_of
 
     from .soim import true_instances
 
     dets = [Detection(c, 1.0, box_of_mask(m), m) for c, m in true_instances(frame, 1) if c in GOAL_CLASSES]
-    return goal_class_of(dets, frame.semantic.shape)
+    return goal_class_of(dets, frame.semantic.shape, LABEL_SIGMA)
 
 
 def goal_aucs(frames, encoder, min_pixels: int = 200, ahead_m: float | None = None) -> dict[str, list[float]]:

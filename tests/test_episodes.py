@@ -270,3 +270,23 @@ def test_an_episode_picture_says_why_the_agent_stopped_and_where_it_was_stuck(da
     finally:
         sim.close()
     assert (with_ring == STUCK).all(axis=-1).sum() > 20 and not (without == STUCK).all(axis=-1).any()
+
+
+def test_select_writes_the_named_episodes_as_a_dataset_and_names_an_unknown_id(tmp_path, capsys):
+    from splatsearch.cli import main
+    from splatsearch.sim.episodes import load_episodes
+
+    assert main(["episodes", "generate", "--split", "val", "--scenes", "0:2", "--per-scene", "2", "--seed", "0",
+                 "--out", str(tmp_path / "all")]) == 0
+    every = load_episodes(tmp_path / "all", "val")
+    ids = [f"{every[i].scene_id}#{every[i].episode_id}" for i in (3, 0)]
+    (tmp_path / "ids.txt").write_text("\n".join(ids) + "\n")
+    assert main(["episodes", "select", "--episodes", str(tmp_path / "all"), "--split", "val", "--ids",
+                 "@" + str(tmp_path / "ids.txt"), "--out", str(tmp_path / "some")]) == 0
+    some = load_episodes(tmp_path / "some", "val")
+    assert sorted(f"{e.scene_id}#{e.episode_id}" for e in some) == sorted(ids)
+    assert [e for e in every if f"{e.scene_id}#{e.episode_id}" in ids] == some  # the same episodes, whole
+    capsys.readouterr()
+    assert main(["episodes", "select", "--episodes", str(tmp_path / "all"), "--split", "val", "--ids",
+                 "embedded/val/9#0", "--out", str(tmp_path / "none")]) == 2
+    assert "holds no episode embedded/val/9#0" in capsys.readouterr().err

@@ -69,9 +69,9 @@ def test_goal_class_is_the_largest_instance_near_the_centre():
         return Detection(cat, 1.0, (x0, y0, x1, y1), m)
 
     centre, corner = det("chair", 40, 60, 40, 60), det("table", 0, 22, 0, 22)  # 400 px vs 484 px
-    assert goal_class_of([corner, centre], (100, 100)) == "chair"
-    assert goal_class_of([corner, det("chair", 45, 55, 45, 55)], (100, 100)) == "table"  # 100 px: too small
-    assert goal_class_of([], (100, 100)) is None
+    assert goal_class_of([corner, centre], (100, 100), 0.5) == "chair"
+    assert goal_class_of([corner, det("chair", 45, 55, 45, 55)], (100, 100), 0.5) == "table"  # 100 px: too small
+    assert goal_class_of([], (100, 100), 0.5) is None
     assert goal_class_of([corner, det("chair", 45, 55, 45, 55)], (100, 100), sigma=0.15) == "chair"  # nearer wins
 
 
@@ -232,3 +232,5 @@ def test_perception_goal_class_scores_each_sigma_over_a_protocol_set(tmp_path, c
         assert r["wrong"] == sum(x["detected"] != x["category"] for x in r["rows"])
     table = [ln for ln in (tmp_path / "gc" / "goal_class.md").read_text().splitlines() if ln.startswith("| val |")]
     assert len(table) == 2 and table[0].endswith("| 0 (0 / 0 / 0) |")
+    ids = (tmp_path / "gc" / "changed_val_sigma0.15.txt").read_text().split()
+    assert ids == [a["episode"] for a, b in zip(result[0]["rows"], result[1]["rows"]) if a["detected"] != b["detected"]]
