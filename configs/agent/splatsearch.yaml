@@ -9,7 +9,8 @@
 nvsm_views: hybrid
 # the goal's class is detected in the goal image by SOIM's detector (the paper, Mod-IIN: IIN gives only the goal
 # image); `goal_class: episode` takes the episode's category instead, for comparison (issue 28). Not chosen by
-# measurement: the task's input. Its error on tune val_hard (val homes 0:50): 11 of 100 goal images (docs/perception.md)
+# measurement: the task's input. Its error on tune val_hard (val homes 0:50): 9 of 100 goal images at the rule's
+# goal_class_sigma 0.15, chosen on tune (docs/perception.md)
 goal_class: detected
 # ours: FEM also scores the robot's frame at every sighting of a candidate, beside NVSM's views when NVSM is
 # due (every f_O new viewpoints). The paper scores NVSM's views only; chosen on the old bench's set A (val_hard,
