@@ -68,7 +68,7 @@ def markdown(results: dict[str, list[dict]], title: str) -> str:
              "changed vs the first sigma (fixed / broken / still wrong) |", "|---|---|---|---|---|---|---|"]
     for split, per_sigma in results.items():
         for res in per_sigma:
-            c = changed(per_sigma[0], res)
+            c = res["changed"]
             lines.append(f"| {split} | {res['sigma']:g} | {res['wrong']} | {res['episodes']} | "
                          f"{res['error_rate']:.3f} | {res['none_detected']} | "
                          f"{c['changed']} ({c['fixed']} / {c['broken']} / {c['still_wrong']}) |")
@@ -84,15 +84,18 @@ def goal_class(args: argparse.Namespace) -> int:
     for split in args.splits:
         episodes, _ = split_episodes(args.episodes, args.set_name, split)
         detected = goal_image_detections(soim, episodes)
-        results[split] = [goal_class_errors(detected, s) for s in args.sigmas]
+        per_sigma = [goal_class_errors(detected, s) for s in args.sigmas]
+        for res in per_sigma:  # against the first sigma, once: the table's column and the id files below
+            res["changed"] = changed(per_sigma[0], res)
+        results[split] = per_sigma
         print(f"{split}: {len(episodes)} goal images", file=sys.stderr)
     out = Path(args.out)
     atomic_write_text(out / "goal_class.json", json.dumps({"segmenter": str(soim.path), "episodes": args.episodes,
                                                            "set": args.set_name, "results": results}, indent=2))
     for split, per_sigma in results.items():  # the episodes each sigma changes, for `episodes select --ids @FILE`
         for res in per_sigma[1:]:
-            ids = changed(per_sigma[0], res)["episodes"]
-            atomic_write_text(out / f"changed_{split}_sigma{res['sigma']:g}.txt", "".join(f"{i}\n" for i in ids))
+            atomic_write_text(out / f"changed_{split}_sigma{res['sigma']:g}.txt",
+                              "".join(f"{i}\n" for i in res["changed"]["episodes"]))
     text = markdown(results, f"The goal's class from I^g: {args.episodes} {args.set_name}")
     atomic_write_text(out / "goal_class.md", text)
     print(text)

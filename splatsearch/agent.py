@@ -68,8 +68,9 @@ class AgentConfig:
     # splatsearch preset detects it (issue 28)
     goal_class: str = "episode"
     # ours: how near the image centre a detection must sit to name the goal's class (goal_class_of's sigma, over
-    # the half diagonal). Chosen on tune (docs/perception.md, `perception goal-class`): 0.15 names the wrong class
-    # for 9 of 100 val_hard and 0 of 50 val goal images, against 11 and 7 at 0.5 (a monitor lost to its table)
+    # the half diagonal). Chosen on tune, val homes 0:50 (docs/perception.md, `perception goal-class`): 0.15 names
+    # the wrong class for 9 of 100 val_hard and 0 of 50 val goal images, against 11 and 7 at 0.5 (a monitor lost to
+    # its table)
     goal_class_sigma: float = 0.15
     camera_height_m: float = 0.88  # the camera above the floor (habitat IIN); AgentFactory checks the simulator's
     look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / planner.turn_deg - 1 turns
