@@ -70,7 +70,9 @@ def register_eval(sub) -> None:
     i.add_argument("--methods", default="vcicn,vae,telea,none",
                    help="comma list of vcicn (the checkpoint), vae (the targets through the checkpoint's VAE alone: "
                         "the ceiling of any fill in its latent space), telea and ns (OpenCV's Telea and Navier-Stokes "
-                        "inpainting), none (the raw render) (default: vcicn,vae,telea,none)")
+                        "inpainting), view0 (each hole takes view 0's pixel at the same position: what the "
+                        "reference holds there, with no correspondence), none (the raw render) "
+                        "(default: vcicn,vae,telea,none)")
     i.add_argument("--limit", type=positive_int, default=None, help="at most N samples")
     add_config_args(i, "eval", "default", "eval.inpaint:InpaintEvalConfig")
     i.set_defaults(func=inpaint)

@@ -1,12 +1,14 @@
 """Offline inpainting evaluation: does a VCICN checkpoint complete sparse 3DGS renders better than
 classical inpainting or none, and does it change what FEM decides?
 
-For each held-out harvested sample, views 1..N_R are completed by each method (``vcicn``: the
-checkpoint's pipeline; ``telea`` / ``ns``: OpenCV's Telea and Navier-Stokes inpainting; ``none``: the
-raw render). Against the simulator target: PSNR and SSIM on the masked pixels and on the whole image
-(masked SSIM takes its window statistics from masked pixels only). Multi-view consistency: how well
-each completed pixel agrees with the neighbouring view's pixel of the same surface point, found with
-the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`, dB).
+For each held-out harvested sample, views 1..N_R are completed by each method (``vcicn``: the checkpoint's
+pipeline; ``telea`` / ``ns``: OpenCV's Telea and Navier-Stokes inpainting; ``view0``: each hole takes view 0's
+pixel at the same image position, what the reference holds where the holes are without any correspondence (the
+views are centred on the object); ``none``: the raw render). Against the simulator target: PSNR and SSIM on
+the masked pixels and on the whole image (masked SSIM takes its window statistics from masked pixels only).
+Multi-view consistency: how well each completed pixel agrees with the neighbouring view's pixel of the same
+surface point, found with the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`,
+dB).
 
 The task metrics are FEM's (paper IV.E), with the matcher, colour gate and tau_m of an agent preset
 (``agent``, the full agent's by default): s_max = max_i E(I^g, v_i) over views 0..N_R (view 0 the
@@ -33,7 +35,7 @@ from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95
 
 from .metrics import psnr, ssim, view_consistency
 
-METHODS = ("vcicn", "vae", "telea", "ns", "none")
+METHODS = ("vcicn", "vae", "telea", "ns", "view0", "none")
 METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches", "goal_matched",
            "rival_matches", "rival_matched")
 PAIRED = ("goal_matches", "goal_matched", "rival_matches", "rival_matched")  # compared with "none", sample by sample
@@ -106,6 +108,8 @@ def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
         flag = cv2.INPAINT_TELEA if method == "telea" else cv2.INPAINT_NS
         return np.stack([cv2.inpaint(r, m.astype(np.uint8) * 255, cfg.inpaint_radius, flag)
                          for r, m in zip(renders[1:], masks[1:])])
+    if method == "view0":
+        return np.where(masks[1:, ..., None], renders[0][None], renders[1:])
     if method == "vcicn":
         import torch
 

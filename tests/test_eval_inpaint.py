@@ -257,3 +257,15 @@ def test_swapped_references_give_each_sample_the_view_0_of_another():
         list(swapped_references(samples[:1]))
     with pytest.raises(UserError, match="differ in size"):
         list(swapped_references([samples[0], synthetic_sample(rng, "big", 4, 32)]))
+
+
+def test_view0_fills_each_hole_with_the_reference_pixel_at_its_position():
+    from train.synthetic import synthetic_sample
+
+    s = synthetic_sample(np.random.default_rng(0), "k", 4, 16)
+    assert s.masks[1:].any()
+    filled = complete("view0", s, None, InpaintEvalConfig())
+    for v in range(1, 4):
+        m = s.masks[v]
+        assert np.array_equal(filled[v - 1][m], s.renders[0][m])
+        assert np.array_equal(filled[v - 1][~m], s.renders[v][~m])
