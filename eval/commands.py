@@ -71,7 +71,9 @@ def register_eval(sub) -> None:
                    help="comma list of vcicn (the checkpoint), vae (the targets through the checkpoint's VAE alone: "
                         "the ceiling of any fill in its latent space), telea and ns (OpenCV's Telea and Navier-Stokes "
                         "inpainting), view0 (each hole takes view 0's pixel at the same position: what the "
-                        "reference holds there, with no correspondence), none (the raw render) "
+                        "reference holds there, with no correspondence), view0_warp (Telea, with view 0's pixel "
+                        "wherever view 0 sees the hole's surface point, by the simulator's depth: a bound on "
+                        "copying from the reference), none (the raw render) "
                         "(default: vcicn,vae,telea,none)")
     i.add_argument("--limit", type=positive_int, default=None, help="at most N samples")
     add_config_args(i, "eval", "default", "eval.inpaint:InpaintEvalConfig")

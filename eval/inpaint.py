@@ -4,7 +4,9 @@ classical inpainting or none, and does it change what FEM decides?
 For each held-out harvested sample, views 1..N_R are completed by each method (``vcicn``: the checkpoint's
 pipeline; ``telea`` / ``ns``: OpenCV's Telea and Navier-Stokes inpainting; ``view0``: each hole takes view 0's
 pixel at the same image position, what the reference holds where the holes are without any correspondence (the
-views are centred on the object); ``none``: the raw render). Against the simulator target: PSNR and SSIM on
+views are centred on the object); ``view0_warp``: Telea's fill, with view 0's pixel wherever view 0 sees the
+hole's surface point (the simulator's depth and the known poses: a bound on what copying from the reference can
+add); ``none``: the raw render). Against the simulator target: PSNR and SSIM on
 the masked pixels and on the whole image (masked SSIM takes its window statistics from masked pixels only).
 Multi-view consistency: how well each completed pixel agrees with the neighbouring view's pixel of the same
 surface point, found with the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`,
@@ -33,9 +35,9 @@ import numpy as np
 from splatsearch.errors import UserError
 from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95
 
-from .metrics import psnr, ssim, view_consistency
+from .metrics import correspondences, psnr, ssim, view_consistency
 
-METHODS = ("vcicn", "vae", "telea", "ns", "view0", "none")
+METHODS = ("vcicn", "vae", "telea", "ns", "view0", "view0_warp", "none")
 METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches", "goal_matched",
            "rival_matches", "rival_matched")
 PAIRED = ("goal_matches", "goal_matched", "rival_matches", "rival_matched")  # compared with "none", sample by sample
@@ -99,11 +101,21 @@ def swapped_references(samples):
         previous = sample
 
 
-def complete(method: str, sample, pipe, cfg: InpaintEvalConfig) -> np.ndarray:
-    """Views 1..N_R of ``sample`` completed by ``method``: (N_R - 1, H, W, 3) uint8."""
+def complete(method: str, sample, pipe, cfg: InpaintEvalConfig, depths: np.ndarray | None = None) -> np.ndarray:
+    """Views 1..N_R of ``sample`` completed by ``method``: (N_R - 1, H, W, 3) uint8. ``depths``: the true
+    z-depth of views 0..N_R, which ``view0_warp`` needs."""
     renders, masks = sample.renders, sample.masks
     if method == "none":
         return renders[1:].copy()
+    if method == "view0_warp":
+        if depths is None:
+            raise UserError(f"method view0_warp needs the simulator's depth of sample {sample.key}'s views: it runs "
+                            "on harvests of the embedded homes only")
+        out, poses, K = complete("telea", sample, pipe, cfg), sample.meta.poses, sample.meta.K
+        for i in range(1, len(renders)):
+            v, u, qv, qu = correspondences(masks[i], depths[i], poses[i], depths[0], poses[0], K)
+            out[i - 1][v, u] = renders[0][qv, qu]
+        return out
     if method in ("telea", "ns"):
         flag = cv2.INPAINT_TELEA if method == "telea" else cv2.INPAINT_NS
         return np.stack([cv2.inpaint(r, m.astype(np.uint8) * 255, cfg.inpaint_radius, flag)
@@ -345,7 +357,7 @@ def evaluate(data: str, out: Path, methods: list[str], pipe, cfg: InpaintEvalCon
             rival = oracle.rival(sample)
             goals = (oracle.goal_images(sample), oracle.goal_images(sample, rival) if rival is not None else [])
             truth = oracle.views(sample)
-            completions = {m: complete(m, sample, pipe, cfg) for m in methods}
+            completions = {m: complete(m, sample, pipe, cfg, truth[0]) for m in methods}
             scores = {m: score(views, sample, truth, goals, scorer) for m, views in completions.items()}
             rows += [{"key": sample.key, "method": m, **s} for m, s in scores.items()]
             if n < cfg.grid_samples:

@@ -48,30 +48,38 @@ def mean_psnr_ssim(pairs) -> tuple[float, float]:
     return float(np.mean([psnr(a, b) for a, b in pairs])), float(np.mean([ssim(a, b) for a, b in pairs]))
 
 
+def correspondences(pixels: np.ndarray, depth_i: np.ndarray, pose_i: np.ndarray, depth_j: np.ndarray,
+                    pose_j: np.ndarray, K: np.ndarray, depth_tolerance: float = 0.03):
+    """The pixels q of view j that see the surface points of ``pixels`` (H, W) bool of view i:
+    q = pi(K, T_j^-1 T_i P(p, z_i(p))) with poses T (4, 4, c2w) and true z-depths (H, W) (0 = none), kept
+    where z_j(q) is within ``depth_tolerance`` of the projected depth (visible). Returns (v, u, qv, qu)."""
+    from splatsearch.geometry import backproject, project
+
+    h, w = depth_i.shape
+    v, u = np.nonzero(pixels & (depth_i > 0))
+    uv, z = project(backproject(depth_i, K, pose_i, np.stack([u, v], 1)), pose_j, K)
+    with np.errstate(invalid="ignore"):
+        qu, qv = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+    ok = (z > 0) & (qu >= 0) & (qu < w) & (qv >= 0) & (qv < h)
+    qu, qv, z, u, v = qu[ok], qv[ok], z[ok], u[ok], v[ok]
+    seen = np.abs(depth_j[qv, qu] - z) <= depth_tolerance * z
+    return v[seen], u[seen], qv[seen], qu[seen]
+
+
 def view_consistency(views: np.ndarray, masks: np.ndarray, depths: np.ndarray, poses: np.ndarray, K: np.ndarray,
                      depth_tolerance: float = 0.03, data_range: float = 255.0) -> float:
     """Multi-view consistency (dB) of completed views (N, H, W, 3) uint8: PSNR between every completed
     pixel p of view i (``masks`` (N, H, W), True = completed) and the pixel q of view i +- 1 that sees the
-    same surface point, q = pi(K, T_j^-1 T_i P(p, z_i(p))) with the known poses T (N, 4, 4, c2w) and the
-    true z-depths (N, H, W) (0 = none), kept when z_j(q) is within ``depth_tolerance`` of the projected
-    depth (visible). A warping error (Lai et al. 2018) over completed pixels only: a hole left empty
-    disagrees with whatever the neighbour shows there; inf if they agree exactly, nan if no pair."""
-    from splatsearch.geometry import backproject, project
-
-    h, w = masks.shape[1:]
+    same surface point (:func:`correspondences`, known poses (N, 4, 4) and true z-depths (N, H, W)). A
+    warping error (Lai et al. 2018) over completed pixels only: a hole left empty disagrees with whatever
+    the neighbour shows there; inf if they agree exactly, nan if no pair."""
     sq_err, count = 0.0, 0
     for i in range(len(views)):
         for j in (i - 1, i + 1):
             if not 0 <= j < len(views):
                 continue
-            v, u = np.nonzero(masks[i] & (depths[i] > 0))
-            uv, z = project(backproject(depths[i], K, poses[i], np.stack([u, v], 1)), poses[j], K)
-            with np.errstate(invalid="ignore"):
-                qu, qv = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
-            ok = (z > 0) & (qu >= 0) & (qu < w) & (qv >= 0) & (qv < h)
-            qu, qv, z, u, v = qu[ok], qv[ok], z[ok], u[ok], v[ok]
-            seen = np.abs(depths[j][qv, qu] - z) <= depth_tolerance * z
-            d = views[i][v[seen], u[seen]].astype(np.float64) - views[j][qv[seen], qu[seen]].astype(np.float64)
+            v, u, qv, qu = correspondences(masks[i], depths[i], poses[i], depths[j], poses[j], K, depth_tolerance)
+            d = views[i][v, u].astype(np.float64) - views[j][qv, qu].astype(np.float64)
             sq_err, count = sq_err + float((d ** 2).sum()), count + d.size
     if count == 0:
         return math.nan

@@ -269,3 +269,23 @@ def test_view0_fills_each_hole_with_the_reference_pixel_at_its_position():
         m = s.masks[v]
         assert np.array_equal(filled[v - 1][m], s.renders[0][m])
         assert np.array_equal(filled[v - 1][~m], s.renders[v][~m])
+
+
+def test_view0_warp_copies_what_view_0_sees_and_leaves_the_rest_to_telea():
+    targets, depths, poses, K = _plane_views(n=3)
+    masks = np.zeros((3, 32, 32), bool)
+    masks[1:, 8:20, 4:14] = True   # seen by view 0 at u + 4 i
+    masks[1:, 22:30, 26:32] = True  # u + 4 i >= 32 for view 2 and partly view 1: view 0 does not see it
+    renders = targets.copy()
+    renders[masks] = 0
+    meta = SampleMeta("chair", "a photo of a chair", "import/test", 1, poses, K, np.zeros(3), 1.0, 0.5, "test")
+    sample = HarvestedSample("s", renders, masks, targets, meta)
+    cfg = InpaintEvalConfig()
+    warped, telea = complete("view0_warp", sample, None, cfg, depths), complete("telea", sample, None, cfg)
+    seen = np.zeros((2, 32, 32), bool)
+    seen[:, 8:20, 4:14] = True
+    seen[0, 22:30, 26:28] = True  # view 1's u + 4 < 32
+    assert np.array_equal(warped[seen], targets[1:][seen])  # the plane's texture, copied exactly
+    assert np.array_equal(warped[~seen], telea[~seen]) and not np.array_equal(telea[seen], targets[1:][seen])
+    with pytest.raises(UserError, match="depth"):
+        complete("view0_warp", sample, None, cfg)
