@@ -52,7 +52,8 @@ def bench(args: argparse.Namespace) -> int:
     if checkpoint is not None:
         results["checkpoint"] = str(checkpoint)
         steps = [int(x) for x in args.inference_steps.split(",")]
-        results.update(checkpoint_inference_seconds(checkpoint, steps, args.seed))
+        sizes = None if args.resolutions is None else [int(x) for x in args.resolutions.split(",")]
+        results.update(checkpoint_inference_seconds(checkpoint, steps, args.seed, sizes))
         if args.ceiling_data is not None:
             results.update(vae_ceiling(checkpoint, args.ceiling_data))
     _print_table(results)
@@ -148,19 +149,28 @@ def inference_seconds(seed: int) -> float:
     return call_seconds(VCICNPipeline(**build_components(cfg)), cfg.resolution, 20, 7.5, seed)
 
 
-def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, repeats: int = 3) -> dict:
-    """Fastest of ``repeats`` 8-view calls of the pipeline in ``folder``, at its resolution, for each DDIM
-    step count, with the agent's guidance scale; keyed ``inference_s_checkpoint_<res>px_<n>steps``."""
+def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, resolutions: list[int] | None = None,
+                                 repeats: int = 3) -> dict:
+    """Fastest of ``repeats`` 8-view calls of the pipeline in ``folder``, at each of ``resolutions`` (default:
+    the checkpoint's) and each DDIM step count, with the agent's guidance scale; keyed
+    ``inference_s_checkpoint_<res>px_<n>steps``."""
     from splatsearch.agents import load_agent_config
     from splatsearch.vcicn.config import latent_factor
     from splatsearch.vcicn.pipeline import VCICNPipeline
 
     pipe = VCICNPipeline.from_pretrained(folder)
-    res = pipe.unet.config.sample_size * latent_factor(pipe.vae.config)
+    factor = latent_factor(pipe.vae.config)
+    step = factor * 2 ** (len(pipe.unet.config.block_out_channels) - 1)  # the VAE's factor, the UNet's downsamples
+    resolutions = resolutions or [pipe.unet.config.sample_size * factor]
+    for res in resolutions:
+        if res % step:
+            raise UserError(f"--resolutions {res}: not a multiple of {step}, the view size this checkpoint's "
+                            "VAE and UNet divide without remainder")
     guidance = load_agent_config("splatsearch").vcicn.guidance_scale
     out = {"checkpoint_guidance_scale": guidance}
-    for n in steps:
-        out[f"inference_s_checkpoint_{res}px_{n}steps"] = call_seconds(pipe, res, n, guidance, seed, repeats)
+    for res in resolutions:
+        for n in steps:
+            out[f"inference_s_checkpoint_{res}px_{n}steps"] = call_seconds(pipe, res, n, guidance, seed, repeats)
     return out
 
 

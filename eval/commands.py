@@ -220,6 +220,9 @@ def register_vcicn(subparsers) -> None:
                        help="VCICN folder whose 8-view inference is timed (default: the shipped one)")
     bench.add_argument("--inference-steps", default="20,10,5",
                        help="DDIM step counts timed on the checkpoint (default: 20,10,5)")
+    bench.add_argument("--resolutions", default=None,
+                       help="comma list of view sizes (px) the checkpoint's call is timed at, e.g. 128,256 "
+                            "(default: the checkpoint's own)")
     sample = Path(__file__).resolve().parents[1] / "tests" / "data" / "vcicn_heldout_sample.tar"
     bench.add_argument("--ceiling-data", default=str(sample) if sample.exists() else None,
                        help="harvested samples whose targets go through the checkpoint's VAE alone: the ceiling of "

@@ -96,3 +96,17 @@ def test_the_vae_ceiling_of_the_shipped_checkpoint_on_the_held_out_views():
     holes = sample.masks[1:]
     np.testing.assert_array_equal(filled[holes], recon[1:][holes])
     np.testing.assert_array_equal(filled[~holes], sample.renders[1:][~holes])
+
+
+def test_the_bench_times_the_shipped_call_at_the_sizes_asked_and_refuses_one_it_cannot_divide():
+    """``vcicn bench --resolutions 128,256`` (issue 27: what 256 px costs): one key per size and step count,
+    the larger call the slower; a size the VAE and UNet cannot divide is refused with the multiple to use."""
+    from eval.bench_vcicn import checkpoint_inference_seconds
+    from splatsearch.errors import UserError
+
+    out = checkpoint_inference_seconds(str(SHIPPED_VCICN), [1], 0, [64, 128], repeats=1)
+    assert set(out) == {"checkpoint_guidance_scale", "inference_s_checkpoint_64px_1steps",
+                        "inference_s_checkpoint_128px_1steps"}
+    assert out["inference_s_checkpoint_128px_1steps"] > out["inference_s_checkpoint_64px_1steps"] > 0
+    with pytest.raises(UserError, match="not a multiple of 16"):
+        checkpoint_inference_seconds(str(SHIPPED_VCICN), [1], 0, [100], repeats=1)
