@@ -10,6 +10,7 @@ worked example; a rerun resumes where it stopped.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import shlex
 import subprocess
@@ -18,6 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from splatsearch.errors import UserError
 from splatsearch.stats import format_ci
 
 REPO = Path(__file__).resolve().parents[1]
@@ -131,6 +133,7 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         f"VCICN, last loss {last:.4f}; curve: "
         f"{out / 'loss_curve.png'}", "",
         "## Offline inpainting (held-out home)", "", inpaint, "", inpaint_note(methods, cfg, manifest["samples"]), "",
+        *shipped_scores(),
         f"Grids: {out / 'eval' / 'grids'}", "",
         f"## Navigation: the same {cfg.navigate_limit} val_hard episodes for {' and '.join(NAVIGATE_AGENTS)}", "",
         *navigation,
@@ -153,6 +156,22 @@ def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:
         text += (f" The targets through VCICN's VAE alone score {methods['vae']['psnr_masked']:.1f} dB there: no "
                  "fill in its latent space can do better.")
     return text
+
+
+def shipped_scores(card: Path | None = None) -> list[str]:
+    """What the checkpoint shipped in the package (the one ``navigate`` takes without ``--checkpoint``) scores on
+    its held-out homes: the first table of its model card's Evaluation section, read from the card (issue 27)."""
+    from splatsearch.layout import SHIPPED_VCICN
+
+    card = card or SHIPPED_VCICN / "MODEL_CARD.md"
+    section = card.read_text().split("\n## Evaluation", 1)
+    lines = section[1].split("\n## ", 1)[0].splitlines() if len(section) == 2 else []
+    start = next((i for i, ln in enumerate(lines) if ln.startswith("|")), None)
+    if start is None:
+        raise UserError(f"{card} has no table under '## Evaluation': restore the model card from the repository")
+    table = list(itertools.takewhile(lambda ln: ln.startswith("|"), lines[start:]))
+    return [f"The checkpoint shipped in the package, which `navigate` takes when no --checkpoint is given, scores "
+            f"on its held-out homes (from {card}, which says how it was trained and measured):", "", *table, ""]
 
 
 def navigation_note(episodes: list[dict], cfg: QuickstartConfig) -> list[str]:

@@ -57,3 +57,21 @@ def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_m
     assert "embedded/val/1 episode 0: success after 180 steps, 0.05 m from the goal" in text
     assert "### frontier_greedy\n\nSR 0.000" in text and "### splatsearch (with the checkpoint)\n\nSR 0.500" in text
     assert "not expected to beat Telea" in text and "16.2 dB for VCICN and 18.5 dB for Telea" in text
+    assert "| VCICN, 5 DDIM steps |" in text  # the shipped checkpoint's scores, from its card
+
+
+def test_summary_quotes_the_shipped_checkpoints_held_out_scores_from_its_card(tmp_path):
+    """Issue 27: the quickstart's summary says what the shipped model scores, read from its model card (the
+    Evaluation section's first table), so a new card's numbers reach it; a card without one is refused."""
+    from eval.quickstart import shipped_scores
+    from splatsearch.errors import UserError
+
+    text = "\n".join(shipped_scores())
+    assert "| VCICN, 5 DDIM steps | 18.33" in text and "| Telea | 19.58" in text and "Navier" in text
+    card = tmp_path / "MODEL_CARD.md"
+    card.write_text("# x\n\n## Evaluation\n\nwords\n\n| a | b |\n|---|---|\n| 1 | 2 |\n\nmore\n\n| c |\n"
+                    "\n## Next\n| d |\n")
+    assert shipped_scores(card)[2:5] == ["| a | b |", "|---|---|", "| 1 | 2 |"] and shipped_scores(card)[5] == ""
+    card.write_text("# x\n\n## Evaluation\n\nno table\n\n## Next\n\n| d |\n")
+    with pytest.raises(UserError, match="no table under '## Evaluation'"):
+        shipped_scores(card)
