@@ -57,6 +57,35 @@ def write_split(root: Path, split: str, scenes: range, per_scene: int, seed: int
     return total
 
 
+def write_twins(root: Path, split: str, twin: str, scenes: range, per_scene: int, seed: int,
+                cfg: EpisodesCommandConfig) -> int:
+    """``root/val`` and ``root/val_hard``, the second re-sampling the first's goal images episode by episode
+    (:func:`~splatsearch.sim.episode_generation.generate_twins`), one content file per home in each; resumes
+    (a home whose two files exist is kept). Returns the val episodes written."""
+    from tqdm import tqdm
+
+    from splatsearch.config import save_config
+    from splatsearch.sim.episode_generation import generate_twins
+    from splatsearch.sim.episodes import save_scene_episodes, scene_basename, write_split_index
+
+    if (split, twin) != ("val", "val_hard"):
+        raise UserError(f"a protocol split can only be val_hard re-sampled from val (got {twin} twin_of {split})")
+    for s in (split, twin):
+        save_config(cfg, root / s, "episodes_config.yaml")
+        write_split_index(root, s)
+    total = 0
+    for index in tqdm(scenes, desc=f"{split} + {twin} homes"):
+        scene_id = f"embedded/{split}/{index}"
+        paths = [root / s / "content" / f"{scene_basename(scene_id)}.json.gz" for s in (split, twin)]
+        if all(p.exists() for p in paths):
+            continue
+        val, hard = generate_twins(scene_id, per_scene, seed, cfg.sim, cfg.episodes)
+        save_scene_episodes(hard, paths[1])
+        save_scene_episodes(val, paths[0])
+        total += len(val)
+    return total
+
+
 def protocol(args: argparse.Namespace) -> int:
     """Every split of the protocol's sets (``--sets``, default all) under ``<out>/<set>/<split>``, each
     checked against the protocol's hash; a mismatch is an error naming the split (the bench refuses it).
@@ -68,16 +97,22 @@ def protocol(args: argparse.Namespace) -> int:
     proto = load_protocol(args.protocol)
     names = [s for s in args.sets.split(",") if s] if args.sets else list(proto.sets)
     generate_here = args.regenerate or proto.episodes is None
-    # the protocol's episodes: the default preset (read only when they are generated here)
-    cfg = load_config(EpisodesCommandConfig, "episodes", "default") if generate_here else None
+    # the protocol's episode preset (read only when they are generated here)
+    cfg = load_config(EpisodesCommandConfig, "episodes", proto.generator) if generate_here else None
     rows = ["| set | split | homes | per home | seed | episodes | sha256 | protocol's |", "|" + "---|" * 8]
     bad = []
     for name in names:
-        for split, spec in proto.split_specs(name).items():
-            if generate_here:
-                write_split(set_folder(args.out, name), split, spec.scenes, spec.per_scene, spec.seed, cfg)
-            else:
+        specs = proto.split_specs(name)
+        twins = {spec.twin_of: split for split, spec in specs.items() if spec.twin_of}
+        for split, spec in specs.items():
+            if not generate_here:
                 copy_split(set_folder(proto.episodes, name) / split, set_folder(args.out, name) / split)
+            elif split in twins:
+                write_twins(set_folder(args.out, name), split, twins[split], spec.scenes, spec.per_scene, spec.seed,
+                            cfg)
+            elif not spec.twin_of:
+                write_split(set_folder(args.out, name), split, spec.scenes, spec.per_scene, spec.seed, cfg)
+        for split, spec in specs.items():
             episodes, got = split_episodes(args.out, name, split)
             ok = got == spec.sha256
             bad += [] if ok else [f"{name}/{split}"]

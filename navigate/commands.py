@@ -168,7 +168,7 @@ def report(args: argparse.Namespace) -> int:
     protocol. A table whose cells lack some of the set's episodes says so at its top, and ``--doc`` refuses it."""
     import json
 
-    from .protocol import load_protocol
+    from .protocol import load_protocol, protocol_of_cells
     from .tables import update_doc, write_bench_tables
 
     out = Path(args.out)
@@ -177,7 +177,8 @@ def report(args: argparse.Namespace) -> int:
     protocol_file = meta.get("protocol_file")
     expected, table_agents, default = None, (), BASELINE
     if table:
-        proto = load_protocol(protocol_file if protocol_file and Path(protocol_file).is_file() else None)
+        hashes = {json.loads(p.read_text()).get("episodes_sha256") for p in out.glob("*/*/provenance.json")}
+        proto = protocol_of_cells(protocol_file, meta.get("protocol") or load_protocol().table(table).set, hashes)
         spec = proto.table(table)
         default, table_agents = spec.baseline, spec.agents
         expected = proto.split_specs(meta.get("protocol") or spec.set)

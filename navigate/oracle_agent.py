@@ -1,19 +1,19 @@
 """The oracle agent: follows the shortest action sequence to the goal's view points and stops.
 
 It reads the simulator's navigability and the episode's view points (privileged), and plans with
-A* over the agent's reachable lattice of (position, heading) states, actions costing one step and
-the FMM geodesic distance as the heuristic. SR = 1.0 and SPL close to 1 are what it must reach: less
+A* over the agent's reachable lattice of (position, heading) states
+(:func:`splatsearch.sim.lattice.lattice_path`). SR = 1.0 and SPL close to 1 are what it must reach: less
 is a bug in the simulator, the episodes or the metrics.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 
 from splatsearch import geometry
+from splatsearch.sim.lattice import lattice_path
 from splatsearch.task import Action, EpisodeReport
 
 from .metrics import SUCCESS_DISTANCE
@@ -32,7 +32,7 @@ class OracleFactory:
 class OracleAgent:
     name = "oracle"
 
-    def __init__(self, sim, episode, success_distance: float = SUCCESS_DISTANCE, max_expansions: int = 100_000,
+    def __init__(self, sim, episode, success_distance: float = SUCCESS_DISTANCE, max_expansions: int = 400_000,
                  greed: float = 1.3):
         self.sim, self.success_distance, self.max_expansions = sim, success_distance, max_expansions
         self.greed = greed  # weighted A*: a little suboptimality for far fewer expansions
@@ -50,45 +50,10 @@ class OracleAgent:
     def episode_report(self) -> EpisodeReport:
         return EpisodeReport()
 
-    def _reached(self, xz) -> bool:
-        return self.sim.nav.geodesic_distance(xz, self.ends) < self.success_distance
-
     def _search(self, xz: np.ndarray, yaw: float) -> list[Action]:
-        nav, step = self.sim.nav, self.sim.forward_step_m
-        turn = math.radians(self.sim.turn_deg)
-        n_head = int(round(2 * math.pi / turn))
-
-        def h(p):
-            r, c = nav.to_cell(p)
-            d = self.field[r, c] if nav.inside(r, c) else math.inf
-            return max(d - self.success_distance, 0.0) / step
-
-        start = (xz, 0)
-        key = lambda p, k: (round(p[0], 4), round(p[1], 4), k % n_head)  # noqa: E731
-        frontier = [(h(xz), 0, 0, start)]
-        parents = {key(xz, 0): None}
-        tie = 0
-        while frontier and tie < self.max_expansions:
-            _, g, _, (p, k) = heapq.heappop(frontier)
-            if self._reached(p):
-                actions, node = [], key(p, k)
-                while parents[node] is not None:
-                    node, a = parents[node]
-                    actions.append(a)
-                return actions[::-1] + [Action.STOP]
-            fwd = geometry.yaw_forward(yaw + k * turn)[[0, 2]]
-            moves = [(Action.TURN_LEFT, p, k + 1), (Action.TURN_RIGHT, p, k - 1)]
-            q = p + step * fwd
-            if nav.segment_free(p, q):
-                moves.append((Action.MOVE_FORWARD, q, k))
-            for a, q, kk in moves:
-                kq = key(q, kk)
-                if kq in parents:
-                    continue
-                parents[kq] = (key(p, k), a)
-                tie += 1
-                heapq.heappush(frontier, (g + 1 + self.greed * h(q), g + 1, tie, (q, kk % n_head)))
-        return [Action.STOP]  # unreachable: give up where we are
+        path = lattice_path(self.sim.nav, xz, yaw, self.ends, self.sim.forward_step_m, self.sim.turn_deg,
+                            self.success_distance, self.max_expansions, self.greed, self.field)
+        return path or [Action.STOP]  # unreachable: give up where we are
 
     def act(self, obs) -> Action:
         s = self.sim.state

@@ -28,17 +28,22 @@ PROTOCOL_FILE = CONFIG_ROOT / "bench" / "protocol.yaml"
 
 @dataclass(frozen=True)
 class SplitSpec:
-    """One split of a set: ``episodes generate --split S --scenes A:B --per-scene K --seed N`` and its hash."""
+    """One split of a set: ``episodes generate --split S --scenes A:B --per-scene K --seed N`` and its hash.
+    ``twin_of`` (version 4 on): the split whose episodes this one re-samples the goal images of (val_hard of
+    val, as the paper builds HM3D-val-hard), so every episode has a twin there with the same start and goal
+    object; ``count``: the episodes the split holds, where generation drops some (a goal with no hard image)."""
 
     split: str
     scenes: range
     per_scene: int
     seed: int
     sha256: str
+    twin_of: str | None = None
+    count: int | None = None
 
     @property
     def episodes(self) -> int:
-        return len(self.scenes) * self.per_scene
+        return len(self.scenes) * self.per_scene if self.count is None else self.count
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,7 @@ class Protocol:
     agent_set: tuple[str, ...]  # agent overrides of every table
     tables: dict[str, Table] = field(default_factory=dict)
     episodes: Path | None = None  # the shipped episode files (version 2 on), or None: generate them
+    generator: str = "default"  # the configs/episodes preset that generates them (version 4: protocol_v4)
 
     def split_specs(self, set_name: str) -> dict[str, SplitSpec]:
         if set_name not in self.sets:
@@ -83,21 +89,44 @@ def load_protocol(path: str | os.PathLike | None = None) -> Protocol:
         sets, purposes = {}, {}
         for name, s in d["sets"].items():
             purposes[name] = str(s.get("purpose", ""))
-            sets[name] = {split: SplitSpec(split, parse_range(str(v["scenes"])), int(v["per_scene"]), int(v["seed"]),
-                                           str(v["sha256"]))
-                          for split, v in s.items() if split != "purpose"}
+            specs = {split: v for split, v in s.items() if split != "purpose"}
+            sets[name] = {split: _split_spec(split, v, specs) for split, v in specs.items()}
         tables = {str(k): Table(str(k), str(t["set"]), str(t["baseline"]), tuple(t["agents"]))
                   for k, t in (d.get("tables") or {}).items()}
         bench = d.get("bench") or {}
         proto = Protocol(int(d["version"]), p, sets, purposes, str(bench.get("config", "default")),
                          tuple(bench.get("agent_set") or ()), tables,
-                         p.parent / str(d["episodes"]) if d.get("episodes") else None)
+                         p.parent / str(d["episodes"]) if d.get("episodes") else None,
+                         str(d.get("generator", "default")))
     except (KeyError, TypeError, ValueError, AttributeError, yaml.YAMLError) as e:
         raise UserError(f"{p} is not a bench protocol file ({type(e).__name__}: {e}); see {PROTOCOL_FILE}") from None
     if proto.episodes is not None and not proto.episodes.is_dir():
         raise UserError(f"{p} ships its episodes in {proto.episodes}, which does not exist: restore that folder "
                         "from the checkout")
     return proto
+
+
+def protocol_of_cells(recorded: str | None, set_name: str, hashes: set[str]) -> Protocol:
+    """The protocol a bench folder ran under: of its recorded file (where it still exists) and the shipped
+    ones (``configs/bench/protocol*.yaml``: today's and earlier versions kept for their cells), the first whose
+    set ``set_name`` holds episodes of ``hashes`` (the cells' episode hashes); else the recorded file, else
+    today's."""
+    shipped = sorted(PROTOCOL_FILE.parent.glob("protocol*.yaml"))
+    candidates = [Path(recorded)] if recorded and Path(recorded).is_file() else []
+    for path in [*candidates, *shipped]:
+        proto = load_protocol(path)
+        if set_name in proto.sets and hashes & {spec.sha256 for spec in proto.sets[set_name].values()}:
+            return proto
+    return load_protocol(candidates[0] if candidates else None)
+
+
+def _split_spec(split: str, v: dict, specs: dict) -> SplitSpec:
+    """A split of the protocol file; a twin takes its homes, count per home and seed from the split it twins."""
+    twin = v.get("twin_of")
+    src = specs[twin] if twin else v
+    count = v.get("episodes")
+    return SplitSpec(split, parse_range(str(src["scenes"])), int(src["per_scene"]), int(src["seed"]), str(v["sha256"]),
+                     str(twin) if twin else None, int(count) if count is not None else None)
 
 
 def set_folder(root: str | os.PathLike, set_name: str) -> Path:

@@ -37,9 +37,12 @@ def doc_markers(table: str | None = None) -> tuple[str, str]:
 
 
 #: The paper's numbers (its Tables II and III: HM3D-val SR, SPL, HM3D-val-hard SR, SPL) for our agents
-#: that stand for its rows: Mod-IIN is our frontier_greedy.
+#: that stand for its rows (the comparison systems' presets: configs/agent/mod_iin.yaml, gaussnav, ieve). UniGoal
+#: has no agent here (it needs an LLM): the report marks its row.
 PAPER = {
-    "II": {"frontier_greedy": ("Mod-IIN", 0.5610, 0.2330, 0.2200, 0.1354),
+    "II": {"mod_iin": ("Mod-IIN", 0.5610, 0.2330, 0.2200, 0.1354),
+           "gaussnav": ("GaussNav", 0.5400, 0.0673, 0.4900, 0.0428),
+           "ieve": ("IEVE", 0.6600, 0.2735, 0.5800, 0.1932),
            "splatsearch": ("SplatSearch", 0.7000, 0.3740, 0.6300, 0.2675)},
     "III": {"no_nvsm": ("w/o NVSM", 0.6200, 0.2863, 0.4300, 0.1712),
             "no_vcicn": ("w/o VCICN", 0.6500, 0.3174, 0.5800, 0.2204),
@@ -52,6 +55,8 @@ PAPER = {
             "splatsearch": ("SplatSearch", 0.7000, 0.3740, 0.6300, 0.2675)},
 }
 PAPER_SPLITS = ("val", "val_hard")  # the paper's HM3D-val and HM3D-val-hard columns
+#: The paper's rows that no agent here stands for, with why; the report lists them under the table's agents.
+PAPER_NOT_RUN = {"II": {"UniGoal": ((0.6900, 0.2837, 0.5900, 0.1738), "not run here: needs an LLM")}}
 
 
 @dataclass
@@ -193,18 +198,25 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
             if a != baseline and s in cells.get(baseline, {}):
                 summary[a][s]["paired"] = {"baseline": baseline,
                                            **paired_differences(cells[a][s].rows, cells[baseline][s].rows)}
+    twins = {split: spec.twin_of for split, spec in (expected or {}).items() if spec.twin_of}
+    for a in cells:
+        for split, twin in twins.items():
+            if split in cells[a] and twin in cells[a]:
+                summary[a][split]["twin_drop"] = {"from": twin, **paired_differences(cells[a][twin].rows,
+                                                                                      cells[a][split].rows)}
     lacking = missing_episodes(cells, table_agents, expected) if expected else []
     lines = ["**Partial, not a result:** these cells do not hold the protocol set's episodes yet ("
              + "; ".join(lacking) + "). No number below is to be read or published until every cell is whole; "
              "`navigate bench` resumes them.", ""] if lacking else []
     paper = PAPER.get(table or "", {})
     lines += [f"**Table {table}**, in the paper's layout, with the paper's numbers beside ours.", ""] if table else []
-    lines += _main_table(summary, agents, splits, paper)
+    lines += _main_table(summary, agents, splits, paper, PAPER_NOT_RUN.get(table or "", {}))
     lines += ["", "[low, high]: 95% home-clustered bootstrap intervals (homes resampled with their episodes, BCa, "
               "9999 resamples, seed 0); (n) episodes, over (h) homes."
               + (" Paper: the paper's HM3D-val / HM3D-val-hard numbers for the row it stands for "
-                 "(Mod-IIN for frontier_greedy)." if paper else "")]
+                 "(each comparison system's stand-in: docs/baselines.md)." if paper else "")]
     lines += _paired_table(summary, agents, splits, baseline)
+    lines += _twin_drops(summary, agents, splits, paper)
     lines += _paper_orderings(summary, agents, baseline, paper)
     lines += _diagnostics(summary, agents, splits)
     rows = [r for c in cells.values() for cell in c.values() for r in cell.rows]
@@ -219,7 +231,7 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     return md, lacking
 
 
-def _main_table(summary: dict, agents: list[str], splits: list[str], paper: dict) -> list[str]:
+def _main_table(summary: dict, agents: list[str], splits: list[str], paper: dict, not_run: dict) -> list[str]:
     def sr_spl(c: dict | None) -> str:
         if c is None:
             return "- | -"
@@ -238,6 +250,9 @@ def _main_table(summary: dict, agents: list[str], splits: list[str], paper: dict
             p = paper.get(a)
             line += (f" {p[0]} | {p[1]:.2f} / {p[2]:.3f} | {p[3]:.2f} / {p[4]:.3f} |" if p else " - | - | - |")
         lines.append(line)
+    for row, (p, why) in not_run.items():
+        lines.append(f"| ({why}) | " + " | ".join("- | -" for _ in splits) +
+                     (f" | {row} | {p[0]:.2f} / {p[1]:.3f} | {p[2]:.2f} / {p[3]:.3f} |" if paper else " |"))
     return lines
 
 
@@ -253,6 +268,27 @@ def _paired_table(summary: dict, agents: list[str], splits: list[str], baseline:
         return lines + ["", f"No agent shares a split with {baseline}."]
     return lines + ["", "| agent | split | n paired (h) | ΔSR [95% CI] | wins / losses | McNemar p | ΔSPL [95% CI] |",
                     "|---|---|---|---|---|---|---|", *rows]
+
+
+def _twin_drops(summary: dict, agents: list[str], splits: list[str], paper: dict) -> list[str]:
+    """Each agent's SR and SPL on a split minus its twin split (protocol version 4: val minus val_hard over
+    twin episodes, which differ only in the goal image), paired, beside the paper's drop."""
+    rows = []
+    for a in agents:
+        for s in splits:
+            if d := summary[a].get(s, {}).get("twin_drop"):
+                p = paper.get(a)
+                rows.append(f"| {a} | {d['from']} - {s} | {d['n']} ({d['homes']}h) | {_signed_ci(d['success'])} | "
+                            f"{d['wins']} / {d['losses']} | {d['mcnemar_p']:.3f} | {_signed_ci(d['spl'])} | "
+                            f"{f'{p[1] - p[3]:+.2f}' if p else '-'} |")
+    if not rows:
+        return []
+    return ["", "The goal image's cost: each agent's SR and SPL on val minus val_hard over the twin episodes "
+            "(the same start and goal object, only the goal image re-sampled), paired, with the home-clustered 95% "
+            "interval; wins: succeeded on val only; losses: on val_hard only. Paper: its HM3D-val minus "
+            "HM3D-val-hard SR.", "",
+            "| agent | splits | n twins (h) | ΔSR [95% CI] | wins / losses | McNemar p | ΔSPL [95% CI] | paper ΔSR |",
+            "|---|---|---|---|---|---|---|---|", *rows]
 
 
 def ordering_verdict(paper_delta: float, ours: dict) -> str:

@@ -86,6 +86,14 @@ class AgentConfig:
     keep_frontier: bool = True
     keep_frontier_drop: float = 0.01
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
+    # IEVE's verification (Lei et al. 2024), a rule standing in for its learned switch policy: a candidate whose
+    # s_max reaches approach_min but not tau_m is approached (verify_distance, facing it) and matched again
+    # before the search goes on; 0 = off
+    approach_min: int = 0
+    # GaussNav (Lei et al.): explore the whole home first (nearest frontiers, no recognition), then render NVSM's
+    # views of every goal-class instance of D_O from the 3DGS map, score them with FEM and go to the best match
+    explore_first: bool = False
+    explore_max_steps: int = 0  # explore_first: localise after this many steps if frontiers are still left; 0 = never
     map_every: int = 1  # update the 3DGS map every N steps
     # what NVSM renders: "map" the 3DGS map (paper); ours: "reprojection" the object's RGB-D keyframes
     # warped into the cameras, "hybrid" reprojection with the map filling its holes; "simulator": the
@@ -167,6 +175,9 @@ class SplatSearchAgent:
             raise ValueError(f"nvsm_views must be one of {NVSM_VIEWS}, got {cfg.nvsm_views!r}")
         if cfg.goal_class not in ("detected", "episode"):
             raise ValueError(f"goal_class must be 'detected' or 'episode', got {cfg.goal_class!r}")
+        if cfg.explore_first and not (cfg.recognition == "nvsm" and cfg.use_nvsm and cfg.use_gaussian_map):
+            raise ValueError("explore_first renders the 3DGS map's views of D_O: set recognition=nvsm, use_nvsm=true "
+                             "and use_gaussian_map=true")
         if cfg.nvsm_views == "hybrid" and self.uses_nvsm(cfg) and not cfg.use_gaussian_map:
             raise ValueError("nvsm_views='hybrid' fills holes from the 3DGS map: set use_gaussian_map=true")
         if (cfg.nvsm_views == "simulator") != (view_source is not None):
@@ -228,6 +239,9 @@ class SplatSearchAgent:
         self.frontiers_left = 0  # frontiers the last choice saw (none left: the home is explored)
         self.last_frontier: FrontierChoice | None = None
         self.verified: set[int] = set()
+        self.ambiguous: set[int] = set()  # approach_min <= s_max < tau_m, to approach (IEVE)
+        self.approached: set[int] = set()
+        self.explored_at: int | None = None  # explore_first: the step at which no frontier was left
         self.steps, self.last_action, self.last_position = 0, None, None
         self.module_seconds: dict[str, float] = defaultdict(float)
         self.step_seconds: list[float] = []
@@ -340,6 +354,8 @@ class SplatSearchAgent:
     # ---- NVSM + VCICN + FEM ------------------------------------------------------------------------
     def _recognise(self, obs: Observation, entries: list[tuple[ObjectEntry, bool, np.ndarray]]) -> None:
         self._collect(block=False)
+        if self.cfg.explore_first:  # recognition waits for the whole home's map (_localise_in_map)
+            return
         frames_only = self.cfg.recognition == "frame" or not self.cfg.use_nvsm or \
             (self.cfg.nvsm_views == "map" and self.gmap is None)
         for entry, due, mask in entries:
@@ -453,6 +469,25 @@ class SplatSearchAgent:
         self.recognitions.append(Recognition(entry.index, s.s_max, s.match, source, self.steps))
         if s.match and self.matched is None:
             self.matched = entry
+        elif (not s.match and self.cfg.approach_min and s.s_max >= self.cfg.approach_min
+              and entry.index not in self.approached):
+            self.ambiguous.add(entry.index)
+
+    def _localise_in_map(self) -> None:
+        """GaussNav's goal localisation, once the home is explored: NVSM's views of every object of D_O rendered
+        from the 3DGS map, FEM's s_max for each; the best, if it reaches tau_m, is the match."""
+        self.explored_at = self.steps
+        for entry in self.db.entries:
+            try:
+                with self._timer("nvsm"):
+                    views = synthesize_views(entry, self._nvsm_source(entry), self.backends.matcher, self.cfg.nvsm,
+                                             lambda pose: self._camera_free(pose, entry),  # noqa: B023 (called here)
+                                             floor_y=self.floor_y)
+            except ValueError:
+                continue
+            self._score(entry, *self.fem_views(views, views.images), "nvsm")
+        matched = [e for e in self.db.entries if self.scores.get(e.index, 0) >= self.cfg.fem.tau_m]
+        self.matched = max(matched, key=lambda e: self.scores[e.index]) if matched else None
 
     # ---- EP -------------------------------------------------------------------------------------
     def _ep(self, xz: np.ndarray, yaw: float) -> Action:
@@ -466,9 +501,20 @@ class SplatSearchAgent:
                 self.stop_reason = "matched"
                 return Action.STOP
             return action
+        if self.cfg.explore_first and self.explored_at is None and 0 < self.cfg.explore_max_steps <= self.steps:
+            return self._after_exploration(xz, yaw, "exploration budget spent")
+        if self.ambiguous:  # IEVE: get closer to confirm, best candidate first
+            entry = max((self.db.entries[i] for i in self.ambiguous), key=lambda e: self.scores.get(e.index, 0))
+            action = self._approach(entry, xz, yaw)
+            if action is not None:
+                return action
+            self.ambiguous.discard(entry.index)  # facing it from verify_distance: this frame's sighting rescored it
+            self.approached.add(entry.index)
         unreachable: list[np.ndarray] = []
         for _ in range(8):  # choose a frontier; set it aside for good once reached, for this step if unreachable
             target = self._best_frontier(xz, unreachable)
+            if target is None and self.cfg.explore_first:
+                return self._after_exploration(xz, yaw, "explored")
             if target is None:
                 return self._verify_candidates(xz, yaw)
             action, dist = self.planner.act(occ.occupied, xz, yaw, occ.grid.to_cells(target[None]),
@@ -476,7 +522,19 @@ class SplatSearchAgent:
             if action is not None:
                 return action
             (self.visited_frontiers if math.isfinite(dist) else unreachable).append(target)
+        if self.cfg.explore_first:
+            return self._after_exploration(xz, yaw, "no reachable frontier")
         self.stop_reason = "no reachable frontier"
+        return Action.STOP
+
+    def _after_exploration(self, xz: np.ndarray, yaw: float, why: str) -> Action:
+        """``explore_first``: the home is explored (``why``): localise the goal in the map once and go to it,
+        else stop."""
+        if self.explored_at is None and self.goal_image is not None:
+            self._localise_in_map()
+            if self.matched is not None:
+                return self._ep(xz, yaw)
+        self.stop_reason = why
         return Action.STOP
 
     def _verify_candidates(self, xz: np.ndarray, yaw: float) -> Action:
@@ -488,6 +546,15 @@ class SplatSearchAgent:
             self.stop_reason = "frontiers unreachable" if self.frontiers_left else "explored"
             return Action.STOP
         entry = max(todo, key=lambda e: self.scores.get(e.index, 0))
+        action = self._approach(entry, xz, yaw)
+        if action is not None:
+            return action
+        self.verified.add(entry.index)  # facing it now: this frame's sighting rescored it
+        return Action.TURN_LEFT
+
+    def _approach(self, entry: ObjectEntry, xz: np.ndarray, yaw: float) -> Action | None:
+        """The action that takes the robot within ``verify_distance`` of ``entry`` and turns it to face it; None
+        once it does (or the planner reaches no closer cell and it faces it)."""
         goal = self._disk_cells(entry.centroid[[0, 2]], self.cfg.verify_distance)
         action, _ = self.planner.act(self.occupancy.occupied, xz, yaw, goal, stop_distance=0.0)
         if action is not None:
@@ -495,8 +562,7 @@ class SplatSearchAgent:
         diff = geometry.wrap_angle(yaw_towards(entry.centroid[[0, 2]] - xz) - yaw)
         if abs(diff) > math.radians(self.cfg.planner.turn_deg) / 2:
             return Action.TURN_LEFT if diff > 0 else Action.TURN_RIGHT
-        self.verified.add(entry.index)  # facing it now: this frame's sighting rescored it
-        return Action.TURN_LEFT
+        return None
 
     def _away_from(self, pts: np.ndarray, cells: np.ndarray, aside) -> tuple[np.ndarray, np.ndarray]:
         """The frontiers (world points, cells) farther than ``frontier_reached_m`` from every point of ``aside``."""

@@ -41,8 +41,8 @@ def tiny(tmp_path_factory):
 def test_the_shipped_protocol_freezes_disjoint_tune_and_test_homes():
     p = load_protocol()
     tune, test = p.split_specs("tune"), p.split_specs("test")
-    assert (tune["val_hard"].scenes, tune["val_hard"].per_scene, tune["val"].per_scene) == (range(0, 50), 2, 1)
-    assert (test["val_hard"].scenes, test["val"].scenes) == (range(100, 300), range(100, 200))
+    assert (tune["val_hard"].scenes, tune["val_hard"].per_scene, tune["val"].per_scene) == (range(0, 50), 2, 2)
+    assert test["val_hard"].scenes == test["val"].scenes == range(100, 300)
     assert test["val_hard"].per_scene == test["val"].per_scene == 1  # one episode per home
     assert not set(tune["val_hard"].scenes) & set(test["val_hard"].scenes)
     assert all(re.fullmatch("[0-9a-f]{64}", s.sha256) for specs in p.sets.values() for s in specs.values())
@@ -71,14 +71,30 @@ def test_protocol_with_another_seed_is_an_error(tiny, tmp_path, capsys):
 
 
 def test_the_shipped_episode_files_hash_to_the_protocols_values():
-    from navigate.protocol import split_episodes
+    from navigate.protocol import PROTOCOL_FILE, split_episodes
+
+    for path, version in ((PROTOCOL_FILE, 4), (PROTOCOL_FILE.with_name("protocol_v3.yaml"), 3)):
+        p = load_protocol(path)
+        assert p.version == version and p.episodes is not None and p.episodes.is_dir()
+        for name, specs in p.sets.items():
+            for split, spec in specs.items():
+                episodes, got = split_episodes(p.episodes, name, split)
+                assert (len(episodes), got) == (spec.episodes, spec.sha256), f"v{version} {name}/{split}"
+
+
+def test_the_generator_writes_the_shipped_version_4_files(tmp_path):
+    """The first homes of tune, generated here with the protocol's preset, are the shipped bytes."""
+    from datagen.episodes import EpisodesCommandConfig, write_twins
+    from splatsearch.config import load_config
 
     p = load_protocol()
-    assert p.version == 3 and p.episodes is not None and p.episodes.is_dir()
-    for name, specs in p.sets.items():
-        for split, spec in specs.items():
-            episodes, got = split_episodes(p.episodes, name, split)
-            assert (len(episodes), got) == (spec.episodes, spec.sha256), f"{name}/{split}"
+    spec = p.split_specs("tune")["val"]
+    write_twins(tmp_path, "val", "val_hard", range(0, 3), spec.per_scene, spec.seed,
+                load_config(EpisodesCommandConfig, "episodes", p.generator))
+    for split in ("val", "val_hard"):
+        for home in range(3):
+            rel = f"{split}/content/{home}.json.gz"
+            assert (tmp_path / rel).read_bytes() == (p.episodes / "tune" / rel).read_bytes(), rel
 
 
 def test_a_protocol_that_ships_its_episodes_is_copied_and_checked(tiny, tmp_path, capsys):
@@ -196,9 +212,9 @@ def test_differing_keys_name_nested_fields():
     assert differing_keys(a, a) == []
 
 
-def _two_cells(folder, **baseline):
+def _two_cells(folder, name="frontier_greedy", **baseline):
     rows = [_row(f"s/{h}", 0, s, 0.5 * s) for h, s in enumerate([1, 0, 1, 0])]
-    write_cell(folder, "frontier_greedy", "val_hard", rows, **baseline)
+    write_cell(folder, name, "val_hard", rows, **baseline)
     write_cell(folder, "splatsearch", "val_hard", [_row(f"s/{h}", 0, 1, 0.6) for h in range(4)])
 
 
@@ -226,17 +242,42 @@ def test_report_refuses_cells_of_different_navigate_configs(tmp_path, capsys):
 
 
 def test_report_in_the_papers_table_layout(tmp_path):
-    """--table II: the paper's numbers beside ours, paired against frontier_greedy with wins, losses and
-    McNemar's p; --table III pairs against splatsearch by default."""
-    _two_cells(tmp_path)
+    """--table II: the paper's numbers beside ours (UniGoal's row marked as not run), paired against Mod-IIN
+    with wins, losses and McNemar's p; --table III pairs against splatsearch by default."""
+    _two_cells(tmp_path, name="mod_iin")
     assert main(["navigate", "report", "--out", str(tmp_path), "--table", "II"]) == 0
     table = (tmp_path / "table.md").read_text()
-    assert "| frontier_greedy | 0.500 [" in table and "(4, 4h)" in table
+    assert "| mod_iin | 0.500 [" in table and "(4, 4h)" in table
     assert "Mod-IIN | 0.56 / 0.233 | 0.22 / 0.135 |" in table and "SplatSearch | 0.70 / 0.374 | 0.63 / 0.268 |" in table
-    # splatsearch succeeds in all 4 homes, frontier_greedy in 2: 2 wins, 0 losses, p = 2 * 1/4 = 0.5
+    assert "| (not run here: needs an LLM) | - | - | UniGoal | 0.69 / 0.284 | 0.59 / 0.174 |" in table
+    # splatsearch succeeds in all 4 homes, mod_iin in 2: 2 wins, 0 losses, p = 2 * 1/4 = 0.5
     assert "| splatsearch | val_hard | 4 (4h) | +0.500 [" in table and "| 2 / 0 | 0.500 |" in table
     assert main(["navigate", "report", "--out", str(tmp_path), "--table", "III"]) == 0
-    assert "| frontier_greedy | val_hard | 4 (4h) | -0.500 [" in (tmp_path / "table.md").read_text()
+    assert "| mod_iin | val_hard | 4 (4h) | -0.500 [" in (tmp_path / "table.md").read_text()
+
+
+def test_report_gives_each_agents_drop_from_val_to_its_val_hard_twins(tmp_path):
+    """Protocol version 4: val_hard's episodes are val's twins (same ids), so each agent's val minus val_hard is
+    paired episode by episode: mod_iin succeeds on 3 of 4 val twins and 1 of their val_hard ones (2 twins won on
+    val only, none on val_hard only: a drop of +0.5 SR), splatsearch on all 4 of both (no drop)."""
+    out = tmp_path / "t"
+    out.mkdir()
+    pfile = tmp_path / "protocol.yaml"
+    pfile.write_text("version: 4\nsets:\n  tiny:\n"
+                     f"    val: {{scenes: '0:4', per_scene: 1, seed: 0, sha256: {'e' * 64}}}\n"
+                     f"    val_hard: {{twin_of: val, sha256: {'e' * 64}}}\n"
+                     "tables:\n  II: {set: tiny, baseline: mod_iin, agents: [mod_iin, splatsearch]}\n")
+    (out / "bench.json").write_text(json.dumps({"protocol": "tiny", "table": "II", "protocol_file": str(pfile)}))
+    for name, val, hard in (("mod_iin", [1, 1, 1, 0], [1, 0, 0, 0]), ("splatsearch", [1] * 4, [1] * 4)):
+        write_cell(out, name, "val", [_row(f"s/{h}", 0, v, 0.5 * v) for h, v in enumerate(val)])
+        write_cell(out, name, "val_hard", [_row(f"s/{h}", 0, v, 0.5 * v) for h, v in enumerate(hard)])
+    assert main(["navigate", "report", "--out", str(out)]) == 0
+    table = (out / "table.md").read_text()
+    assert "| mod_iin | val - val_hard | 4 (4h) | +0.500 [" in table and "| 2 / 0 | 0.500 |" in table
+    assert "| +0.34 |" in table  # the paper's Mod-IIN: 0.56 - 0.22
+    assert "| splatsearch | val - val_hard | 4 (4h) | +0.000 [" in table
+    drop = json.loads((out / "table.json").read_text())["mod_iin"]["val_hard"]["twin_drop"]
+    assert (drop["from"], drop["n"], drop["success"]["mean"]) == ("val", 4, 0.5)
 
 
 def test_a_missing_split_names_the_splits_there(tiny, tmp_path, capsys):

@@ -276,9 +276,9 @@ def test_ordering_verdict_by_hand():
 
 
 def test_table_report_gives_the_paper_orderings_and_the_episode_hours(tmp_path, capsys):
-    """Table II: splatsearch succeeds in 4 homes where frontier_greedy fails (the paper's ordering holds,
-    every paired difference +1); no_nvsm has no paper row in Table II, so no ordering. 12 rows of 600 s: 2 h."""
-    rows = {"frontier_greedy": [0, 0, 0, 0], "splatsearch": [1, 1, 1, 1], "no_nvsm": [1, 0, 1, 0]}
+    """Table II: splatsearch succeeds in 4 homes where mod_iin fails (the paper's ordering holds, every paired
+    difference +1); no_nvsm has no paper row in Table II, so no ordering. 12 rows of 600 s: 2 h."""
+    rows = {"mod_iin": [0, 0, 0, 0], "splatsearch": [1, 1, 1, 1], "no_nvsm": [1, 0, 1, 0]}
     for name, succ in rows.items():
         write_cell(tmp_path / "t2", name, "val_hard",
                    [{**_row(f"s/{i}", 0, s, 0.5 * s), "seconds": 600.0} for i, s in enumerate(succ)])

@@ -22,6 +22,7 @@ from ..task import GOAL_CLASSES
 from .base import ObjectInfo
 from .embedded import EmbeddedSimulator
 from .episodes import Episode, Goal, ImageGoal
+from .lattice import lattice_path
 from .scene import parse_scene_id
 
 
@@ -42,6 +43,17 @@ class EpisodeConfig:
     hard_jitter_deg: float = 10.0
     easy_radius_m: tuple[float, float] = (0.8, 2.0)  # ours: robot-like goal cameras for val/train/test
     camera_tries: int = 60
+    # val_hard's azimuth: the paper samples it in (0, pi]; True (protocol versions 1-3) also mirrors the camera
+    # through the object's centre half the time, so the azimuth covers the full circle
+    hard_full_circle: bool = True
+    # ours (protocol version 4 on): refuse a start from which the robot's own actions reach no view point
+    # (splatsearch.sim.lattice; a navigable start can be boxed in by furniture), trying up to start_tries
+    # starts, and round the goal cameras' floats to this many decimals (None: as computed), so that every
+    # machine writes the same bytes
+    require_lattice_path: bool = False
+    start_tries: int = 5
+    success_distance: float = 0.1  # habitat-lab's success distance, for require_lattice_path
+    round_decimals: int | None = None
 
 
 def _line_of_sight(blocked: np.ndarray, nav, points_xz: np.ndarray, target_xz: np.ndarray) -> np.ndarray:
@@ -66,7 +78,7 @@ def sample_goal_camera(center: np.ndarray, cfg: EpisodeConfig, rng: np.random.Ge
         theta = math.pi - rng.uniform(0.0, math.pi)  # (0, pi]
         height = floor_y + rng.uniform(*cfg.hard_height_m)
         eye = np.array([c[0] + r * math.cos(theta), height, c[2] + r * math.sin(theta)])
-        if rng.random() < 0.5:  # azimuth is measured from a random side of the object
+        if cfg.hard_full_circle and rng.random() < 0.5:  # azimuth measured from a random side of the object
             eye[[0, 2]] = 2 * c[[0, 2]] - eye[[0, 2]]
     else:
         r = rng.uniform(*cfg.easy_radius_m)
@@ -80,6 +92,18 @@ def sample_goal_camera(center: np.ndarray, cfg: EpisodeConfig, rng: np.random.Ge
     tilt = geometry.rotmat_from_quat_wxyz([math.cos(pitch / 2), math.sin(pitch / 2), 0, 0])  # camera x
     pose[:3, :3] = R @ tilt
     return pose
+
+
+def _rounded(values, decimals: int | None) -> list[float]:
+    return [float(v) if decimals is None else round(float(v), decimals) for v in values]
+
+
+def image_goal(pose: np.ndarray, cfg: EpisodeConfig, size: int, frame_coverage: float,
+               object_coverage: float | None) -> ImageGoal:
+    """The goal camera ``pose`` (c2w) as habitat's ImageGoal, its floats rounded to ``cfg.round_decimals``."""
+    pos, rot = geometry.c2w_to_habitat_camera(pose)
+    return ImageGoal(_rounded(pos, cfg.round_decimals), _rounded(rot, cfg.round_decimals), cfg.goal_hfov_deg,
+                     [size, size], frame_coverage, object_coverage)
 
 
 class EpisodeGenerator:
@@ -155,8 +179,7 @@ class EpisodeGenerator:
             frame_cov, obj_cov = self._coverage(obj, pose, K, size)
             if frame_cov < cfg.min_frame_coverage or obj_cov < cfg.min_object_coverage:
                 continue
-            pos, rot = geometry.c2w_to_habitat_camera(pose)
-            out.append(ImageGoal(pos, rot, cfg.goal_hfov_deg, [size, size], round(frame_cov, 4), round(obj_cov, 4)))
+            out.append(image_goal(pose, cfg, size, round(frame_cov, 4), round(obj_cov, 4)))
         return out
 
     def goal(self, obj: ObjectInfo) -> Goal | None:
@@ -170,7 +193,9 @@ class EpisodeGenerator:
         area = 2 * (size[0] * size[1] + size[1] * size[2] + size[0] * size[2])
         view_points = [{"agent_state": {"position": [float(v) for v in p], "rotation": [0.0, 0.0, 0.0, 1.0]},
                         "iou": 0.0} for p in vps]
-        return Goal(list(map(float, obj.center)), float(0.5 * np.linalg.norm(size[[0, 2]])), obj.object_id,
+        radius = float(0.5 * np.linalg.norm(size[[0, 2]]))
+        radius = radius if self.cfg.round_decimals is None else round(radius, self.cfg.round_decimals)
+        return Goal(list(map(float, obj.center)), radius, obj.object_id,
                     f"{obj.category}_{obj.object_id}", obj.category, obj.room_id, obj.room_name, view_points,
                     images, float(area))
 
@@ -187,6 +212,21 @@ class EpisodeGenerator:
         p = np.array([xz[0], 0.0, xz[1]])
         return p, self.sim.geodesic_distance(p, ends)
 
+    def _start(self, goal: Goal) -> tuple[np.ndarray, float, float] | None:
+        """A start (position, geodesic distance, yaw) for ``goal``; with ``require_lattice_path``, one from which
+        :func:`~splatsearch.sim.lattice.lattice_path` reaches a view point (``start_tries`` tries), else None."""
+        cfg = self.cfg
+        for _ in range(cfg.start_tries if cfg.require_lattice_path else 1):
+            start = self.start_for(goal)
+            if start is None:
+                return None
+            yaw = float(self.rng.uniform(-math.pi, math.pi))
+            if not cfg.require_lattice_path or lattice_path(
+                    self.nav, start[0][[0, 2]], yaw, goal.view_point_positions()[:, [0, 2]], self.sim.forward_step_m,
+                    self.sim.turn_deg, cfg.success_distance) is not None:
+                return start[0], start[1], yaw
+        return None
+
     def generate(self, per_scene: int, first_id: int = 0) -> list[Episode]:
         objs = [o for o in self.sim.objects() if o.category in GOAL_CLASSES]
         self.rng.shuffle(objs)
@@ -202,18 +242,19 @@ class EpisodeGenerator:
             if not goals:
                 break
             g = goals[i % len(goals)]
-            start = self.start_for(g)
+            start = self._start(g)
             if start is None:
                 continue
-            p, geo = start
-            yaw = float(self.rng.uniform(-math.pi, math.pi))
+            p, geo, yaw = start
             eucl = float(np.min(np.linalg.norm(g.view_point_positions() - p, axis=1)))
+            d = self.cfg.round_decimals
+            geo, eucl = _rounded([geo, eucl], d)
             episodes.append(Episode(
                 episode_id=str(first_id + len(episodes)), scene_id=self.sim.scene_id, scene_dataset_config="embedded",
-                start_position=[float(v) for v in p], start_rotation=geometry.quat_xyzw_from_yaw(yaw),
+                start_position=[float(v) for v in p], start_rotation=_rounded(geometry.quat_xyzw_from_yaw(yaw), d),
                 goal_object_id=str(g.object_id), goal_image_id=int(self.rng.integers(0, len(g.image_goals))),
                 object_category=g.object_category,
-                info={"geodesic_distance": float(geo), "euclidean_distance": eucl, "split": self.split},
+                info={"geodesic_distance": geo, "euclidean_distance": eucl, "split": self.split},
                 goals=[g]))
         return episodes
 
@@ -251,24 +292,45 @@ def rendered_hard_goals(sim, obj: ObjectInfo, cfg: EpisodeConfig, rng: np.random
         coverage = float((r.instance == obj.object_id).mean())
         if coverage < cfg.min_frame_coverage:
             continue
-        pos, rot = geometry.c2w_to_habitat_camera(pose)
-        out.append(ImageGoal(pos, rot, cfg.goal_hfov_deg, [size, size], round(coverage, 4), None))
+        out.append(image_goal(pose, cfg, size, round(coverage, 4), None))
     return out
 
 
 def resample_hard(sim, episodes: list[Episode], cfg: EpisodeConfig, rng: np.random.Generator) -> list[Episode]:
     """The paper's val-hard from a scene's val episodes: the same starts and goals, each goal's images
-    re-sampled once (:func:`rendered_hard_goals`, shared by its episodes, as habitat's format keeps one
-    goal per object); an episode whose goal gets no image is dropped."""
+    re-sampled once (shared by its episodes, as habitat's format keeps one goal per object); an episode whose
+    goal gets no image is dropped. In an embedded home the goal cameras pass the generator's own tests
+    (:meth:`EpisodeGenerator.image_goals`: the object's coverage of the frame and its unoccluded share), in
+    any other simulator :func:`rendered_hard_goals`'."""
+    embedded = EpisodeGenerator(sim, cfg, "val_hard", rng) if isinstance(sim, EmbeddedSimulator) else None
     images: dict[str, list[ImageGoal]] = {}
     out = []
     for ep in episodes:
         key = str(ep.goal_object_id)
         if key not in images:
-            images[key] = rendered_hard_goals(sim, sim.object(int(key)), cfg, rng, float(ep.start_position[1]))
+            obj = sim.object(int(key))
+            images[key] = (embedded.image_goals(obj) if embedded is not None else
+                           rendered_hard_goals(sim, obj, cfg, rng, float(ep.start_position[1])))
         if not images[key]:
             continue
         goal = dataclasses.replace(ep.goal, image_goals=images[key])
         out.append(dataclasses.replace(ep, goals=[goal], goal_image_id=int(rng.integers(0, len(images[key]))),
                                        info={**ep.info, "split": "val_hard"}))
     return out
+
+
+def generate_twins(scene_id: str, per_scene: int, seed: int, sim_cfg=None,
+                   cfg: EpisodeConfig | None = None) -> tuple[list[Episode], list[Episode]]:
+    """One home's val episodes and their val_hard twins (:func:`resample_hard`: the same episode ids,
+    starts and goal objects, only the goal images re-sampled), as the paper builds HM3D-val-hard from
+    HM3D-val; a val episode whose goal gets no hard image is left out of both. Deterministic in (scene, seed)."""
+    _, index = parse_scene_id(scene_id)
+    cfg = cfg or EpisodeConfig()
+    sim = EmbeddedSimulator(scene_id, sim_cfg)
+    try:
+        val = EpisodeGenerator(sim, cfg, "val", np.random.default_rng([seed, index, 1])).generate(per_scene)
+        hard = resample_hard(sim, val, cfg, np.random.default_rng([seed, index, 2]))
+    finally:
+        sim.close()
+    twinned = {ep.episode_id for ep in hard}
+    return [ep for ep in val if ep.episode_id in twinned], hard
