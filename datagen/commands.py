@@ -15,17 +15,19 @@ from . import episodes
 
 
 def harvest(args: argparse.Namespace) -> int:
-    from splatsearch.config import check_resume, load_config, save_config, to_dict
+    from splatsearch.config import check_resume, check_resume_args, load_config, save_config, to_dict
     from splatsearch.sim.scene import SPLITS
 
-    from .harvest import HarvestConfig, harvest_homes, home_problem, write_manifest
+    from .harvest import HarvestConfig, harvest_homes, home_problem, refuse_other_outputs, write_manifest
 
     if args.split not in SPLITS:
         raise UserError(f"unknown split {args.split!r}; choose one of {SPLITS}")
     executor = executor_from_args(args)
     cfg = load_config(HarvestConfig, "datagen", args.config, args.overrides)
     out = Path(args.out)
+    refuse_other_outputs(out)
     check_resume(out / "harvest_config.yaml", cfg)
+    check_resume_args(out, "harvest_args.yaml", {"split": args.split, "seed": args.seed})
     save_config(cfg, out, "harvest_config.yaml")
     homes = list(args.scenes)
     if args.shard is not None:

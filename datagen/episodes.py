@@ -36,14 +36,13 @@ def write_split(root: Path, split: str, scenes: range, per_scene: int, seed: int
     deterministic in its home, split, count and seed, so a finished one is kept). Returns the episodes written."""
     from tqdm import tqdm
 
-    from splatsearch.config import save_config
     from splatsearch.sim.episode_generation import generate_scene_episodes
     from splatsearch.sim.episodes import save_scene_episodes, scene_basename, write_split_index
     from splatsearch.sim.scene import SPLITS
 
     if split not in SPLITS:
         raise UserError(f"unknown split {split!r}; choose one of {SPLITS}")
-    save_config(cfg, root / split, "episodes_config.yaml")
+    _record_or_check(root / split, cfg, per_scene, seed)
     write_split_index(root, split)
     total = 0
     for index in tqdm(scenes, desc=f"{split} homes"):
@@ -57,6 +56,16 @@ def write_split(root: Path, split: str, scenes: range, per_scene: int, seed: int
     return total
 
 
+def _record_or_check(folder: Path, cfg: EpisodesCommandConfig, per_scene: int, seed: int) -> None:
+    """A split folder's config and arguments, recorded by its first run; a rerun (which resumes, keeping the
+    homes already written) with others is refused, naming them."""
+    from splatsearch.config import check_resume, check_resume_args, save_config
+
+    check_resume(folder / "episodes_config.yaml", cfg)
+    check_resume_args(folder, "episodes_args.yaml", {"per_scene": per_scene, "seed": seed})
+    save_config(cfg, folder, "episodes_config.yaml")
+
+
 def write_twins(root: Path, split: str, twin: str, scenes: range, per_scene: int, seed: int,
                 cfg: EpisodesCommandConfig) -> int:
     """``root/val`` and ``root/val_hard``, the second re-sampling the first's goal images episode by episode
@@ -64,14 +73,13 @@ def write_twins(root: Path, split: str, twin: str, scenes: range, per_scene: int
     (a home whose two files exist is kept). Returns the val episodes written."""
     from tqdm import tqdm
 
-    from splatsearch.config import save_config
     from splatsearch.sim.episode_generation import generate_twins
     from splatsearch.sim.episodes import save_scene_episodes, scene_basename, write_split_index
 
     if (split, twin) != ("val", "val_hard"):
         raise UserError(f"a protocol split can only be val_hard re-sampled from val (got {twin} twin_of {split})")
     for s in (split, twin):
-        save_config(cfg, root / s, "episodes_config.yaml")
+        _record_or_check(root / s, cfg, per_scene, seed)
         write_split_index(root, s)
     total = 0
     for index in tqdm(scenes, desc=f"{split} + {twin} homes"):

@@ -219,6 +219,20 @@ def _harvest_job(job: tuple) -> dict:
     return harvest_home(scene_id, Path(out), cfg, seed, index)
 
 
+#: Files that mark a folder as another command's output: a VCICN checkpoint or a trainer's run, a navigation run.
+OTHER_OUTPUTS = {"model_index.json": "a VCICN checkpoint", "losses.jsonl": "a training run",
+                 "episodes.jsonl": "a navigation run", "bench.json": "a bench", "provenance.json": "a navigation run"}
+
+
+def refuse_other_outputs(out_dir: Path) -> None:
+    """Refuse to harvest into a folder that holds another command's output (:data:`OTHER_OUTPUTS`, or an
+    accelerate ``checkpoint-N`` folder): its shards would be mixed into a checkpoint or a run."""
+    found = [f"{name} ({what})" for name, what in OTHER_OUTPUTS.items() if (out_dir / name).exists()]
+    found += [f"{p.name} (a training checkpoint)" for p in sorted(out_dir.glob("checkpoint-*"))[:1]]
+    if found:
+        raise UserError(f"{out_dir} holds {', '.join(found)}: harvest into a folder of its own (--out)")
+
+
 def remove_partial(out_dir: Path) -> None:
     """Delete the ``*.tmp`` files of unfinished writes (shards, records, manifest)."""
     for p in [*out_dir.glob("*.tmp"), *out_dir.glob("homes/*.tmp")]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 
 from . import __version__
@@ -158,9 +159,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_ranges(argv: list[str]) -> list[str]:
+    """``--scenes -1:1`` as ``--scenes=-1:1``: argparse takes a value that starts with '-' and is no plain
+    number for an option, and would say "expected one argument" instead of what is wrong with the range."""
+    out: list[str] = []
+    for a in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and re.fullmatch(r"-\d*:-?\d*", a):
+            out[-1] = f"{out[-1]}={a}"
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_ranges(sys.argv[1:] if argv is None else list(argv)))
     set_torch_threads(args.torch_threads)
     try:
         rc = args.func(args)

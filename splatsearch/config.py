@@ -107,7 +107,10 @@ def from_dict(cls: type[T], data: dict, where: str = "") -> T:
     if unknown:
         raise ConfigError(f"unknown config key(s) {sorted(unknown)} in {where or cls.__name__}; known: {sorted(names)}")
     kwargs = {k: _coerce(v, hints[k], f"{where}.{k}" if where else k) for k, v in data.items()}
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as e:  # a dataclass's __post_init__ refusing a value
+        raise ConfigError(f"{where or cls.__name__}: {e}") from None
 
 
 def to_dict(cfg: Any) -> dict:
@@ -187,3 +190,22 @@ def check_resume(recorded: str | os.PathLike, cfg: Any) -> None:
     if diff:
         raise UserError(f"{path.parent} was made with another config ({path.name}: {', '.join(diff)} differ); "
                         f"resuming would mix the two: give a new --out, or delete {path.parent} to start over")
+
+
+def check_resume_args(folder: str | os.PathLike, name: str, values: dict) -> None:
+    """The command-line values a folder's outputs depend on beside its config (a seed, a split, a count),
+    recorded in ``folder/name`` by the first run; a rerun with other values is refused, naming them, since
+    resuming would keep what the first run wrote and call it the second's."""
+    path = Path(folder) / name
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, yaml.safe_dump(values, sort_keys=True))
+        return
+    recorded = yaml.safe_load(path.read_text()) or {}
+    diff = differing_keys(recorded, values)
+    if diff:
+        said = ", ".join(f"--{k.replace('_', '-')} {recorded.get(k)} then, {values.get(k)} now" for k in diff)
+        raise UserError(f"{path.parent} was made with other arguments ({said}; {path.name}); resuming would keep "
+                        f"the first run's outputs as this one's: give a new --out, or delete {path.parent} to start "
+                        "over")
+

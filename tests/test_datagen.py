@@ -257,6 +257,42 @@ def test_resume_with_another_config_is_refused_naming_the_keys(harvested, tmp_pa
     assert (copy / "harvest_config.yaml").read_text() == recorded
 
 
+@pytest.mark.parametrize("changed,named", [(["--seed", "5"], "--seed 0 then, 5 now"),
+                                            (["--split", "val"], "--split train then, val now")])
+def test_resume_with_another_seed_or_split_is_refused_naming_it(harvested, tmp_path, capsys, changed, named):
+    """A rerun over a seed-0 train harvest with --seed 5 (or --split val) printed "2 of 2 homes already done",
+    kept the seed-0 shards and wrote the new seed into manifest.json."""
+    copy = tmp_path / "h"
+    shutil.copytree(harvested, copy)
+    manifest = (copy / "manifest.json").read_text()
+    args = ["datagen", "harvest", "--scenes", "0:2", "--out", str(copy), "--config", "tiny",
+            *[a for o in TINY for a in ("--set", o)], *changed]
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert named in err and "give a new --out" in err
+    assert (copy / "manifest.json").read_text() == manifest
+
+
+@pytest.mark.parametrize("marker", ["model_index.json", "checkpoint-10", "episodes.jsonl"])
+def test_a_harvest_into_a_checkpoint_or_a_navigation_run_is_refused(tmp_path, capsys, marker):
+    out = tmp_path / "other"
+    out.mkdir()
+    (out / marker).mkdir() if marker.startswith("checkpoint-") else (out / marker).write_text("{}")
+    capsys.readouterr()
+    assert main(["datagen", "harvest", "--scenes", "0:1", "--out", str(out), "--config", "tiny"]) == 2
+    assert f"{out} holds {marker}" in capsys.readouterr().err and not list(out.glob("shard-*"))
+
+
+def test_a_bad_step_budget_or_a_negative_range_is_one_line(tmp_path, capsys):
+    out = tmp_path / "h"
+    assert main(["datagen", "harvest", "--scenes", "0:1", "--out", str(out), "--set", "sim.max_steps=-3"]) == 2
+    assert "sim: max_steps must be > 0, got -3" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["datagen", "harvest", "--scenes", "-1:1", "--out", str(out)])
+    assert e.value.code == 2 and "empty or negative range '-1:1'" in capsys.readouterr().err
+
+
 def test_export_of_a_truncated_shard_is_one_error_naming_it(harvested, tmp_path, capsys):
     """Issue 25.3: `datagen export --format hf` died with datasets' DatasetGenerationError."""
     copy = tmp_path / "h"

@@ -290,3 +290,18 @@ def test_select_writes_the_named_episodes_as_a_dataset_and_names_an_unknown_id(t
     assert main(["episodes", "select", "--episodes", str(tmp_path / "all"), "--split", "val", "--ids",
                  "embedded/val/9#0", "--out", str(tmp_path / "none")]) == 2
     assert "holds no episode embedded/val/9#0" in capsys.readouterr().err
+
+
+def test_generate_with_another_seed_or_count_into_a_folder_is_refused_naming_it(tmp_path, capsys):
+    """A rerun resumes home by home, so one with another --seed printed "wrote 0 episodes" over the first
+    run's files; it is refused, the files left as they were."""
+    args = ["episodes", "generate", "--split", "val", "--scenes", "0:1", "--per-scene", "1", "--out", str(tmp_path)]
+    assert main([*args, "--seed", "0"]) == 0
+    before = (tmp_path / "val" / "content" / "0.json.gz").read_bytes()
+    capsys.readouterr()
+    assert main([*args, "--seed", "7"]) == 2
+    assert "--seed 0 then, 7 now" in capsys.readouterr().err
+    assert main([*args, "--seed", "0", "--set", "episodes.camera_tries=5"]) == 2
+    assert "episodes.camera_tries differ" in capsys.readouterr().err
+    assert (tmp_path / "val" / "content" / "0.json.gz").read_bytes() == before
+    assert main([*args, "--seed", "0"]) == 0  # the same command resumes

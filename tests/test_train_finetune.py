@@ -73,6 +73,28 @@ def test_resume_gives_the_same_next_losses(tmp_path, shards):
     np.testing.assert_allclose([resumed[s] for s in (4, 5, 6)], [straight[s] for s in (4, 5, 6)], rtol=1e-5)
 
 
+def test_a_rerun_that_would_mix_with_the_run_in_its_folder_is_refused(tmp_path, shards, capsys):
+    """Rerunning the trainer without --resume_from_checkpoint beside checkpoint-2 started over from step 0 and
+    rewrote losses.jsonl; a resume with another --learning_rate, --train_data or --resolution took them silently.
+    Only resume_from_checkpoint and max_train_steps may change (extending a run)."""
+    out = tmp_path / "run"
+    common = ["--checkpointing_steps", "2", "--train_batch_size", "1"]
+    _train(out, shards, "--max_train_steps", "2", *common)
+    losses = (out / "losses.jsonl").read_text()
+    for extra, named in (([], "holds checkpoint-2 of an earlier run: resume it with --resume_from_checkpoint"),
+                         (["--resume_from_checkpoint", "latest", "--learning_rate", "0.5"], "learning_rate differ"),
+                         (["--resume_from_checkpoint", "latest", "--train_data", shards[1]], "train_data differ")):
+        AcceleratorState._reset_state(True)
+        capsys.readouterr()
+        assert main(["--config", "tiny", "--train_data", shards[0], "--output_dir", str(out), "--report_to", "none",
+                     "--dataloader_num_workers", "0", "--lr_warmup_steps", "2", "--vae_pretrain_steps", "0",
+                     "--max_train_steps", "2", *common, *extra]) == 2
+        assert named in capsys.readouterr().err
+        assert (out / "losses.jsonl").read_text() == losses
+    resumed = _train(out, shards, "--max_train_steps", "3", *common, "--resume_from_checkpoint", "latest")
+    assert sorted(resumed) == [1, 2, 3]  # extended by one step
+
+
 def test_validation_early_stopping_checkpoints_and_final_folder(tmp_path, shards, capsys):
     out = tmp_path / "run"
     _train(out, shards, "--validation_data", shards[1], "--max_train_steps", "5", "--validation_steps", "1",

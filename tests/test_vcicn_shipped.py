@@ -110,3 +110,33 @@ def test_the_bench_times_the_shipped_call_at_the_sizes_asked_and_refuses_one_it_
     assert out["inference_s_checkpoint_128px_1steps"] > out["inference_s_checkpoint_64px_1steps"] > 0
     with pytest.raises(UserError, match="not a multiple of 16"):
         checkpoint_inference_seconds(str(SHIPPED_VCICN), [1], 0, [100], repeats=1)
+
+
+@pytest.fixture
+def damaged(tmp_path):
+    """The shipped checkpoint with its UNet's weights cut in half, as an interrupted copy leaves them."""
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(SHIPPED_VCICN, bad)
+    weights = bad / "unet" / "diffusion_pytorch_model.safetensors"
+    weights.write_bytes(weights.read_bytes()[: weights.stat().st_size // 2])
+    return bad
+
+
+def test_a_damaged_checkpoint_is_one_line_before_any_work(damaged, tmp_path, capsys):
+    """`eval inpaint --checkpoint BAD` ended in a 52-line traceback, `navigate run --checkpoint BAD` exited 0 with
+    "SR 0.000 (1 errors)": both are one line naming the file, exit 2, before any sample or episode."""
+    from splatsearch.cli import main
+
+    eps = tmp_path / "eps"
+    assert main(["episodes", "generate", "--split", "val", "--scenes", "0:1", "--per-scene", "1", "--out",
+                 str(eps)]) == 0
+    capsys.readouterr()
+    for args in (["eval", "inpaint", "--checkpoint", str(damaged), "--data", str(SAMPLE), "--out", str(tmp_path / "e")],
+                 ["navigate", "run", "--agent", "splatsearch", "--episodes", str(eps), "--split", "val",
+                  "--checkpoint", str(damaged), "--out", str(tmp_path / "n")]):
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "diffusion_pytorch_model.safetensors is not a readable safetensors file" in err[0]
+    assert not (tmp_path / "n" / "episodes.jsonl").exists()

@@ -121,6 +121,34 @@ def resolve_resume(output_dir: str | Path, value: str | None) -> Path | None:
     return path
 
 
+#: Settings a resumed run may change: where to resume from, and how long to train (extending a run).
+RESUMABLE_CHANGES = ("resume_from_checkpoint", "max_train_steps")
+
+
+def check_rerun(output_dir: str | Path, cfg, resume_path: Path | None) -> list[str]:
+    """Refuse a run that would mix with the one already in ``output_dir``: a new run (no
+    ``--resume_from_checkpoint``) where checkpoints exist, or a resume whose settings differ from the
+    recorded ``config.yaml`` in any key but :data:`RESUMABLE_CHANGES`. Returns those changed keys (to log)."""
+    import yaml
+
+    from splatsearch.config import differing_keys, to_dict
+
+    out = Path(output_dir)
+    found = list_checkpoints(out)
+    if resume_path is None and cfg.resume_from_checkpoint is None and found:
+        raise UserError(f"{out} holds {found[-1].name} of an earlier run: resume it with --resume_from_checkpoint "
+                        "latest, or give a new --output_dir (starting over here would overwrite its losses.jsonl)")
+    recorded = out / "config.yaml"
+    if resume_path is None or not recorded.is_file():
+        return []
+    diff = differing_keys(yaml.safe_load(recorded.read_text()) or {}, to_dict(cfg))
+    if bad := [k for k in diff if k not in RESUMABLE_CHANGES]:
+        raise UserError(f"--resume_from_checkpoint: {recorded} was written with other settings ({', '.join(bad)} "
+                        f"differ); resume with the run's own settings (only {', '.join(RESUMABLE_CHANGES)} may "
+                        "change), or give a new --output_dir")
+    return [k for k in diff if k != "resume_from_checkpoint"]
+
+
 def checkpoint_step(path: Path) -> int:
     return int(CHECKPOINT.match(path.name).group(1))
 

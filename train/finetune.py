@@ -40,7 +40,14 @@ from splatsearch.config import save_config, to_dict
 from splatsearch.errors import UserError
 from splatsearch.vcicn.config import latent_factor
 from splatsearch.vcicn.loss import diffusion_loss
-from train.checkpoints import EarlyStopping, checkpoint_step, register_checkpoint_hooks, resolve_resume, save_checkpoint
+from train.checkpoints import (
+    EarlyStopping,
+    check_rerun,
+    checkpoint_step,
+    register_checkpoint_hooks,
+    resolve_resume,
+    save_checkpoint,
+)
 from train.config import TrainConfig, parse_args, run_main
 from train.data import (
     SequenceTransform,
@@ -85,6 +92,8 @@ def setup(cfg: TrainConfig) -> Run:
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / cfg.logging_dir)))
     set_seed(cfg.seed)
     resume_path = resolve_resume(out, cfg.resume_from_checkpoint)  # a wrong name fails before the VAE's pretraining
+    for key in check_rerun(out, cfg, resume_path):
+        logger.warning(f"resuming {resume_path} with {key} = {getattr(cfg, key)} (config.yaml records the new value)")
     shards, samples = readable_shards(cfg.train_data, cfg.bad_shards)
     components = load_components(cfg)
     if (warning := view_size_warning(shards, _transform(cfg, components).resolution)) is not None:

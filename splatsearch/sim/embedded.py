@@ -39,6 +39,11 @@ class SimConfig:
     grid_resolution: float = 0.05  # navigability grid, metres per cell
     allow_sliding: bool = False  # Habitat's default for IIN is no sliding along walls
 
+    def __post_init__(self):
+        for key in ("forward_step_m", "turn_deg", "agent_radius", "agent_height", "max_steps", "grid_resolution"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
+
 
 class EmbeddedSimulator(SimulatorBase):
     """Implements :class:`splatsearch.sim.base.Simulator` on :func:`splatsearch.sim.scene.build_scene`."""

@@ -211,7 +211,7 @@ def check_vcicn_folder(path) -> None:
 
     Raises:
         FileNotFoundError: no such folder, no ``model_index.json`` or a missing component.
-        UserError: ``model_index.json`` names another pipeline class.
+        UserError: ``model_index.json`` names another pipeline class, or a weights file is unreadable.
     """
     root = Path(path)
     fix = "pass a folder written by VCICNPipeline.save_pretrained or train/finetune.py (its --output_dir)"
@@ -228,3 +228,12 @@ def check_vcicn_folder(path) -> None:
     missing = [c for c in COMPONENTS if not (root / c).is_dir()]
     if missing:
         raise FileNotFoundError(f"VCICN folder {root} lacks {missing}; {fix}")
+    from safetensors import SafetensorError, safe_open
+
+    for weights in sorted(root.glob("*/*.safetensors")):
+        try:
+            with safe_open(str(weights), "pt"):  # reads the header, which must cover the whole file
+                pass
+        except (SafetensorError, OSError) as e:
+            raise UserError(f"{weights} is not a readable safetensors file ({e}): the checkpoint is damaged or "
+                            f"was copied in part; copy it again, or {fix}") from None
