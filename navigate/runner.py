@@ -293,7 +293,8 @@ def recognition_summary(rows: list[dict]) -> dict:
 def paired_differences(rows: list[dict], baseline: list[dict], seed: int = 0) -> dict:
     """SR and SPL of ``rows`` minus ``baseline`` over the episodes both ran (matched by their ``set``, scene
     and episode id), each as :func:`~splatsearch.stats.paired_difference_ci95` with the pairs clustered by
-    home (mean, low, high, n); and for SR the discordant pairs (``wins``: only ``rows`` succeeded,
+    home (mean, low, high, n: BCa; ``percentile``: the percentile interval's low and high, which
+    :func:`navigate.tables.ordering_verdict` also asks); and for SR the discordant pairs (``wins``: only ``rows`` succeeded,
     ``losses``: only ``baseline``) with their exact McNemar p-value."""
     def key(r: dict) -> tuple:
         return r.get("set", 0), row_key(r)
@@ -303,10 +304,14 @@ def paired_differences(rows: list[dict], baseline: list[dict], seed: int = 0) ->
     homes = [r["scene_id"] for r, _ in pairs]
     wins = sum(a["success"] > b["success"] for a, b in pairs)
     losses = sum(a["success"] < b["success"] for a, b in pairs)
+    def interval(m: str, method: str) -> dict:
+        return paired_difference_ci95([a[m] for a, _ in pairs], [b[m] for _, b in pairs], seed, clusters=homes,
+                                      method=method)._asdict()
+
     return {"n": len(pairs), "homes": len(set(homes)), "wins": wins, "losses": losses,
             "mcnemar_p": mcnemar_exact_p(wins, losses),
-            **{m: paired_difference_ci95([a[m] for a, _ in pairs], [b[m] for _, b in pairs], seed,
-                                         clusters=homes)._asdict() for m in ("success", "spl")}}
+            **{m: {**interval(m, "BCa"), "percentile": [interval(m, "percentile")[k] for k in ("low", "high")]}
+               for m in ("success", "spl")}}
 
 
 def module_table(s: dict) -> str:

@@ -292,42 +292,54 @@ def _twin_drops(summary: dict, agents: list[str], splits: list[str], paper: dict
 
 
 def ordering_verdict(paper_delta: float, ours: dict) -> str:
-    """Whether the paper's ordering of an agent against the baseline (the sign of ``paper_delta``, its SR
-    difference) holds in ``ours`` (a paired SR difference: mean, low, high): ``holds`` when our 95%
-    interval lies wholly on the paper's side of 0, ``reversed`` when wholly on the other side, else
-    ``not resolved`` with the side our mean falls on."""
+    """Whether the paper's ordering of an agent against the baseline (the sign of ``paper_delta``) holds in
+    ``ours`` (a paired difference: mean, low, high, the BCa interval, and ``percentile``, that interval's
+    [low, high]): ``holds`` when both 95% intervals lie wholly on the paper's side of 0, ``reversed`` when both
+    lie wholly on the other side, else ``not resolved`` with the side our mean falls on (and, where one
+    interval alone excludes 0, that the methods disagree). With few discordant episodes BCa stretches or
+    shrinks an interval's end where the percentile interval does not: a verdict must not hang on that."""
     if math.isnan(ours["mean"]):
         return "not resolved (no pairs)"
     if paper_delta == 0:
         return "not resolved (the paper ties them)"
     side = 1.0 if paper_delta > 0 else -1.0
-    low, high = sorted((side * ours["low"], side * ours["high"]))  # on the paper's side: > 0 (NaN: no interval)
-    if low > 0:
-        return "holds"
-    if high < 0:
-        return "reversed"
-    return "not resolved (our mean on the paper's side)" if side * ours["mean"] > 0 else \
-        "not resolved (our mean on the other side)"
+    verdicts = set()
+    for low, high in ((ours["low"], ours["high"]), tuple(ours.get("percentile") or (ours["low"], ours["high"]))):
+        low, high = sorted((side * low, side * high))  # on the paper's side: > 0 (NaN: no interval)
+        verdicts.add("holds" if low > 0 else "reversed" if high < 0 else "")
+    if len(verdicts) == 1 and "" not in verdicts:
+        return verdicts.pop()
+    where = "our mean on the paper's side" if side * ours["mean"] > 0 else "our mean on the other side"
+    return f"not resolved ({where}{'' if verdicts == {''} else '; BCa and percentile disagree'})"
 
 
 def _paper_orderings(summary: dict, agents: list[str], baseline: str, paper: dict) -> list[str]:
-    """Each of the paper's SR orderings against the baseline (agents with a paper row, on the paper's splits)
-    beside ours, with :func:`ordering_verdict`."""
+    """Each of the paper's SR and SPL orderings against the baseline (agents with a paper row, on the paper's
+    splits) beside ours, each interval by both methods, with :func:`ordering_verdict`."""
     if baseline not in paper:
         return []
+
+    def percentile(d: dict) -> str:
+        low, high = d.get("percentile") or (math.nan, math.nan)
+        return "-" if math.isnan(low) else f"[{low:+.3f}, {high:+.3f}]"
+
     rows = []
     for a in (a for a in agents if a in paper and a != baseline):
         for k, s in enumerate(PAPER_SPLITS):
             if p := summary[a].get(s, {}).get("paired"):
-                sr, base_sr = paper[a][1 + 2 * k], paper[baseline][1 + 2 * k]  # PAPER: (row, SR, SPL) per split
-                rows.append(f"| {a} | {s} | {sr:.2f} - {base_sr:.2f} = {sr - base_sr:+.2f} | "
-                            f"{_signed_ci(p['success'])} | {ordering_verdict(sr - base_sr, p['success'])} |")
+                cells = []
+                for j, m, d in ((1, "success", 2), (2, "spl", 3)):  # PAPER: (row, SR, SPL) per split
+                    ours, base = paper[a][j + 2 * k], paper[baseline][j + 2 * k]
+                    cells.append(f"{ours:.{d}f} - {base:.{d}f} = {ours - base:+.{d}f} | {_signed_ci(p[m])} | "
+                                 f"{percentile(p[m])} | {ordering_verdict(ours - base, p[m])}")
+                rows.append(f"| {a} | {s} | {' | '.join(cells)} |")
     if not rows:
         return []
-    return ["", f"The paper's orderings against {baseline} (its SR difference) and ours: holds where our paired "
-            "95% interval lies wholly on the paper's side of 0, reversed where wholly on the other side, else not "
-            "resolved.", "", "| agent | split | paper ΔSR | our ΔSR [95% CI] | the paper's ordering |",
-            "|---|---|---|---|---|", *rows]
+    return ["", f"The paper's orderings against {baseline} (its SR and SPL differences) and ours: holds where both "
+            "our paired 95% intervals (BCa, and the percentile interval of the same resamples) lie wholly on the "
+            "paper's side of 0, reversed where both lie wholly on the other side, else not resolved.", "",
+            "| agent | split | paper ΔSR | our ΔSR [BCa 95% CI] | percentile | SR ordering | paper ΔSPL | "
+            "our ΔSPL [BCa 95% CI] | percentile | SPL ordering |", "|---|---|---|---|---|---|---|---|---|---|", *rows]
 
 
 def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[str]:

@@ -56,16 +56,17 @@ class PairedDifference(NamedTuple):
 
 
 def paired_difference_ci95(a, b, seed: int = BOOTSTRAP_SEED, n_resamples: int = BOOTSTRAP_RESAMPLES,
-                           clusters=None) -> PairedDifference:
+                           clusters=None, method: str = "BCa") -> PairedDifference:
     """Mean of ``a - b`` over pairs (the same episodes) with a paired-bootstrap 95% interval: the
     bootstrap of the differences, so pairs are resampled together (:func:`bootstrap_mean_ci95`); with
-    ``clusters`` (one label per pair, e.g. its home), whole clusters of pairs (:func:`cluster_mean_ci95`)."""
+    ``clusters`` (one label per pair, e.g. its home), whole clusters of pairs (:func:`cluster_mean_ci95`).
+    ``method``: BCa or percentile."""
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if a.ndim != 1 or a.shape != b.shape:
         raise ValueError(f"a and b must be 1-D and of one length (pairs), got shapes {a.shape} and {b.shape}")
-    if clusters is not None:
-        return PairedDifference(*cluster_mean_ci95(a - b, clusters, seed, n_resamples), len(a))
-    return PairedDifference(*bootstrap_mean_ci95(a - b, seed, n_resamples), len(a))
+    if clusters is None:
+        clusters = np.arange(len(a))  # one pair per cluster: the plain paired bootstrap
+    return PairedDifference(*cluster_mean_ci95(a - b, clusters, seed, n_resamples, method), len(a))
 
 
 def cluster_mean_ci95(values, clusters, seed: int = BOOTSTRAP_SEED, n_resamples: int = BOOTSTRAP_RESAMPLES,

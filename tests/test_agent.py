@@ -464,3 +464,41 @@ def test_explored_means_no_frontier_left():
     agent.occupancy.explored[:] = True  # nothing unknown: no frontier anywhere
     agent.occupancy.occupied[[0, -1], :] = agent.occupancy.occupied[:, [0, -1]] = True
     assert agent._ep(np.array([-1.0, 0.0]), 0.0) == Action.STOP and agent.stop_reason == "explored"
+
+
+@pytest.mark.parametrize("asynchronous", [False, True])
+def test_vcicn_completions_are_what_fem_scores(home, monkeypatch, asynchronous):
+    """With VCICN on, FEM scores the pipeline's completed views 1.. (here a stand-in pipeline that paints each
+    view a colour of its own) beside the robot's frame as view 0, and the recognition says "vcicn"; a pipeline
+    that fails leaves the paper's fallback, the robot's own view."""
+    import splatsearch.agent as agent_module
+    from splatsearch.fem import ObjectScore
+    from splatsearch.perception.oracle import OracleViews
+
+    sim, eps = home
+    ep = next(e for e in eps if e.object_category == "chair")
+    scored = []
+
+    def record(goal, images, matcher, cfg, masks, feats, appearance):
+        scored.append([np.asarray(im).copy() for im in images])
+        return ObjectScore(0, 0, [0] * len(images), False)
+
+    class Painter:
+        calls = 0
+
+        def __call__(self, images, masks, prompt, **kw):
+            Painter.calls += 1
+            out = np.stack([np.full_like(im, 10 * (i + 1)) for i, im in enumerate(images[0])])[None]
+            return type("Out", (), {"images": out})
+
+    monkeypatch.setattr(agent_module, "object_score", record)
+    cfg = AgentConfig(nvsm_views="simulator", use_gaussian_map=False, use_vcicn=True, score_frames=False)
+    cfg.soim.f_O, cfg.nvsm.image_size, cfg.vcicn.asynchronous = 2, 32, asynchronous
+    agent = oracle_agent(cfg, sim, view_source=OracleViews(sim), pipeline=Painter())
+    run_episode(sim, agent, ep, RunConfig(sim.cfg))
+    agent.close()
+    assert Painter.calls > 0 and {r.source for r in agent.recognitions} == {"vcicn"}
+    assert len(scored) == len(agent.recognitions) >= Painter.calls - 1  # the last may finish after the episode
+    for images in scored:
+        assert len(images) == cfg.nvsm.n_views and images[0].shape != images[1].shape  # view 0: the robot's frame
+        assert all((images[i] == 10 * (i + 1)).all() for i in range(1, len(images)))  # VCICN's fills, as painted

@@ -273,6 +273,26 @@ def test_ordering_verdict_by_hand():
         "not resolved (our mean on the other side)"
     assert ordering_verdict(+0.41, {"mean": 1.0, "low": nan, "high": nan}).startswith("not resolved")  # one home
     assert ordering_verdict(+0.41, {"mean": nan, "low": nan, "high": nan}) == "not resolved (no pairs)"
+    # both methods must agree: BCa wholly below 0 with the percentile interval reaching 0 is not resolved
+    split = {"mean": -0.01, "low": -0.059, "high": -0.001, "percentile": [-0.030, 0.0]}
+    assert ordering_verdict(-0.20, split) == "not resolved (our mean on the paper's side; BCa and percentile disagree)"
+    assert ordering_verdict(-0.20, {**split, "percentile": [-0.030, -0.001]}) == "holds"
+    assert ordering_verdict(+0.20, {**split, "percentile": [-0.030, -0.001]}) == "reversed"
+
+
+def test_a_few_discordant_episodes_hold_by_bca_alone_and_the_verdict_does_not():
+    """Issue 49: with 3 of 100 episodes (in 3 of 50 homes) 0.3 shorter in SPL and the rest tied, BCa moved the
+    interval's upper end below 0 where the percentile interval of the same resamples stops at 0 (a resample
+    without those homes differs by exactly 0); an ordering must not hang on the method."""
+    base = [_row(f"s/{h}", e, 1, 0.5) for h in range(50) for e in range(2)]
+    worse = {"s/0", "s/1", "s/2"}
+    mine = [{**r, "spl": r["spl"] - (0.3 if r["scene_id"] in worse and r["episode_id"] == "0" else 0.0)}
+            for r in base]
+    p = paired_differences(mine, base)
+    assert p["spl"]["mean"] == pytest.approx(-0.009)
+    assert p["spl"]["percentile"][1] == 0.0 and p["spl"]["high"] < 0.0
+    assert ordering_verdict(-0.05, p["spl"]) == \
+        "not resolved (our mean on the paper's side; BCa and percentile disagree)"
 
 
 def test_table_report_gives_the_paper_orderings_and_the_episode_hours(tmp_path, capsys):
@@ -284,6 +304,7 @@ def test_table_report_gives_the_paper_orderings_and_the_episode_hours(tmp_path, 
                    [{**_row(f"s/{i}", 0, s, 0.5 * s), "seconds": 600.0} for i, s in enumerate(succ)])
     assert main(["navigate", "report", "--out", str(tmp_path / "t2"), "--table", "II"]) == 0
     out = capsys.readouterr().out
-    assert "| splatsearch | val_hard | 0.63 - 0.22 = +0.41 | +1.000 [+1.000, +1.000] | holds |" in out
+    assert ("| splatsearch | val_hard | 0.63 - 0.22 = +0.41 | +1.000 [+1.000, +1.000] | [+1.000, +1.000] | holds | "
+            "0.268 - 0.135 = +0.132 | +0.500 [+0.500, +0.500] | [+0.500, +0.500] | holds |") in out
     assert "| no_nvsm | val_hard | 0." not in out and "| splatsearch | val |" not in out  # no row, no cell
     assert "the table's 12 episodes took 2.0 h of one process" in out

@@ -88,6 +88,11 @@ def test_val_hard_goal_images_show_their_object(dataset):
             frac = (r.instance == ep.goal.object_id).mean()
             assert frac >= 0.03, (ep.episode_id, frac)
             assert 1.0 <= ig.position[1] <= 2.0  # the paper's elevated goal cameras
+            eye, centre = np.asarray(ig.position), np.asarray(ep.goal.position)
+            assert 0.5 - 1e-9 <= np.hypot(*(eye - centre)[[0, 2]]) <= 2.5 + 1e-9  # r in [0.5, 2.5] m
+            to_object = (centre - eye) / np.linalg.norm(centre - eye)
+            off = np.degrees(np.arccos(np.clip(ig.pose_c2w()[:3, 2] @ to_object, -1, 1)))
+            assert off <= np.hypot(10, 10) + 0.5  # the look-at perturbed by at most 10 degrees each way
     for s in sims.values():
         s.close()
 
@@ -305,3 +310,19 @@ def test_generate_with_another_seed_or_count_into_a_folder_is_refused_naming_it(
     assert "episodes.camera_tries differ" in capsys.readouterr().err
     assert (tmp_path / "val" / "content" / "0.json.gz").read_bytes() == before
     assert main([*args, "--seed", "0"]) == 0  # the same command resumes
+
+
+def test_resample_hard_keeps_val_starts_and_goals_and_redraws_only_the_goal_images(dataset, tmp_path):
+    """`episodes resample-hard` in the embedded homes: each val episode's twin has its start, goal object and view
+    points, and goal images drawn as val_hard's (1-2 m high), passing the generator's coverage tests."""
+    assert main(["episodes", "resample-hard", "--episodes", str(dataset), "--split", "val", "--out",
+                 str(tmp_path)]) == 0
+    val = {(e.scene_id, e.episode_id): e for e in load_episodes(dataset, "val")}
+    hard = load_episodes(tmp_path, "val_hard")
+    assert hard and len(hard) <= len(val)
+    for h in hard:
+        v = val[(h.scene_id, h.episode_id)]
+        assert (h.start_position, h.start_rotation, h.goal_object_id) == (v.start_position, v.start_rotation,
+                                                                          v.goal_object_id)
+        assert h.goal.view_points == v.goal.view_points
+        assert all(1.0 <= ig.position[1] <= 2.0 and ig.object_coverage >= 0.7 for ig in h.goal.image_goals)

@@ -141,6 +141,10 @@ def test_the_recognition_chain_runs_without_ground_truth(entry):
     score = object_score(goal, nv.images, sift)
     assert score.s_max == max(score.counts) and len(score.counts) == 8
     assert score.best_view == 0  # the goal is the robot's own frame, which view 0 crops
+    for i in range(1, 8):  # every novel view shows the chair, rendered (not missing) and textured, from its own angle
+        shown = nv.object_masks[i] & ~nv.masks[i].astype(bool)
+        assert shown.sum() > 0.3 * nv.object_masks[i].size and nv.images[i][shown].std() > 8, i
+        assert np.abs(nv.images[i].astype(int) - nv.images[i - 1]).mean() > 5, i
 
 
 def test_a_real_occluder_makes_the_check_replace_the_view():

@@ -64,21 +64,35 @@ def test_missing_or_wrong_folder_is_a_clear_error(tmp_path, name):
 
 
 def test_efficient_loftr_loads_from_a_folder_and_counts_matches(tmp_path):
+    """E(a, b) is the count of the model's own mutual matches whose score passes the threshold, read here from
+    its raw outputs on the same grey 256 px inputs (a random model's coarse threshold 0 lets matches form)."""
+    import cv2
+
     torch.manual_seed(0)
     cfg = transformers.EfficientLoFTRConfig(
         stage_num_blocks=[1, 1, 1, 1], out_features=[8, 8, 16, 32], stage_stride=[2, 1, 2, 2], hidden_size=32,
         num_attention_layers=1, num_attention_heads=8, num_key_value_heads=8, intermediate_size=64,
-        fine_fusion_dims=[32, 16, 8], fine_matching_slice_dim=4)
+        fine_fusion_dims=[32, 16, 8], fine_matching_slice_dim=4, coarse_matching_threshold=0.0)
     saved = transformers.EfficientLoFTRForKeypointMatching(cfg).eval()
     saved.save_pretrained(tmp_path)
     from splatsearch.perception import make_matcher
+    from splatsearch.perception.loftr import EfficientLoftrMatcher
 
     m = make_matcher("efficient_loftr", str(tmp_path))
     for k, v in saved.state_dict().items():
         torch.testing.assert_close(m.model.state_dict()[k], v)
     a, b = _images()
-    n = m.correspondences(a, b)
-    assert isinstance(n, int) and n >= 0
+
+    def grey(im):
+        return cv2.cvtColor(cv2.resize(im, (256, 256), interpolation=cv2.INTER_AREA), cv2.COLOR_RGB2GRAY) / 255.0
+
+    with torch.no_grad():
+        out = saved(pixel_values=torch.tensor(np.stack([grey(a), grey(b)]), dtype=torch.float32)[None, :, None])
+    matched, scores = out.matches[0, 0] > -1, out.matching_scores[0, 0]
+    for threshold in (0.0, float(scores[matched].median()), 1.0):
+        want = int((matched & (scores > threshold)).sum())
+        assert EfficientLoftrMatcher(str(tmp_path), threshold=threshold).correspondences(a, b) == want
+    assert EfficientLoftrMatcher(str(tmp_path), threshold=0.0).correspondences(a, b) > 0
     with pytest.raises(ValueError, match="not EfficientLoFTR"):
         (tmp_path / "config.json").write_text('{"model_type": "clip"}')
         make_matcher("efficient_loftr", str(tmp_path))

@@ -58,6 +58,47 @@ def test_cluster_interval_by_hand():
     assert (low, high) == (pytest.approx(0.25, abs=0.02), 1.0)  # neighbouring support points: 2/9 and 2/7
 
 
+def _cluster_bca_by_hand(values, homes, n_resamples=200_000, seed=1):
+    """Efron's BCa for the mean over items under resampling of whole homes, written out: the bootstrap
+    distribution of sum S / sum n over drawn homes, the bias z0 from the share of resamples below the
+    estimate, the acceleration from the leave-one-home-out jackknife, and the adjusted percentiles."""
+    from scipy.stats import norm
+
+    v, h = np.asarray(values, float), np.asarray(homes)
+    labels = sorted(set(h.tolist()))
+    sums = np.array([v[h == k].sum() for k in labels])
+    counts = np.array([(h == k).sum() for k in labels], float)
+    theta = sums.sum() / counts.sum()
+    draws = np.random.default_rng(seed).integers(0, len(labels), (n_resamples, len(labels)))
+    boot = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)
+    z0 = norm.ppf(np.mean(boot < theta))
+    jack = np.array([(sums.sum() - sums[i]) / (counts.sum() - counts[i]) for i in range(len(labels))])
+    d = jack.mean() - jack
+    a = (d ** 3).sum() / (6 * ((d ** 2).sum()) ** 1.5)
+    ends = []
+    for alpha in (0.025, 0.975):
+        z = norm.ppf(alpha)
+        ends.append(np.quantile(boot, norm.cdf(z0 + (z0 + z) / (1 - a * (z0 + z)))))
+    return theta, *ends
+
+
+def test_cluster_bca_with_several_episodes_per_home_matches_an_independent_implementation():
+    """12 homes of 1-4 episodes with SPL-like values, skewed (a few high): the clustered BCa interval every
+    table uses agrees with one written out here to within the bootstrap's own noise; resampling episodes
+    instead of homes, or the mean of home means, would not."""
+    rng = np.random.default_rng(5)
+    sizes = [1, 2, 4, 3, 1, 2, 4, 1, 3, 2, 4, 1]
+    homes = [h for h, n in enumerate(sizes) for _ in range(n)]
+    level = rng.beta(0.6, 2.0, len(sizes))  # each home's own level: its episodes are correlated
+    values = [float(np.clip(level[h] + rng.normal(0, 0.05), 0, 1)) for h in homes]
+    mean, low, high = cluster_mean_ci95(values, homes)
+    ref_mean, ref_low, ref_high = _cluster_bca_by_hand(values, homes)
+    assert mean == pytest.approx(ref_mean, abs=1e-12)
+    assert (low, high) == (pytest.approx(ref_low, abs=0.006), pytest.approx(ref_high, abs=0.006))
+    _, e_low, e_high = mean_ci95(values)  # episodes as if independent: narrower, off by more than that
+    assert abs(e_low - ref_low) > 0.02 or abs(e_high - ref_high) > 0.02
+
+
 def test_cluster_interval_of_one_episode_per_home_is_the_episode_bootstrap():
     values = [1, 0, 1, 1, 0, 1, 0, 1, 1, 1, 0, 0, 1, 1, 1]
     assert cluster_mean_ci95(values, list(range(len(values)))) == pytest.approx(mean_ci95(values), abs=1e-12)
