@@ -294,8 +294,8 @@ def paired_differences(rows: list[dict], baseline: list[dict], seed: int = 0) ->
     """SR and SPL of ``rows`` minus ``baseline`` over the episodes both ran (matched by their ``set``, scene
     and episode id), each as :func:`~splatsearch.stats.paired_difference_ci95` with the pairs clustered by
     home (mean, low, high, n: BCa; ``percentile``: the percentile interval's low and high, which
-    :func:`navigate.tables.ordering_verdict` also asks); and for SR the discordant pairs (``wins``: only ``rows`` succeeded,
-    ``losses``: only ``baseline``) with their exact McNemar p-value."""
+    :func:`navigate.tables.ordering_verdict` also asks); and for SR the discordant pairs (``wins``: only
+    ``rows`` succeeded, ``losses``: only ``baseline``) with their exact McNemar p-value."""
     def key(r: dict) -> tuple:
         return r.get("set", 0), row_key(r)
 
