@@ -191,6 +191,8 @@ def harvest_homes(jobs: list[tuple], out_dir: Path, executor: Executor = LOCAL, 
     from tqdm import tqdm
 
     remove_partial(out_dir)  # leftovers of a run killed outright
+    if not jobs:  # every home done: no bar of nothing
+        return 0
     bar, total, failed = tqdm(total=len(jobs), desc="homes"), 0, []
     try:
         for rec in executor.imap_unordered(job or _harvest_job, jobs):

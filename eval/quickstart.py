@@ -110,7 +110,8 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
     manifest = json.loads((out / "data" / "train" / "manifest.json").read_text())
     from train.validation import loss_curve
 
-    last = loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
+    loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
+    val = validation_losses(out / "vcicn" / "losses.jsonl")
     inpaint = (out / "eval" / "summary.md").read_text().split("\n", 2)[2].strip()
     methods = json.loads((out / "eval" / "summary.json").read_text())["methods"]
     navigation = []
@@ -130,8 +131,7 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
         f"- dataset: {manifest['samples']} training samples from {manifest['homes']} homes, per class "
         f"{manifest['classes']}; mean missing fraction {manifest['missing_fraction']['mean']:.3f}",
         f"- fine-tuning: VAE pretrained {cfg.vae_pretrain_steps} steps, then {cfg.train_steps} steps of the tiny "
-        f"VCICN, last loss {last:.4f}; curve: "
-        f"{out / 'loss_curve.png'}", "",
+        f"VCICN; validation loss (held-out home) {_validation_words(val)}; curve: {out / 'loss_curve.png'}", "",
         "## Offline inpainting (held-out home)", "", inpaint, "", inpaint_note(methods, cfg, manifest["samples"]), "",
         *shipped_scores(),
         f"Grids: {out / 'eval' / 'grids'}", "",
@@ -141,6 +141,19 @@ def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float,
     text = "\n".join(lines) + "\n"
     (out / "summary.md").write_text(text)
     return text
+
+
+def validation_losses(losses_jsonl: Path) -> list[tuple[int, float]]:
+    """(step, loss) of each validation of ``losses.jsonl`` (train/finetune.py), in order."""
+    rows = [json.loads(x) for x in losses_jsonl.read_text().splitlines() if x.strip()]
+    return [(r["step"], r["loss"]) for r in rows if r.get("split") == "validation"]
+
+
+def _validation_words(val: list[tuple[int, float]]) -> str:
+    if not val:
+        return "not measured (no validation ran)"
+    best = min(val, key=lambda v: v[1])
+    return f"{val[-1][1]:.4f} at the last step ({val[-1][0]}), lowest {best[1]:.4f} at step {best[0]}"
 
 
 def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from splatsearch.agents import AgentFactory, is_agent_name, preset_names
+from splatsearch.agents import AgentFactory, is_agent_name, load_agent_config, preset_names
 from splatsearch.cli import add_config_args, add_scenes_dir_arg, parse_shard, positive_int
 from splatsearch.errors import UserError
 from splatsearch.executors import LOCAL, Executor, add_executor_args, executor_from_args
@@ -108,6 +108,12 @@ def run(args: argparse.Namespace) -> int:
                   args.pictures, executor, args.animation, args.scenes_dir)
     print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
           f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
+    uses_vcicn = args.agent != "oracle" and load_agent_config(args.agent, args.agent_overrides).use_vcicn
+    if uses_vcicn and "vcicn_calls" in s:
+        print(f"VCICN completed the views of {s['vcicn_calls']} NVSM calls in {s['vcicn_episodes']} of "
+              f"{s['episodes']} episodes ({s['vcicn_failures']} failed: the robot's own view was scored)"
+              + ("; it was never called: no candidate of the goal's class was due for NVSM" if not s["vcicn_calls"]
+                 else ""))
     if s["module_s_per_step"]:
         from .runner import module_table
 

@@ -287,7 +287,17 @@ def recognition_summary(rows: list[dict]) -> dict:
             "goal_scored": sum(bool(r["goal_s_max"]) for r in scored) / len(scored) if scored else None,
             "matched_no_stop": sum(r["matched"] != "none" and r["stop_reason"] != "stop" for r in rows),
             "nvsm_calls_per_episode": float(np.mean(calls)),
-            "nvsm_vcicn_s_per_call": secs / sum(calls) if sum(calls) else None}
+            "nvsm_vcicn_s_per_call": secs / sum(calls) if sum(calls) else None,
+            **vcicn_use(rows)}
+
+
+def vcicn_use(rows: list[dict]) -> dict:
+    """How often VCICN completed an NVSM call's views (recognitions of source ``vcicn``), in how many episodes,
+    and how often it failed (the robot's own view scored instead, ``fallback:vcicn:...``)."""
+    sources = [[x["source"] for x in r.get("agent_recognitions", [])] for r in rows]
+    return {"vcicn_calls": sum(s.count("vcicn") for s in sources),
+            "vcicn_episodes": sum("vcicn" in s for s in sources),
+            "vcicn_failures": sum(x.startswith("fallback:vcicn") for s in sources for x in s)}
 
 
 def paired_differences(rows: list[dict], baseline: list[dict], seed: int = 0) -> dict:

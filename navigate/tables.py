@@ -221,7 +221,8 @@ def write_bench_tables(out: Path, agents: list[str], splits: list[str], baseline
     lines += _diagnostics(summary, agents, splits)
     rows = [r for c in cells.values() for cell in c.values() for r in cell.rows]
     hours = sum(r.get("seconds") or 0.0 for r in rows) / 3600
-    lines += ["", f"Time: the table's {len(rows)} episodes took {hours:.1f} h of one process in all (the sum of their "
+    took = f"{hours:.1f} h" if hours >= 0.1 else f"{hours * 60:.1f} min"
+    lines += ["", f"Time: the table's {len(rows)} episodes took {took} of one process in all (the sum of their "
               "rows' seconds: each episode's loop, without loading its home); `--num-workers N` runs N at once.", "",
               *notes]
     md = "\n".join(lines) + "\n"

@@ -35,7 +35,9 @@ def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_m
     (tmp_path / "data" / "train" / "manifest.json").write_text(json.dumps(
         {"samples": 52, "homes": 3, "classes": {"chair": 52}, "missing_fraction": {"mean": 0.16}}))
     (tmp_path / "vcicn").mkdir()
-    (tmp_path / "vcicn" / "losses.jsonl").write_text(json.dumps({"step": 1, "split": "train", "loss": 0.5}) + "\n")
+    (tmp_path / "vcicn" / "losses.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (
+        {"step": 1, "split": "train", "loss": 0.5}, {"step": 1, "split": "validation", "loss": 0.09},
+        {"step": 2, "split": "train", "loss": 0.37}, {"step": 2, "split": "validation", "loss": 0.11})))
     (tmp_path / "eval").mkdir()
     (tmp_path / "eval" / "summary.md").write_text("# Inpainting\n\n| table |\n")
     metrics = {m: {"psnr_masked": v} for m, v in (("vcicn", 16.2), ("telea", 18.5), ("none", 12.0))}
@@ -58,6 +60,8 @@ def test_summary_says_budget_where_robots_ended_and_what_to_expect_of_the_tiny_m
     assert "### frontier_greedy\n\nSR 0.000" in text and "### splatsearch (with the checkpoint)\n\nSR 0.500" in text
     assert "not expected to beat Telea" in text and "16.2 dB for VCICN and 18.5 dB for Telea" in text
     assert "| VCICN, 5 DDIM steps |" in text  # the shipped checkpoint's scores, from its card
+    # the validation loss, not the last training batch's (0.37)
+    assert "validation loss (held-out home) 0.1100 at the last step (2), lowest 0.0900 at step 1" in text
 
 
 def test_summary_quotes_the_shipped_checkpoints_held_out_scores_from_its_card(tmp_path):

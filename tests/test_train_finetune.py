@@ -272,16 +272,40 @@ def test_ctrl_c_in_training_is_one_line_and_130(tmp_path, shards, capsys, monkey
     monkeypatch.setattr(finetune, "train", interrupted)
     rc, io = _run_main(["--train_data", shards[0], "--output_dir", str(tmp_path / "a"), "--dataloader_num_workers",
                         "0"], capsys)
-    assert rc == 130 and io.err.strip() == "interrupted; rerun the same command to resume"
+    assert rc == 130
+    assert io.err.strip() == "interrupted; resume with the same command and --resume_from_checkpoint latest"
+
+
+def test_ctrl_c_to_the_launcher_alone_prints_the_same_line(tmp_path, shards):
+    """Ctrl-C to `accelerate launch` alone (not its process group) exited 130 silently: the launcher sends its
+    script SIGTERM, which now ends it as Ctrl-C does, with the same line."""
+    import signal
+    import time
+
+    cmd = [sys.executable, "-m", "accelerate.commands.launch", "--quiet", "--config_file",
+           str(ROOT / "configs" / "accelerate" / "cpu_1proc.yaml"), "--num_cpu_threads_per_process", "1",
+           str(ROOT / "train" / "finetune.py"), "--config", "tiny", "--train_data", shards[0], "--output_dir",
+           str(tmp_path / "out"), "--report_to", "none", "--dataloader_num_workers", "0", "--max_train_steps", "100000",
+           "--vae_pretrain_steps", "0"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and not (tmp_path / "out" / "losses.jsonl").is_file():
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)  # to the launcher's pid only
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "interrupted; resume with the same command and --resume_from_checkpoint latest" in err.splitlines()
 
 
 def test_the_readmes_launch_is_one_error_line_without_accelerates_warning(tmp_path):
-    """Issue 25.5: `accelerate launch --quiet` still printed its 6-line "values were not passed" warning."""
+    """Issue 25.5: `accelerate launch --quiet` still printed its 6-line "values were not passed" warning. Run as
+    the README writes it, in an environment without OMP_NUM_THREADS (which hid the warning from this test before)."""
     cmd = [sys.executable, "-m", "accelerate.commands.launch", "--quiet", "--config_file",
-           str(ROOT / "configs" / "accelerate" / "cpu_1proc.yaml"), str(ROOT / "train" / "finetune.py"),
+           str(ROOT / "configs" / "accelerate" / "cpu_1proc.yaml"), "--num_cpu_threads_per_process", "2",
+           str(ROOT / "train" / "finetune.py"),
            "--train_data", str(tmp_path / "none-*.tar"), "--output_dir", str(tmp_path / "out")]
-    proc = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True,
-                          timeout=300)
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1  # accelerate's status for any failure of its script (the script's own is 2)
     assert "were not passed" not in proc.stderr + proc.stdout
     assert proc.stderr.strip().splitlines() == [f"finetune: error: no shard file matches '{tmp_path}/none-*.tar'; "

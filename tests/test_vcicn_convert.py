@@ -177,3 +177,28 @@ def test_reports_missing_keys_and_rejects_bad_paths(tmp_path):
     assert report.missing == ["conv_in.bias", "conv_in.weight"]
     with pytest.raises(FileNotFoundError, match="MVInpainter-O checkpoint folder"):
         convert_mvinpainter(tmp_path / "out" / "unet", base, tmp_path / "out2")
+
+
+def test_an_fp16_checkpoint_merges_lora_in_float32(tmp_path):
+    """MVInpainter saves its DeepSpeed state in fp16: W0 + B A is formed and kept in float32 (the model's dtype),
+    not rounded back to fp16 first."""
+    state = {k: v.half() for k, v in MVInpainterState().build().items()}
+    convert_mvinpainter(_save(state, tmp_path), _base(), tmp_path / "out")
+    got = VCICNPipeline.from_pretrained(tmp_path / "out").unet.state_dict()
+    out = "up_blocks.1.attentions.2.transformer_blocks.0.attn1.to_out.0"
+    want = state[f"{out}.base_layer.weight"].float() + \
+        state[f"{out}.lora_B.default.weight"].float() @ state[f"{out}.lora_A.default.weight"].float()
+    torch.testing.assert_close(got[f"{out}.weight"], want, rtol=1e-6, atol=1e-7)
+    assert not torch.equal(want.half().float(), want)  # fp16 rounding would have changed it
+
+
+def test_conv_in_is_widened_for_a_model_with_reference_latents(tmp_path):
+    """MVInpainter's conv_in has SD-inpainting's 9 input channels; a VCICN with --reference_latents has 13: the
+    checkpoint's 9 are loaded and the 4 more start at 0, so the model predicts what MVInpainter-O did."""
+    state = MVInpainterState().build()
+    base = VCICNPipeline(**build_components(load_model_config("tiny", [*OVERRIDES, "reference_latents=true"])))
+    report = convert_mvinpainter(_save(state, tmp_path), base, tmp_path / "out")
+    w = VCICNPipeline.from_pretrained(tmp_path / "out").unet.state_dict()["conv_in.weight"]
+    assert w.shape[1] == 13 and report.widened and report.missing == [] and report.unexpected == []
+    torch.testing.assert_close(w[:, :9], state["conv_in.weight"])
+    assert not w[:, 9:].any()

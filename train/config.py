@@ -161,22 +161,34 @@ def check_config(cfg: TrainConfig) -> None:
             raise UserError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
 
 
-def run_main(prog: str, body) -> int:
+def run_main(prog: str, body, interrupted: str | None = None) -> int:
     """A training script's exit code: 0 when ``body()`` returns; bad data or settings are one line
-    ``<prog>: error: ...`` (2), Ctrl-C one line too (130), without a traceback."""
+    ``<prog>: error: ...`` (2), Ctrl-C one line too (130, ``interrupted``: how to resume), without a traceback.
+    SIGTERM counts as Ctrl-C: it is what ``accelerate launch`` sends its script when the launcher alone gets
+    the Ctrl-C, so the line is the same whether the launcher or its whole process group is interrupted."""
     import logging
+    import signal
     import sys
+    import threading
 
     from splatsearch.cli import INTERRUPTED
 
+    def terminated(signum, frame):
+        raise KeyboardInterrupt
+
     logging.basicConfig(format="%(asctime)s - %(levelname)s - %(name)s - %(message)s", datefmt="%m/%d/%Y %H:%M:%S",
                         level=logging.INFO)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, terminated) if main_thread else None
     try:
         body()
     except (UserError, FileNotFoundError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(INTERRUPTED, file=sys.stderr)
+        print(interrupted or INTERRUPTED, file=sys.stderr, flush=True)
         return 130
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     return 0

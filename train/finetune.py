@@ -337,7 +337,11 @@ def main(argv: list[str] | None = None) -> int:
             logger.info(line)
         save_final(run, train(run, start))
 
-    return run_main("finetune", body)
+    return run_main("finetune", body, INTERRUPTED)
+
+
+#: What Ctrl-C prints: the checkpoints stay, and a rerun without --resume_from_checkpoint is refused beside them.
+INTERRUPTED = "interrupted; resume with the same command and --resume_from_checkpoint latest"
 
 
 def _pipeline(run: Run, unet):

@@ -35,6 +35,7 @@ class ConversionReport:
     missing: list[str] = field(default_factory=list)      # our keys the checkpoint did not provide (kept from base)
     unexpected: list[str] = field(default_factory=list)   # converted keys our model has no slot for
     dropped: dict[str, list[str]] = field(default_factory=dict)  # by reason
+    widened: list[str] = field(default_factory=list)  # tensors zero-padded to the model's shape (conv_in)
 
     def summary(self) -> str:
         """The counts, then up to 20 missing and 20 unexpected keys, one per line."""
@@ -42,6 +43,7 @@ class ConversionReport:
                  f"missing (kept from the base model): {len(self.missing)}",
                  f"unexpected (ignored): {len(self.unexpected)}"]
         lines += [f"dropped ({why}): {len(keys)}" for why, keys in self.dropped.items() if keys]
+        lines += [f"widened: {w}" for w in self.widened]
         lines += [f"  missing: {k}" for k in self.missing[:20]] + [f"  unexpected: {k}" for k in self.unexpected[:20]]
         return "\n".join(lines)
 
@@ -117,10 +119,20 @@ def load_into_unet(unet: torch.nn.Module, converted: dict[str, torch.Tensor], re
         converted: tensors by name from :func:`convert_state_dict`.
         report: its report; ``missing``, ``unexpected`` and ``loaded`` are set.
 
+    MVInpainter's ``conv_in`` (SD-inpainting's 9 input channels) into a UNet with more (``reference_latents``'
+    13) is widened, the added channels weighted 0 (as :func:`~splatsearch.vcicn.build.widen_conv_in` does).
+
     Raises:
         ValueError: a tensor whose shape differs from the model's.
     """
     own = unet.state_dict()
+    converted = dict(converted)
+    w = converted.get("conv_in.weight")
+    if w is not None and "conv_in.weight" in own and w.shape[1] < own["conv_in.weight"].shape[1] and \
+            w.shape[0] == own["conv_in.weight"].shape[0]:  # MVInpainter's 9 inputs into --reference_latents' 13
+        extra = own["conv_in.weight"].shape[1] - w.shape[1]
+        converted["conv_in.weight"] = torch.cat([w, w.new_zeros(w.shape[0], extra, *w.shape[2:])], dim=1)
+        report.widened = [f"conv_in.weight: {w.shape[1]} -> {w.shape[1] + extra} input channels, the added ones 0"]
     bad_shape = [k for k in converted if k in own and own[k].shape != converted[k].shape]
     if bad_shape:
         k = bad_shape[0]
@@ -142,7 +154,8 @@ def _merge_lora(state: dict, lora_alpha: float | None) -> tuple[dict, int]:
         if base is None:
             base = state.pop(f"{module}.weight")
         scale = 1.0 if lora_alpha is None else lora_alpha / a.shape[0]
-        state[f"{module}.weight"] = (base.float() + scale * (b.float() @ a.float())).to(base.dtype)
+        # in float32: MVInpainter saves fp16 (DeepSpeed), and the merged weight goes into an fp32 model
+        state[f"{module}.weight"] = base.float() + scale * (b.float() @ a.float())
         if f"{module}.base_layer.bias" in state:
             state[f"{module}.bias"] = state.pop(f"{module}.base_layer.bias")
         merged += 1
