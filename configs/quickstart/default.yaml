@@ -1,4 +1,4 @@
-# The quickstart: every step small enough for a 2-core CPU in about 20 minutes.
+# The quickstart: every step small enough for a 2-core CPU in about 5 minutes (3.4 to 6.3 min measured, installs not included).
 train_homes: 3          # harvested for training (the paper: 145 HM3D training homes)
 heldout_homes: 1        # validation + offline evaluation
 harvest_preset: tiny    # configs/datagen/tiny.yaml
