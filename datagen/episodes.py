@@ -99,8 +99,8 @@ def protocol(args: argparse.Namespace) -> int:
     checked against the protocol's hash; a mismatch is an error naming the split (the bench refuses it).
     A protocol that ships its episodes (version 2 on) is copied from them; ``--regenerate`` generates them
     on this machine instead, which tells whether this machine's generator reproduces the shipped ones."""
-    from navigate.protocol import load_protocol, set_folder, split_episodes
     from splatsearch.config import load_config
+    from splatsearch.protocol import load_protocol, set_folder, split_episodes
 
     proto = load_protocol(args.protocol)
     names = [s for s in args.sets.split(",") if s] if args.sets else list(proto.sets)
@@ -222,7 +222,7 @@ def select(args: argparse.Namespace) -> int:
 
 
 def show(args: argparse.Namespace) -> int:
-    from navigate.visualize import episode_picture, episode_title, save_rgb
+    from splatsearch.pictures import episode_picture, episode_title, save_rgb
     from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import episode_at, render_goal_image
 

@@ -34,7 +34,7 @@ def bench(args: argparse.Namespace) -> int:
                "load_average_1min_at_start": round(os.getloadavg()[0], 2),
                "batch": f"{TRAIN_BATCH} sequences x {VIEWS} views x {TRAIN_RES}x{TRAIN_RES}"}
     with tempfile.TemporaryDirectory() as tmp:
-        from train.synthetic import write_synthetic_shards
+        from splatsearch.vcicn.synthetic import write_synthetic_shards
 
         shards = str(Path(tmp) / "shards" / "shard-*.tar")
         write_synthetic_shards(Path(tmp) / "shards", 32, VIEWS, size=64, seed=args.seed)
@@ -93,22 +93,26 @@ def bare_step_seconds(steps: int, seed: int) -> float:
 
 
 def trainer_step_seconds(shards: str, out: Path, steps: int, seed: int) -> float:
-    """Median seconds per optimiser step of ``train/finetune.py`` (tiny preset), from its losses.jsonl."""
-    from accelerate.state import AcceleratorState
+    """Median seconds per optimiser step of ``train/finetune.py`` (tiny preset), run as its own process, from its
+    losses.jsonl."""
+    import subprocess
+    import sys
 
-    from train.finetune import main
+    from splatsearch.layout import APPLICATIONS
 
-    AcceleratorState._reset_state(True)
-    main(["--config", "tiny", "--train_data", shards, "--output_dir", str(out), "--max_train_steps", str(steps + 3),
-          "--checkpointing_steps", str(10 * steps), "--report_to", "none", "--seed", str(seed),
-          "--dataloader_num_workers", "2"])
+    cmd = [sys.executable, str(APPLICATIONS / "train" / "finetune.py"), "--config", "tiny", "--train_data", shards,
+           "--output_dir", str(out), "--max_train_steps", str(steps + 3), "--checkpointing_steps", str(10 * steps),
+           "--report_to", "none", "--seed", str(seed), "--dataloader_num_workers", "2"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise UserError(f"the trainer failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
     walls = [json.loads(ln)["wall_s"] for ln in (out / "losses.jsonl").read_text().splitlines()]
     return statistics.median(b - a for a, b in zip(walls[2:], walls[3:]))
 
 
 def loader_samples_per_second(shards: str, seed: int, batches: int = 40) -> float:
     """Sequences per second delivered by the training loader with 2 workers (after the first batch)."""
-    from train.data import SequenceTransform, make_train_loader
+    from splatsearch.vcicn.data import SequenceTransform, make_train_loader
 
     loader = make_train_loader(shards, SequenceTransform(TRAIN_RES, VIEWS, seed=seed), TRAIN_BATCH, 2, seed=seed)
     it = iter(loader)
@@ -177,7 +181,7 @@ def checkpoint_inference_seconds(folder: str, steps: list[int], seed: int, resol
 def vae_ceiling(folder: str, data: str, limit: int = 20) -> dict:
     """PSNR (dB) and SSIM of the target views of ``data`` (a harvest folder, shard or glob; its first
     ``limit`` samples) through the checkpoint's VAE alone: the ceiling of any of its completions."""
-    from eval.metrics import mean_psnr_ssim
+    from splatsearch.image_metrics import mean_psnr_ssim
     from splatsearch.shards import iter_samples
     from splatsearch.vcicn.pipeline import VCICNPipeline
 

@@ -13,10 +13,10 @@ import numpy as np
 
 def checks(sim, episode, run_cfg) -> list[tuple[str, bool, str]]:
     """(check, passed, detail) rows for ``sim`` (a HabitatSimulator, or any Simulator) on ``episode``;
-    ``run_cfg``: the runner's :class:`~navigate.runner.RunConfig` (success distance)."""
-    from navigate.oracle_agent import OracleAgent
-    from navigate.runner import run_episode
+    ``run_cfg``: the runner's :class:`~splatsearch.runner.RunConfig` (success distance)."""
     from splatsearch import geometry
+    from splatsearch.oracle_agent import OracleAgent
+    from splatsearch.runner import run_episode
     from splatsearch.task import Action
 
     rows: list[tuple[str, bool, str]] = []
@@ -103,9 +103,8 @@ def episode_file_check(root, split) -> tuple[str, bool, str]:
 
 
 def check_habitat(args: argparse.Namespace) -> int:
-    from navigate.config import NavigateConfig
-    from navigate.runner import RunConfig
     from splatsearch.config import load_config
+    from splatsearch.runner import NavigateConfig, RunConfig
     from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import episode_at
 

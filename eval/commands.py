@@ -96,7 +96,7 @@ def register_sim(sub) -> None:
     c.add_argument("--scene", default=None, help="the scene's .glb (default: the episode's scene_id under "
                                                  "--scenes-dir, as habitat-lab resolves it)")
     add_scenes_dir_arg(c)
-    add_config_args(c, "navigate", "default", "navigate.config:NavigateConfig")
+    add_config_args(c, "navigate", "default", "splatsearch.runner:NavigateConfig")
     c.set_defaults(func=check_habitat.check_habitat)
 
 
@@ -164,7 +164,7 @@ def register_perception(sub) -> None:
 def _recognition_parser(s) -> None:
     r = s.add_parser("recognition", help="the recognition lab: val_hard goals against NVSM views from every source "
                                          "(frames, 3DGS map, reprojection, hybrid, simulator) and every matcher")
-    add_config_args(r, "navigate", "cpu_bench", "navigate.config:NavigateConfig")
+    add_config_args(r, "navigate", "cpu_bench", "splatsearch.runner:NavigateConfig")
     r.add_argument("--scenes", type=parse_range, default=range(25, 45),
                    help="val homes A:B (default 25:45, apart from the bench's 0:25, so that nothing is tuned on it)")
     r.add_argument("--steps", type=positive_int, default=300, help="exploration steps per home (default 300)")

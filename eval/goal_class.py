@@ -76,8 +76,8 @@ def markdown(results: dict[str, list[dict]], title: str) -> str:
 
 
 def goal_class(args: argparse.Namespace) -> int:
-    from navigate.protocol import split_episodes
     from splatsearch.perception.learned import LearnedSOIM
+    from splatsearch.protocol import split_episodes
 
     soim = LearnedSOIM(args.segmenter, args.min_pixels, args.min_score, args.depth_jump)
     results = {}

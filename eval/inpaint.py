@@ -9,7 +9,7 @@ hole's surface point (the simulator's depth and the known poses: a bound on what
 add); ``none``: the raw render). Against the simulator target: PSNR and SSIM on
 the masked pixels and on the whole image (masked SSIM takes its window statistics from masked pixels only).
 Multi-view consistency: how well each completed pixel agrees with the neighbouring view's pixel of the same
-surface point, found with the known poses and the simulator's depth (:func:`eval.metrics.view_consistency`,
+surface point, found with the known poses and the simulator's depth (:func:`splatsearch.image_metrics.view_consistency`,
 dB).
 
 The task metrics are FEM's (paper IV.E), with the matcher, colour gate and tau_m of an agent preset
@@ -33,9 +33,8 @@ import cv2
 import numpy as np
 
 from splatsearch.errors import UserError
+from splatsearch.image_metrics import correspondences, psnr, ssim, view_consistency
 from splatsearch.stats import format_ci, mean_ci95, paired_difference_ci95
-
-from .metrics import correspondences, psnr, ssim, view_consistency
 
 METHODS = ("vcicn", "vae", "telea", "ns", "view0", "view0_warp", "none")
 METRICS = ("psnr_masked", "ssim_masked", "psnr_full", "ssim_full", "consistency", "goal_matches", "goal_matched",
@@ -63,9 +62,9 @@ class InpaintEvalConfig:
 
 
 def cover_object(sample, dilation: int):
-    """``sample`` with its object masked in views 1.. (:func:`train.data.object_masks`, every view) and the
+    """``sample`` with its object masked in views 1.. (:func:`splatsearch.vcicn.data.object_masks`, every view) and the
     renders black there, as the harvest leaves missing pixels."""
-    from train.data import SequenceTransform, object_masks
+    from splatsearch.vcicn.data import SequenceTransform, object_masks
 
     tf = SequenceTransform(sample.renders.shape[1], sample.num_views, object_mask_prob=1.0,
                            object_mask_dilation=dilation)

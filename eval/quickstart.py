@@ -108,7 +108,7 @@ def quickstart(args: argparse.Namespace) -> int:
 
 def write_summary(out: Path, cfg: QuickstartConfig, times: dict, total_s: float, log: list[str]) -> str:
     manifest = json.loads((out / "data" / "train" / "manifest.json").read_text())
-    from train.validation import loss_curve
+    from splatsearch.pictures import loss_curve
 
     loss_curve(out / "vcicn" / "losses.jsonl", out / "loss_curve.png")
     val = validation_losses(out / "vcicn" / "losses.jsonl")

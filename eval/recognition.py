@@ -366,7 +366,7 @@ def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0:
 
 def fidelity_home(explore_path: Path, views_path: Path) -> dict:
     """Per render source: the observed pixels' PSNR / SSIM against the simulator, over every NVSM view."""
-    from .metrics import psnr, ssim
+    from splatsearch.image_metrics import psnr, ssim
 
     views = pickle.loads(Path(views_path).read_bytes())
     out = defaultdict(list)
@@ -567,8 +567,8 @@ def recognition(args: argparse.Namespace) -> int:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from navigate.config import NavigateConfig
     from splatsearch.config import load_config
+    from splatsearch.runner import NavigateConfig
 
     matchers = args.matchers.split(",")
     unknown = set(matchers) - set(MATCHERS)

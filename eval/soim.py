@@ -57,7 +57,7 @@ def true_instances(frame, min_pixels: int) -> list[tuple[str, np.ndarray]]:
 
 def evaluate_frames(soim, frames) -> dict:
     """IoU per class, detection precision / recall per class, and seconds per frame, over ``frames``."""
-    from train.segmenter import iou_per_class
+    from splatsearch.image_metrics import iou_per_class
 
     n = len(CLASSES)
     cm = np.zeros((n, n), np.int64)
@@ -129,7 +129,7 @@ def markdown(result: dict, title: str) -> str:
 
 
 def soim(args: argparse.Namespace) -> int:
-    from datagen.frames import iter_frames
+    from splatsearch.frames import iter_frames
     from splatsearch.perception.learned import LearnedSOIM
     from splatsearch.shards import expand_shards
 
@@ -140,8 +140,8 @@ def soim(args: argparse.Namespace) -> int:
               "min_score": args.min_score, "depth_jump": args.depth_jump, "frames": evaluate_frames(soim_, frames)}
     if args.episodes:
         from eval.goal_class import goal_class_errors, goal_image_detections
-        from navigate.protocol import split_episodes
         from splatsearch.agent import AgentConfig
+        from splatsearch.protocol import split_episodes
 
         episodes, _ = split_episodes(args.episodes, args.set_name, args.split)
         result["goal_class"] = goal_class_errors(goal_image_detections(soim_, episodes),

@@ -90,7 +90,7 @@ def summarize(per_home: dict[str, list[float]], seed: int = 0, draws: int = 2000
 
 
 def encoder_bench(args: argparse.Namespace) -> int:
-    from datagen.frames import frame_shards, iter_frames
+    from splatsearch.frames import frame_shards, iter_frames
     from splatsearch.perception import make_encoder
     from splatsearch.perception.config import BackendsConfig
     frames = list(iter_frames(frame_shards(args.data)))

@@ -9,11 +9,11 @@ from splatsearch.agents import AgentFactory, is_agent_name, load_agent_config, p
 from splatsearch.cli import add_config_args, add_scenes_dir_arg, parse_shard, positive_int
 from splatsearch.errors import UserError
 from splatsearch.executors import LOCAL, Executor, add_executor_args, executor_from_args
+from splatsearch.runner import NavigateConfig
 from splatsearch.sim import SCENES_DIR, SIMULATORS
 from splatsearch.sim.scene import SPLITS
 
 from . import replay, views
-from .config import NavigateConfig
 from .tables import DOC_BEGIN, DOC_END, doc_markers
 
 
@@ -33,7 +33,7 @@ def agent_names() -> list[str]:
 def make_agent_factory(name: str, cfg: NavigateConfig, checkpoint: str | None = None, agent_overrides=()):
     """``(sim, episode) -> agent``: the A* oracle, or an agent preset of configs/agent/."""
     if name == "oracle":
-        from .oracle_agent import OracleFactory
+        from splatsearch.oracle_agent import OracleFactory
 
         return OracleFactory(cfg.success_distance)
     return AgentFactory(name, checkpoint, agent_overrides)
@@ -53,9 +53,9 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, source:
     set they were selected from (``sha256``, ``episodes``) and the selection (``shard``, ``limit``), for the
     cell's provenance; a resume with other configs, checkpoint or episode set is refused."""
     from splatsearch.config import save_config, to_dict
+    from splatsearch.runner import RunConfig, read_results, run_episodes, write_summary
 
     from . import provenance
-    from .runner import RunConfig, read_results, run_episodes, write_summary
 
     factory = make_agent_factory(name, cfg, checkpoint, agent_overrides)
     agent_cfg = factory.agent_cfg if isinstance(factory, AgentFactory) else None
@@ -72,7 +72,7 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, source:
                         executor=executor, label=f"{name} {out.name}" if out.name in SPLITS else name)
     provenance.finish_run(out)
     if pictures or animation:
-        from .visualize import save_episode_pictures
+        from splatsearch.pictures import save_episode_pictures
 
         save_episode_pictures(rows, episodes, out / "pictures", animation, name, cfg.simulator, scenes_dir)
     return write_summary(rows, out, f"{name}")
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
               + ("; it was never called: no candidate of the goal's class was due for NVSM" if not s["vcicn_calls"]
                  else ""))
     if s["module_s_per_step"]:
-        from .runner import module_table
+        from splatsearch.runner import module_table
 
         print(module_table(s))
     return 0
@@ -134,8 +134,7 @@ def bench(args: argparse.Namespace) -> int:
     import json
 
     from splatsearch.atomic import atomic_write_text
-
-    from .protocol import check_set_episodes, load_protocol, set_folder
+    from splatsearch.protocol import check_set_episodes, load_protocol, set_folder
 
     executor = executor_from_args(args)
     root, table = args.episodes, None
@@ -174,7 +173,8 @@ def report(args: argparse.Namespace) -> int:
     protocol. A table whose cells lack some of the set's episodes says so at its top, and ``--doc`` refuses it."""
     import json
 
-    from .protocol import load_protocol, protocol_of_cells
+    from splatsearch.protocol import load_protocol, protocol_of_cells
+
     from .tables import update_doc, write_bench_tables
 
     out = Path(args.out)
@@ -220,7 +220,7 @@ def _common(p) -> None:
     add_scenes_dir_arg(p)
     p.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
-    add_config_args(p, "navigate", "default", "navigate.config:NavigateConfig")
+    add_config_args(p, "navigate", "default", "splatsearch.runner:NavigateConfig")
 
 
 def _report_args(p) -> None:
@@ -295,5 +295,5 @@ def _views_parser(s) -> None:
     v.add_argument("--out", required=True, help="folder for the pictures")
     v.add_argument("--agent-set", dest="agent_overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override an agent config field, e.g. --agent-set nvsm.radius_m=1.0")
-    add_config_args(v, "navigate", "default", "navigate.config:NavigateConfig")
+    add_config_args(v, "navigate", "default", "splatsearch.runner:NavigateConfig")
     v.set_defaults(func=views.views)

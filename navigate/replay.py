@@ -14,7 +14,7 @@ from pathlib import Path
 
 from splatsearch.errors import UserError
 
-#: What a row's outcome is made of (navigate.runner's rows); timings and per-module records are left out.
+#: What a row's outcome is made of (splatsearch.runner's rows); timings and per-module records are left out.
 OUTCOME_FIELDS = ("object_category", "goal_object_id", "start_distance", "trajectory", "steps", "stop_reason",
                   "success", "spl", "distance_to_goal", "path_length")
 
@@ -22,7 +22,7 @@ OUTCOME_FIELDS = ("object_category", "goal_object_id", "start_distance", "trajec
 def compare_cells(a: Path, b: Path) -> list[dict]:
     """One record per (agent, split) that both folders hold: ``both`` (episodes in both), ``same`` (rows
     equal on every outcome field) and ``differ`` (field -> rows where it differs)."""
-    from .runner import read_results
+    from splatsearch.runner import read_results
 
     out = []
     for f in sorted(a.glob("*/*/episodes.jsonl")):

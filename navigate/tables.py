@@ -20,12 +20,12 @@ from pathlib import Path
 
 from splatsearch.atomic import atomic_write_text
 from splatsearch.errors import UserError
+from splatsearch.nav_metrics import NEAR_GOAL_M
+from splatsearch.protocol import SplitSpec
+from splatsearch.runner import paired_differences, read_results, summarize
 from splatsearch.stats import format_ci
 
 from . import provenance
-from .metrics import NEAR_GOAL_M
-from .protocol import SplitSpec
-from .runner import paired_differences, read_results, summarize
 
 DOC_BEGIN, DOC_END = "<!-- bench:begin -->", "<!-- bench:end -->"
 

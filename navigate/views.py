@@ -40,8 +40,7 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
     from splatsearch.fem import object_score
     from splatsearch.grids import masked_view
     from splatsearch.perception.oracle import OracleViews
-
-    from .runner import matched_instance
+    from splatsearch.runner import matched_instance
 
     agent = factory(sim, episode)
     goal_obs, calls = sim.goal_observation(episode), []
@@ -77,11 +76,10 @@ def goal_views(factory, sim, episode, max_calls: int = 3) -> list[dict]:
 def views(args: argparse.Namespace) -> int:
     from splatsearch.agents import AgentFactory
     from splatsearch.config import load_config
+    from splatsearch.pictures import save_rgb
+    from splatsearch.runner import NavigateConfig
     from splatsearch.sim import make_simulator
     from splatsearch.sim.episodes import episode_at
-
-    from .config import NavigateConfig
-    from .visualize import save_rgb
 
     cfg = load_config(NavigateConfig, "navigate", args.config, args.overrides)
     ep = episode_at(args.episodes, args.split, args.index)

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from agent_scenes import LARGE_TABLE, large_table, oracle_agent, small_home, small_sim
-from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.agents import load_agent_config
 from splatsearch.mapping import OccupancyMap, ValueMap
 from splatsearch.perception.oracle import OracleDetector, OracleSegmenter
 from splatsearch.planner import FMMPlanner
+from splatsearch.runner import RunConfig, run_episode
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 from splatsearch.sim.episodes import render_goal_image
 

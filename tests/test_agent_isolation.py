@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from agent_scenes import small_sim
-from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.perception import make_backends
 from splatsearch.perception.config import BackendsConfig
+from splatsearch.runner import RunConfig, run_episode
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 from splatsearch.vcicn.build import build_components
 from splatsearch.vcicn.config import load_model_config

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from agent_scenes import oracle_agent, small_sim
-from navigate.runner import RunConfig, run_episode
 from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.agents import load_agent_config
+from splatsearch.runner import RunConfig, run_episode
 from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
 PAPER_SYSTEMS = ("mod_iin", "ieve", "gaussnav")

@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 from navigate import provenance
-from navigate.protocol import load_protocol
 from splatsearch.agents import preset_names
 from splatsearch.cli import main
+from splatsearch.protocol import load_protocol
 from test_bench_stats import _row, write_cell
 
 #: A protocol of 2 homes: tune's first two, whose episodes are the shipped protocol's homes 0:2
@@ -71,7 +71,7 @@ def test_protocol_with_another_seed_is_an_error(tiny, tmp_path, capsys):
 
 
 def test_the_shipped_episode_files_hash_to_the_protocols_values():
-    from navigate.protocol import PROTOCOL_FILE, split_episodes
+    from splatsearch.protocol import PROTOCOL_FILE, split_episodes
 
     for path, version in ((PROTOCOL_FILE, 4), (PROTOCOL_FILE.with_name("protocol_v3.yaml"), 3)):
         p = load_protocol(path)
@@ -303,8 +303,8 @@ def test_a_run_during_which_the_checkout_changed_says_so(tmp_path, monkeypatch):
 
 def test_one_process_writes_each_episode_as_it_finishes(tiny, tmp_path):
     """Issue 25.9: in one process a scene's episodes were written together when the scene ended."""
-    from navigate.oracle_agent import OracleFactory
-    from navigate.runner import RunConfig, run_episodes
+    from splatsearch.oracle_agent import OracleFactory
+    from splatsearch.runner import RunConfig, run_episodes
     from splatsearch.sim import SimConfig
     from splatsearch.sim.episodes import load_episodes
 

@@ -11,9 +11,9 @@ import shutil
 import numpy as np
 import pytest
 
-from navigate.runner import paired_differences, write_summary
 from navigate.tables import ordering_verdict
 from splatsearch.cli import main
+from splatsearch.runner import paired_differences, write_summary
 from splatsearch.stats import paired_difference_ci95
 
 
@@ -206,7 +206,7 @@ def test_report_pools_a_second_episode_set_pairing_within_each(tmp_path, capsys)
 
 
 def test_stops_without_a_match_are_counted_by_reason():
-    from navigate.runner import summarize
+    from splatsearch.runner import summarize
 
     reasons = ["explored", "frontiers unreachable", "no reachable frontier", "matched", None, "explored"]
     rows = [{**_row(f"s/{i}", 0, 0, 0.0), **({"agent_stop_reason": r} if r else {})} for i, r in enumerate(reasons)]
@@ -215,7 +215,7 @@ def test_stops_without_a_match_are_counted_by_reason():
 
 
 def test_the_share_of_episodes_that_searched_for_a_wrong_goal_class_by_hand():
-    from navigate.runner import summarize
+    from splatsearch.runner import summarize
 
     rows = [_row("s/0", i, 0, 0.0) | {"object_category": "chair"} for i in range(5)]
     for r, told in zip(rows, ["chair", "bed", "chair", None, "sofa"]):  # one row records no class
@@ -227,8 +227,8 @@ def test_the_share_of_episodes_that_searched_for_a_wrong_goal_class_by_hand():
 def test_episodes_out_of_steps_and_their_steps_without_moving_by_hand():
     """budget_outs counts the episodes that used the whole budget; budget_still_share is the share of their
     steps after which the position did not change, over those episodes only (a stopped one does not count)."""
-    from navigate.metrics import steps_without_moving
-    from navigate.runner import summarize
+    from splatsearch.nav_metrics import steps_without_moving
+    from splatsearch.runner import summarize
 
     spin = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.25, 0.0], [0.25, 0.0]]  # 3 of 4 steps in place
     walk = [[0.0, 0.0], [0.25, 0.0], [0.5, 0.0], [0.5, 0.25], [0.5, 0.25]]  # 1 of 4
@@ -245,7 +245,7 @@ def test_episodes_out_of_steps_and_their_steps_without_moving_by_hand():
 def test_module_seconds_per_step_by_hand(tmp_path):
     """Per module: the median over episodes of each episode's median, and the mean over all steps (an
     episode weighs by its steps); a module an episode never ran counts 0 there; summary.md tabulates it."""
-    from navigate.runner import module_step_seconds
+    from splatsearch.runner import module_step_seconds
 
     rows = [{"scene_id": "a", "episode_id": "1", "success": 1.0, "spl": 0.5, "distance_to_goal": 0.0, "steps": 10,
              "module_s_per_step": {"map": {"median": 0.1, "mean": 0.2}, "nvsm": {"median": 0.0, "mean": 0.05}}},

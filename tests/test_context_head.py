@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from datagen.frames import Frame, decode_frame, encode_frame, iter_frames
 from splatsearch.errors import UserError
+from splatsearch.frames import Frame, decode_frame, encode_frame, iter_frames
 from splatsearch.sim.base import ObjectInfo
 from splatsearch.task import CLASSES
 

@@ -165,7 +165,7 @@ def test_import_multiview(tmp_path):
 
 
 def test_trainer_loader_reads_a_harvested_dataset(harvested):
-    from train.data import SequenceTransform, make_train_loader
+    from splatsearch.vcicn.data import SequenceTransform, make_train_loader
 
     loader = make_train_loader(str(harvested / "shard-*.tar"), SequenceTransform(resolution=32), batch_size=2,
                                num_workers=0, seed=0)

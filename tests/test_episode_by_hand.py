@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from agent_scenes import small_sim
-from navigate import metrics
-from navigate.runner import RunConfig, run_episode
 from splatsearch import geometry
+from splatsearch import nav_metrics as metrics
+from splatsearch.runner import RunConfig, run_episode
 from splatsearch.sim.episodes import Episode, Goal, ImageGoal
 from splatsearch.task import Action, EpisodeReport
 

@@ -9,11 +9,11 @@ import re
 import numpy as np
 import pytest
 
-from navigate import metrics
-from navigate.oracle_agent import OracleAgent
-from navigate.runner import RunConfig, run_episodes, summarize
+from splatsearch import nav_metrics as metrics
 from splatsearch.cli import main
 from splatsearch.config import ConfigError, load_config
+from splatsearch.oracle_agent import OracleAgent
+from splatsearch.runner import RunConfig, run_episodes, summarize
 from splatsearch.sim import EmbeddedSimulator, SimConfig
 from splatsearch.sim.episodes import load_episodes, load_scene_episodes, save_scene_episodes
 
@@ -175,7 +175,7 @@ def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):
     gif = sorted((tmp_path / "pictures").glob("*.gif"))
     assert len(gif) == 1 and Image.open(gif[0]).n_frames > 1
     assert (tmp_path / "summary.md").exists() and (tmp_path / "episodes.jsonl").exists()
-    from navigate.visualize import episode_title
+    from splatsearch.pictures import episode_title
 
     row = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
     ep = load_episodes(str(dataset), "val")[0]
@@ -189,7 +189,7 @@ def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):
 
 def test_episode_pictures_build_one_simulator_per_home_and_close_it(dataset, tmp_path, monkeypatch):
     import splatsearch.sim
-    from navigate.visualize import save_episode_pictures
+    from splatsearch.pictures import save_episode_pictures
 
     every = load_episodes(str(dataset), "val")
     eps = [e for e in every if e.scene_id == every[0].scene_id]
@@ -212,7 +212,7 @@ def test_episode_pictures_build_one_simulator_per_home_and_close_it(dataset, tmp
 
 
 def test_map_labels_never_overlap():
-    from navigate.visualize import _Labels, _overlap
+    from splatsearch.pictures import _Labels, _overlap
 
     labels = _Labels(np.full((120, 160, 3), 255, np.uint8))
     placed = [labels.put(text, (60, 50, 80, 70)) for text in ("chair", "table", "plant", "sofa", "bed", "tv")]
@@ -235,7 +235,7 @@ def test_bench_in_parts_shares_one_table(dataset, tmp_path):
 def test_matched_instance_is_judged_by_the_nearest_instance_of_the_class(dataset):
     from types import SimpleNamespace
 
-    from navigate.runner import goal_scores, matched_instance
+    from splatsearch.runner import goal_scores, matched_instance
 
     ep = next(e for e in load_episodes(dataset, "val")
               if sum(o.category == e.object_category for o in EmbeddedSimulator(e.scene_id).objects()) > 1)
@@ -255,7 +255,7 @@ def test_matched_instance_is_judged_by_the_nearest_instance_of_the_class(dataset
 
 def test_an_episode_picture_says_why_the_agent_stopped_and_where_it_was_stuck(dataset):
     """Issue 25.13: a robot that ends its episode pressed against a doorway for 300 steps."""
-    from navigate.visualize import STUCK, episode_picture, episode_title, stuck_steps
+    from splatsearch.pictures import STUCK, episode_picture, episode_title, stuck_steps
 
     ep = load_episodes(str(dataset), "val")[0]
     x, _, z = ep.start_position

@@ -12,10 +12,10 @@ import pytest
 from skimage.metrics import structural_similarity
 
 from eval.inpaint import InpaintEvalConfig, complete
-from eval.metrics import psnr, ssim, view_consistency
 from splatsearch.cli import main
 from splatsearch.errors import UserError
 from splatsearch.gaussians.ssim import C1
+from splatsearch.image_metrics import psnr, ssim, view_consistency
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 
 
@@ -231,7 +231,7 @@ def test_a_truncated_shard_is_one_error_naming_it_before_any_work(tmp_path, caps
 def test_covering_the_object_leaves_it_to_view_0():
     """``object_mask_dilation``: views 1.. lose the object (and a ring), black as harvested holes; view 0 keeps it."""
     from eval.inpaint import cover_object
-    from train.synthetic import synthetic_sample
+    from splatsearch.vcicn.synthetic import synthetic_sample
 
     s = synthetic_sample(np.random.default_rng(0), "k", 8, 32)
     c = cover_object(s, 1)
@@ -243,7 +243,7 @@ def test_covering_the_object_leaves_it_to_view_0():
 
 def test_swapped_references_give_each_sample_the_view_0_of_another():
     from eval.inpaint import swapped_references
-    from train.synthetic import synthetic_sample
+    from splatsearch.vcicn.synthetic import synthetic_sample
 
     rng = np.random.default_rng(0)
     samples = [synthetic_sample(rng, f"k{i}", 4, 16) for i in range(4)]
@@ -260,7 +260,7 @@ def test_swapped_references_give_each_sample_the_view_0_of_another():
 
 
 def test_view0_fills_each_hole_with_the_reference_pixel_at_its_position():
-    from train.synthetic import synthetic_sample
+    from splatsearch.vcicn.synthetic import synthetic_sample
 
     s = synthetic_sample(np.random.default_rng(0), "k", 4, 16)
     assert s.masks[1:].any()

@@ -122,7 +122,7 @@ def test_map_fidelity_on_training_and_novel_views():
     middle training view, and the observed pixels (opacity >= 0.5, 61% of them) of a novel view turned
     towards the corner; both rise with the Adam iterations per frame (measured: train 27.9 / 29.5 /
     31.5 dB and novel 25.4 / 26.4 / 27.9 dB for 1 / 2 / 4 iterations)."""
-    from eval.metrics import psnr
+    from splatsearch.image_metrics import psnr
 
     train = [geometry.look_at([x, 1.2, 0.0], [0.3, 1.1, 2.0]) for x in (-0.2, 0.0, 0.2)]
     novel = geometry.look_at([0.1, 1.3, 0.1], [1.4, 1.0, 1.6])

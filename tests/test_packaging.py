@@ -86,7 +86,7 @@ def test_agent_presets_state_only_what_differs_from_the_layer_below():
 #: Each preset group and its dataclass. A group's ``default.yaml`` is the annotated defaults (every value
 #: with where it comes from) and must equal the dataclass; any other preset states only what differs.
 GROUPS = {"model": "splatsearch.vcicn.config:VCICNModelConfig", "train": "train.config:TrainConfig",
-          "navigate": "navigate.config:NavigateConfig", "datagen": "datagen.harvest:HarvestConfig",
+          "navigate": "splatsearch.runner:NavigateConfig", "datagen": "datagen.harvest:HarvestConfig",
           "episodes": "datagen.episodes:EpisodesCommandConfig", "eval": "eval.inpaint:InpaintEvalConfig",
           "gaussians": "splatsearch.gaussians.online_map:MapConfig", "sim": "splatsearch.sim.embedded:SimConfig",
           "quickstart": "eval.quickstart:QuickstartConfig",
@@ -100,7 +100,7 @@ def test_default_presets_are_the_dataclasses_and_the_others_state_only_what_diff
 
     from splatsearch.config import load_config, to_dict
 
-    # bench holds the bench protocol (navigate.protocol reads it; tests/test_bench_protocol.py)
+    # bench holds the bench protocol (splatsearch.protocol reads it; tests/test_bench_protocol.py)
     assert {p.name for p in (ROOT / "configs").iterdir()} == {*GROUPS, "agent", "accelerate", "bench"}
     for group, spec in GROUPS.items():
         module, name = spec.split(":")

@@ -23,7 +23,7 @@ def test_the_sd15_vcicn_trains_a_step_saves_loads_and_completes_eight_views(tmp_
 
     from splatsearch.agents import AgentFactory
     from splatsearch.vcicn.pipeline import VCICNPipeline
-    from train.synthetic import write_synthetic_shards
+    from splatsearch.vcicn.synthetic import write_synthetic_shards
 
     write_synthetic_shards(tmp_path / "data", 2, size=256, samples_per_shard=2)
     ckpt = tmp_path / "ckpt"

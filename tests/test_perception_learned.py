@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from datagen.frames import FramesConfig, harvest_frames_home, iter_frames
+from datagen.frames import FramesConfig, harvest_frames_home
 from splatsearch.agent import goal_class_of
 from splatsearch.errors import UserError
+from splatsearch.frames import iter_frames
 from splatsearch.perception.base import Detection
 from splatsearch.perception.learned import depth_edges, instances_of
 from splatsearch.task import CLASSES
@@ -119,7 +120,7 @@ def test_segnet_round_trips_and_a_folder_without_weights_is_named(tmp_path):
 
 
 def test_iou_per_class_from_a_confusion_matrix():
-    from train.segmenter import iou_per_class
+    from splatsearch.image_metrics import iou_per_class
 
     cm = np.array([[8, 2, 0], [1, 3, 0], [0, 0, 0]])  # rows: true; columns: predicted
     np.testing.assert_allclose(iou_per_class(cm)[:2], [8 / 11, 3 / 6])

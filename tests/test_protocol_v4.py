@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from navigate.protocol import load_protocol, protocol_of_cells, set_folder
+from splatsearch.protocol import load_protocol, protocol_of_cells, set_folder
 from splatsearch.sim.episodes import load_episodes
 from splatsearch.sim.lattice import lattice_path
 from splatsearch.sim.navgrid import NavGrid

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from splatsearch.shards import ShardWriter, decode_sample, encode_sample, expand_shards, iter_samples
-from train.synthetic import synthetic_sample
+from splatsearch.vcicn.synthetic import synthetic_sample
 
 
 def _sample(key="obj0", views=8, size=32, seed=0):

@@ -15,8 +15,8 @@ import pytest
 import torch
 from accelerate.state import AcceleratorState
 
+from splatsearch.vcicn.synthetic import write_synthetic_shards
 from train.finetune import main
-from train.synthetic import write_synthetic_shards
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -324,7 +324,7 @@ def test_help_shows_the_chosen_presets_defaults(capsys):
 
 
 def test_training_at_another_size_than_the_views_warns(shards):
-    from train.data import readable_shards, view_size_warning
+    from splatsearch.vcicn.data import readable_shards, view_size_warning
 
     paths, _ = readable_shards(shards[0])
     assert view_size_warning(paths, 32) is None  # the synthetic views are 32 px

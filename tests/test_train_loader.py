@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from train.data import SequenceTransform, make_train_loader, make_validation_batches
-from train.synthetic import write_synthetic_shards
+from splatsearch.vcicn.data import SequenceTransform, make_train_loader, make_validation_batches
+from splatsearch.vcicn.synthetic import write_synthetic_shards
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +68,8 @@ def test_object_masks_cover_the_object_beyond_view_0_only():
     import numpy as np
 
     from splatsearch.errors import UserError
-    from train.data import to_sequence
-    from train.synthetic import synthetic_sample
+    from splatsearch.vcicn.data import to_sequence
+    from splatsearch.vcicn.synthetic import synthetic_sample
 
     sample = synthetic_sample(np.random.default_rng(0), "objM", 8, 32)
     seq = lambda prob, s=sample: to_sequence(s, SequenceTransform(32, 8, object_mask_prob=prob,  # noqa: E731

@@ -11,8 +11,8 @@ import torch
 
 from splatsearch.vcicn.build import build_vae
 from splatsearch.vcicn.config import load_model_config
-from train.data import SequenceTransform, make_train_loader, make_validation_batches
-from train.synthetic import write_synthetic_shards
+from splatsearch.vcicn.data import SequenceTransform, make_train_loader, make_validation_batches
+from splatsearch.vcicn.synthetic import write_synthetic_shards
 from train.vae import fit_vae, vae_loss, vae_lr
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from eval.metrics import psnr
+from splatsearch.image_metrics import psnr
 from splatsearch.layout import SHIPPED_VCICN
 from splatsearch.shards import iter_samples
 

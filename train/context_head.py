@@ -50,7 +50,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def load_features(spec: str, soim, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(features (N, 2C), labels (N, C - 1) float) of the robot frames of ``spec``."""
-    from datagen.frames import frame_shards, iter_frames
+    from splatsearch.frames import frame_shards, iter_frames
     from splatsearch.perception.context import context_features
 
     paths = frame_shards(spec)
@@ -79,7 +79,7 @@ def train(args: argparse.Namespace) -> None:
 
     from splatsearch.perception.context import ContextHead
     from splatsearch.perception.learned import LearnedSOIM
-    from train.validation import loss_curve
+    from splatsearch.pictures import loss_curve
 
     torch.set_num_threads(args.torch_threads)
     out = Path(args.output_dir)

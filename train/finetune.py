@@ -37,8 +37,13 @@ from diffusers.optimization import get_scheduler
 from tqdm.auto import tqdm
 
 from splatsearch.config import save_config, to_dict
-from splatsearch.errors import UserError
-from splatsearch.vcicn.config import latent_factor
+from splatsearch.pictures import loss_curve
+from splatsearch.vcicn.data import (
+    make_train_loader,
+    readable_shards,
+    to_device,
+    view_size_warning,
+)
 from splatsearch.vcicn.loss import diffusion_loss
 from train.checkpoints import (
     EarlyStopping,
@@ -49,17 +54,10 @@ from train.checkpoints import (
     save_checkpoint,
 )
 from train.config import TrainConfig, parse_args, run_main
-from train.data import (
-    SequenceTransform,
-    make_train_loader,
-    make_validation_batches,
-    readable_shards,
-    to_device,
-    view_size_warning,
-)
+from train.loaders import sequence_transform, vae_loader, validation_batches
 from train.setup import configure_trainable, load_components, make_ema, merged_unet, prepare_frozen
 from train.vae import pretrained_vae
-from train.validation import completion_grid, loss_curve, save_grid, vae_ceiling, validation_loss
+from train.validation import completion_grid, save_grid, vae_ceiling, validation_loss
 
 logger = get_logger(__name__, log_level="INFO")
 WEIGHT_DTYPES = {"no": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
@@ -96,7 +94,7 @@ def setup(cfg: TrainConfig) -> Run:
         logger.warning(f"resuming {resume_path} with {key} = {getattr(cfg, key)} (config.yaml records the new value)")
     shards, samples = readable_shards(cfg.train_data, cfg.bad_shards)
     components = load_components(cfg)
-    if (warning := view_size_warning(shards, _transform(cfg, components).resolution)) is not None:
+    if (warning := view_size_warning(shards, sequence_transform(cfg, components).resolution)) is not None:
         logger.warning(warning)
     if cfg.vae_pretrain_steps > 0:
         pretrained_vae(components, cfg, accelerator, vae_loader(cfg, components, shards),
@@ -192,37 +190,11 @@ def validate(run: Run, batches: list[dict], step: int, ceiling: dict) -> bool:
 def make_loaders(run: Run, start_step: int):
     """The endless training loader (resumed past ``start_step``) and the validation batches (main process)."""
     cfg, acc = run.cfg, run.accelerator
-    transform = _transform(cfg, run.components)
+    transform = sequence_transform(cfg, run.components)
     loader = make_train_loader(run.train_shards, transform, cfg.train_batch_size, cfg.dataloader_num_workers,
                                cfg.shuffle_buffer, cfg.seed, acc.process_index, acc.num_processes,
                                skip_batches=start_step * cfg.gradient_accumulation_steps, bad_shards=cfg.bad_shards)
     return loader, validation_batches(cfg, run.components) if acc.is_main_process else []
-
-
-def validation_batches(cfg: TrainConfig, components: dict) -> list:
-    """The decoded validation batches of ``--validation_data`` ([] without it)."""
-    if not cfg.validation_data:
-        return []
-    val_shards, _ = readable_shards(cfg.validation_data, cfg.bad_shards)
-    batches = make_validation_batches(val_shards, _transform(cfg, components), cfg.train_batch_size,
-                                      cfg.validation_batches, cfg.bad_shards)
-    if not batches:
-        raise UserError(f"--validation_data {cfg.validation_data} holds no sample")
-    return batches
-
-
-def vae_loader(cfg: TrainConfig, components: dict, shards: list[str] | None = None):
-    """``skip_batches -> loader`` of the VAE pretraining's batches (``--vae_batch_size`` sequences)."""
-    shards = shards if shards is not None else readable_shards(cfg.train_data, cfg.bad_shards)[0]
-    transform = _transform(cfg, components)
-    return lambda skip: make_train_loader(shards, transform, cfg.vae_batch_size or cfg.train_batch_size, 0,
-                                          cfg.shuffle_buffer, cfg.seed, skip_batches=skip, bad_shards=cfg.bad_shards)
-
-
-def _transform(cfg: TrainConfig, components: dict) -> SequenceTransform:
-    resolution = cfg.resolution or components["unet"].config.sample_size * latent_factor(components["vae"].config)
-    return SequenceTransform(resolution, cfg.num_views, cfg.mask_dilation, cfg.random_mask_prob,
-                             cfg.target_masked_prob, cfg.seed, cfg.object_mask_prob, cfg.object_mask_dilation)
 
 
 def train(run: Run, start_step: int) -> int:

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from splatsearch.image_metrics import iou_per_class
 from train.checkpoints import EarlyStopping, checkpoint_step, resolve_resume, save_checkpoint
 from train.config import run_main
 
@@ -56,7 +57,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def load_frames(spec: str, scale: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """(rgb (h, w, 3) uint8, class ids (h, w) uint8) of every frame, resized by ``scale``."""
-    from datagen.frames import frame_shards, iter_frames
+    from splatsearch.frames import frame_shards, iter_frames
 
     out = []
     for f in iter_frames(frame_shards(spec)):
@@ -105,13 +106,6 @@ def confusion(net, frames, n_classes: int) -> np.ndarray:
     return cm
 
 
-def iou_per_class(cm: np.ndarray) -> np.ndarray:
-    """IoU of each class from a confusion matrix; NaN for a class neither present nor predicted."""
-    tp = np.diag(cm).astype(np.float64)
-    union = cm.sum(0) + cm.sum(1) - tp
-    return np.where(union > 0, tp / np.maximum(union, 1), np.nan)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     return run_main("train/segmenter.py", lambda: train(args))
@@ -122,7 +116,7 @@ def train(args: argparse.Namespace) -> None:
     from tqdm import tqdm
 
     from splatsearch.perception.segnet import SegNet, SegNetConfig
-    from train.validation import loss_curve
+    from splatsearch.pictures import loss_curve
 
     out = Path(args.output_dir)
     acc = Accelerator(cpu=True)

@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from splatsearch.errors import UserError
     from train.config import parse_args, run_main
-    from train.finetune import vae_loader, validation_batches
+    from train.loaders import vae_loader, validation_batches
     from train.setup import load_components
     from train.validation import vae_ceiling
 

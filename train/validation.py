@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 
+from splatsearch.vcicn.data import to_device
 from splatsearch.vcicn.loss import diffusion_loss
 from splatsearch.vcicn.pipeline import VCICNPipeline, to_uint8
-from train.data import to_device
 
 
 @torch.no_grad()
@@ -30,7 +29,7 @@ def vae_ceiling(vae, batches: list[dict], device: torch.device) -> dict[str, flo
     """PSNR (dB) and SSIM of the validation targets through the (frozen) VAE alone, mean over every view: the
     ceiling of any completion in this latent space
     (:func:`~splatsearch.vcicn.conditioning.reconstruct_views`)."""
-    from eval.metrics import mean_psnr_ssim
+    from splatsearch.image_metrics import mean_psnr_ssim
     from splatsearch.vcicn.conditioning import reconstruct_views
 
     pairs = []
@@ -71,28 +70,3 @@ def save_grid(grid: np.ndarray, out_dir: str | Path, step: int) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), grid[..., ::-1])
     return path
-
-
-def loss_curve(losses_jsonl: Path, png: Path, ylabel: str = "L_D (Eq. 8)") -> float | None:
-    """Plot the training and validation loss of ``losses.jsonl`` (train/finetune.py) into ``png``;
-    returns the last logged training loss."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [json.loads(x) for x in losses_jsonl.read_text().splitlines() if x.strip()]
-    train = [(r["step"], r["loss"]) for r in rows if r.get("split") == "train"]
-    val = [(r["step"], r["loss"]) for r in rows if r.get("split") == "validation"]
-    fig, ax = plt.subplots(figsize=(5, 3))
-    if train:
-        ax.plot(*zip(*train), label="train", lw=0.8)
-    if val:
-        ax.plot(*zip(*val), "o-", label="validation")
-    ax.set_xlabel("step")
-    ax.set_ylabel(ylabel)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
-    return train[-1][1] if train else None

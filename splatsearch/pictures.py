@@ -5,6 +5,9 @@ title (episode, agent, outcome), a legend of every marker and class, and a scale
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import cv2
 import numpy as np
 
@@ -252,7 +255,6 @@ def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: b
                           simulator: str = "embedded", scenes_dir: str | None = None) -> None:
     """One labelled top-down picture per finished episode, with its trajectory (and a GIF with ``animation``);
     ``simulator``, ``scenes_dir``: make_simulator's."""
-    from pathlib import Path
 
     from splatsearch.sim import SCENES_DIR, make_simulator
 
@@ -276,3 +278,28 @@ def save_episode_pictures(rows: list[dict], episodes: list, folder, animation: b
             save_animation(stem.with_suffix(".gif"), sim, ep, traj)
     for s in sims.values():
         s.close()
+
+
+def loss_curve(losses_jsonl: Path, png: Path, ylabel: str = "L_D (Eq. 8)") -> float | None:
+    """Plot the training and validation loss of ``losses.jsonl`` (train/finetune.py) into ``png``;
+    returns the last logged training loss."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(x) for x in losses_jsonl.read_text().splitlines() if x.strip()]
+    train = [(r["step"], r["loss"]) for r in rows if r.get("split") == "train"]
+    val = [(r["step"], r["loss"]) for r in rows if r.get("split") == "validation"]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    if train:
+        ax.plot(*zip(*train), label="train", lw=0.8)
+    if val:
+        ax.plot(*zip(*val), "o-", label="validation")
+    ax.set_xlabel("step")
+    ax.set_ylabel(ylabel)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return train[-1][1] if train else None

@@ -84,3 +84,10 @@ def view_consistency(views: np.ndarray, masks: np.ndarray, depths: np.ndarray, p
     if count == 0:
         return math.nan
     return math.inf if sq_err == 0 else 10.0 * math.log10(data_range ** 2 / (sq_err / count))
+
+
+def iou_per_class(cm: np.ndarray) -> np.ndarray:
+    """IoU of each class from a confusion matrix; NaN for a class neither present nor predicted."""
+    tp = np.diag(cm).astype(np.float64)
+    union = cm.sum(0) + cm.sum(1) - tp
+    return np.where(union > 0, tp / np.maximum(union, 1), np.nan)

@@ -10,7 +10,7 @@ import os
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +20,16 @@ from splatsearch.sim import SCENES_DIR, SimConfig, make_simulator
 from splatsearch.stats import cluster_mean_ci95, format_ci, mcnemar_exact_p, paired_difference_ci95
 from splatsearch.task import Agent, nearest_instance
 
-from . import metrics
+from . import nav_metrics as metrics
+
+
+@dataclass
+class NavigateConfig:
+    """The simulator and the success radius of ``splatsearch navigate`` (``configs/navigate/``)."""
+
+    sim: SimConfig = field(default_factory=SimConfig)
+    success_distance: float = metrics.SUCCESS_DISTANCE
+    simulator: str = "embedded"  # or "habitat": HM3D scenes through habitat-sim (splatsearch.sim.habitat)
 
 
 @dataclass

@@ -16,7 +16,7 @@ from splatsearch import geometry
 from splatsearch.sim.lattice import lattice_path
 from splatsearch.task import Action, EpisodeReport
 
-from .metrics import SUCCESS_DISTANCE
+from .nav_metrics import SUCCESS_DISTANCE
 
 
 class OracleFactory:
