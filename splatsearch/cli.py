@@ -18,18 +18,20 @@ from . import __version__
 from .errors import UserError
 from .layout import use_applications
 
-#: Command groups: ``module:function`` of each ``register_<group>(subparsers)``, one commands.py per package.
-COMMAND_GROUPS = (
-    "datagen.commands:register_episodes",  # episodes generate / show
-    "datagen.commands:register_datagen",  # datagen harvest / check / export / import-multiview / bench
-    "eval.commands:register_sim",  # sim bench
-    "eval.commands:register_perception",  # perception bench / calibrate / recognition
-    "eval.commands:register_gaussians",  # gaussians bench
-    "navigate.commands:register_navigate",  # navigate run / bench / report / views
-    "eval.commands:register_eval",  # eval inpaint
-    "eval.commands:register_quickstart",  # quickstart
-    "eval.commands:register_vcicn",  # vcicn bench / convert
-)
+#: The entry-point group through which each application registers its commands (pyproject.toml): a
+#: ``register_<group>(subparsers)`` of its ``commands.py``, so that the library names no application.
+COMMANDS_ENTRY_POINTS = "splatsearch.commands"
+
+
+def command_groups() -> list:
+    """The installed command groups (:data:`COMMANDS_ENTRY_POINTS`), in their names' order."""
+    from importlib.metadata import entry_points
+
+    found = sorted(entry_points(group=COMMANDS_ENTRY_POINTS), key=lambda e: e.name)
+    if not found:
+        raise SystemExit(f"splatsearch: no command is registered under the entry points {COMMANDS_ENTRY_POINTS!r}: "
+                         "install the project (pip install -e . in a checkout) so that they exist")
+    return found
 
 
 def add_config_args(parser: argparse.ArgumentParser, group: str, default: str | None, config: str) -> None:
@@ -153,9 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for entry in COMMAND_GROUPS:
-        module, register = entry.split(":")
-        getattr(importlib.import_module(module), register)(sub)
+    for entry in command_groups():
+        entry.load()(sub)
     return parser
 
 

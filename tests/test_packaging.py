@@ -112,3 +112,23 @@ def test_default_presets_are_the_dataclasses_and_the_others_state_only_what_diff
                 continue
             same = [k for k, v in _flat(yaml.safe_load(path.read_text()) or {}) if defaults.get(k) == v]
             assert not same, f"{path} restates {same}: drop them ({spec} already says so)"
+
+
+def test_the_library_names_no_application_and_the_commands_come_from_entry_points():
+    """The library imports no application (lint-imports' contract) and names none in a string either (a module
+    path handed to importlib): the applications register their commands through the entry-point group
+    `splatsearch.commands`, so every command group a user types is there."""
+    import re
+    from importlib.metadata import entry_points
+
+    root = Path(__file__).resolve().parents[1] / "splatsearch"
+    named = [f"{p.relative_to(root)}: {m.group(0)}" for p in root.rglob("*.py")
+             for m in re.finditer(r"['\"](datagen|train|eval|navigate)\.[a-z_]+", p.read_text())]
+    assert named == []
+    groups = {e.value for e in entry_points(group="splatsearch.commands")}
+    assert {g.split(":")[0] for g in groups} == {"datagen.commands", "eval.commands", "navigate.commands"}
+    from splatsearch.cli import build_parser
+
+    commands = build_parser()._subparsers._group_actions[0].choices
+    assert {"episodes", "datagen", "sim", "perception", "gaussians", "navigate", "eval", "quickstart", "vcicn"} <= \
+        set(commands)
