@@ -1,6 +1,6 @@
 """Where the applications (``datagen``, ``train``, ``eval``, ``navigate``) and the presets (``configs``) are.
 
-In a checkout they sit beside ``splatsearch/``, the layout of DESIGN.md. A wheel (``pip install .``)
+In a checkout they sit beside ``splatsearch/`` (docs/architecture.md). A wheel (``pip install .``)
 installs only the ``splatsearch`` package: the applications go inside it, under ``splatsearch/_apps``, and
 the presets under ``splatsearch/configs``, so that no top-level ``eval`` or ``train`` lands in
 site-packages beside another distribution's. :func:`use_applications` puts their folder on ``sys.path``

@@ -1,6 +1,6 @@
 # VCICN tiny preset: random init, trains on a 2-core CPU in minutes. NOT from the paper: a scaled-down
 # copy of the sd15 architecture (same blocks, channel order, Ref-KV, motion modules) for tests,
-# quickstarts and CI. Sizes from notes/vcicn-diffusers.md.
+# quickstarts and CI. Sizes: the smallest that keep sd15's block layout.
 unet:                     # UNetMotionModel (~1.7 M parameters)
   block_out_channels: [32, 64]
   down_block_types: [CrossAttnDownBlockMotion, DownBlockMotion]

@@ -1,4 +1,4 @@
-"""The one Rasterizer interface (DESIGN.md) and its backends.
+"""The one Rasterizer interface and its backends.
 
 ``rasterizer(gaussians, viewmats [C, 4, 4], Ks [C, 3, 3], width, height) -> (rgb [C, H, W, 3],
 depth [C, H, W], alpha [C, H, W])``: RGB and depth alpha-composited front to back as in Eq. 2

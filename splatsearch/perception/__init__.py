@@ -1,4 +1,4 @@
-"""Perception backends (DESIGN.md): detectors, segmenters, image encoders and matchers, chosen by config.
+"""Perception backends: detectors, segmenters, image encoders and matchers, chosen by config.
 
 The defaults need no weights and are named for what they are: ``oracle`` detector and segmenter
 (simulator ground truth, in place of YOLOv7 and MobileSAM), ``color_histogram`` encoder (in place of

@@ -1,8 +1,8 @@
 """Image encoders from local transformers checkpoints: BLIP-2's vision encoder (the paper's, IV.A.2)
 and CLIP's vision tower. Both embed with ``pooler_output``, L2-normalised.
 
-BLIP-2: ``Blip2VisionModel.from_pretrained(full_blip2_dir)`` silently leaves the weights random
-(notes/perception-backends.md), so the vision model is built from ``Blip2Config.vision_config`` and
+BLIP-2: ``Blip2VisionModel.from_pretrained(full_blip2_dir)`` silently leaves the weights random,
+so the vision model is built from ``Blip2Config.vision_config`` and
 its ``vision_model.*`` tensors are loaded from the checkpoint's safetensors, every key checked.
 """
 

@@ -2,7 +2,7 @@
 
 Both images are converted to grey and resized to ``size`` (sides multiples of 32, as the model
 needs); E = the number of matches whose score exceeds ``threshold``, via the image processor's
-``post_process_keypoint_matching``. ~14 s per 256x320 pair on this CPU (notes/perception-backends.md).
+``post_process_keypoint_matching``. ~14 s per 256x320 pair on a 2-core CPU.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """SIFT correspondences: the no-weights stand-in for Efficient LoFTR's E(a, b) (paper IV.E).
 
 OpenCV SIFT keypoints, Lowe's ratio test, then the inliers of a RANSAC fundamental-matrix fit (a
-general 3D scene, not a plane). On this CPU ~37 ms per 320x240 pair (notes/perception-backends.md).
+general 3D scene, not a plane). On this CPU ~37 ms per 320x240 pair.
 
 Options the recognition lab compares (``splatsearch perception recognition``):
 - ``root``: RootSIFT descriptors (Arandjelovic & Zisserman 2012: L1-normalise, square root), so the

@@ -1,5 +1,5 @@
 """Navigation controller: Fast Marching on the occupancy map to a goal, turned into discrete actions
-(paper IV.F, after SemExp / Mod-IIN's FMM planner; notes/habitat-iin-conventions.md).
+(paper IV.F, after SemExp / Mod-IIN's FMM planner).
 
 Traversible = not (occupied dilated by the robot's radius) and not a collision cell; unknown space is
 traversible (optimistic), the 3x3 cells under the robot always are. The goal cells' arrival-distance

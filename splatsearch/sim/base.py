@@ -1,4 +1,4 @@
-"""The Simulator protocol and the data it exchanges (DESIGN.md, "Interfaces").
+"""The Simulator protocol and the data it exchanges (docs/formats.md gives the conventions).
 
 The embedded procedural simulator (:mod:`splatsearch.sim.embedded`) implements it; a habitat-sim
 adapter would implement the same. The agent's :class:`~splatsearch.task.Observation` carries no ground

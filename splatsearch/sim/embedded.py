@@ -28,7 +28,7 @@ from .scene import Scene, build_scene
 
 @dataclass
 class SimConfig:
-    """Agent and camera as Habitat IIN v1 (notes/habitat-iin-conventions.md), 320x240 by default."""
+    """Agent and camera as Habitat IIN v1 (habitat-lab's instance_imagenav task), 320x240 by default."""
 
     camera: CameraSpec = field(default_factory=CameraSpec)
     forward_step_m: float = 0.25

@@ -28,7 +28,7 @@ from .scene import parse_scene_id
 
 @dataclass
 class EpisodeConfig:
-    goal_image_size: int = 256  # square goal images (DESIGN.md default)
+    goal_image_size: int = 256  # square goal images
     goal_hfov_deg: float = 79.0
     view_point_radius: float = 1.0  # metres from the object's box (habitat IIN)
     view_point_spacing: float = 0.1

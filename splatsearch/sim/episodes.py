@@ -1,4 +1,4 @@
-"""Episodes in habitat-lab's InstanceImageNav format (notes/habitat-iin-conventions.md).
+"""Episodes in habitat-lab's InstanceImageNav format (docs/formats.md).
 
 A dataset folder holds ``<split>/<split>.json.gz`` (``{"episodes": []}``) and one
 ``<split>/content/<scene basename>.json.gz`` per scene, shaped ``{"episodes": [...], "goals": {...}}``
