@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from splatsearch.errors import UserError
-from splatsearch.sim.embedded import SimConfig
+from splatsearch.sim import SimConfig
 from splatsearch.sim.episode_generation import EpisodeConfig
 
 

@@ -25,8 +25,9 @@ from splatsearch.agent import AgentConfig, SplatSearchAgent
 from splatsearch.atomic import atomic_write_text
 from splatsearch.errors import UserError
 from splatsearch.executors import LOCAL, Executor, Failure
+from splatsearch.nvsm import NVSMConfig
 from splatsearch.perception import make_backends
-from splatsearch.perception.config import BackendsConfig, NVSMConfig
+from splatsearch.perception.config import BackendsConfig
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
 from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
 from splatsearch.task import nearest_instance, prompt_for

@@ -72,7 +72,7 @@ def measure(cfg, scene_id: str, seed: int, forward: int = 4) -> dict:
 
 def bench(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config
-    from splatsearch.perception.config import PerceptionConfig
+    from splatsearch.recognition import PerceptionConfig
     from splatsearch.report import print_table, write_json
 
     cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)
@@ -91,8 +91,7 @@ def goal_pairs(scene_ids, split: str, seed: int, matcher, fem=None) -> tuple[lis
     appearance gate."""
     import numpy as np
 
-    from splatsearch.fem import goal_features, object_appearance, object_score
-    from splatsearch.perception.config import FEMConfig
+    from splatsearch.fem import FEMConfig, goal_features, object_appearance, object_score
     from splatsearch.sim import GOAL_CLASSES, make_simulator
     from splatsearch.sim.episode_generation import EpisodeConfig, EpisodeGenerator
 
@@ -127,7 +126,7 @@ def calibrate(args: argparse.Namespace) -> int:
     from splatsearch.config import load_config
     from splatsearch.fem import calibrate_tau_m
     from splatsearch.perception import make_matcher
-    from splatsearch.perception.config import PerceptionConfig
+    from splatsearch.recognition import PerceptionConfig
     from splatsearch.report import write_json
 
     cfg = load_config(PerceptionConfig, "perception", args.config, args.overrides)

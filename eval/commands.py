@@ -105,7 +105,7 @@ def register_perception(sub) -> None:
     s = p.add_subparsers(dest="perception_command", metavar="ACTION", required=True)
     b = s.add_parser("bench", help="SOIM ms/frame, NVSM ms per 8 views, FEM ms per 8 SIFT pairs, missing fraction "
                                    "(default backends: oracle detector/segmenter = simulator ground truth, SIFT)")
-    add_config_args(b, "perception", "default", "splatsearch.perception.config:PerceptionConfig")
+    add_config_args(b, "perception", "default", "splatsearch.recognition:PerceptionConfig")
     b.add_argument("--scene", default="embedded/val/0", help="embedded scene id (default: embedded/val/0)")
     b.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     b.add_argument("--forward", type=positive_int, default=4, help="steps walked between the two full turns")
@@ -113,7 +113,7 @@ def register_perception(sub) -> None:
     b.set_defaults(func=bench_perception.bench)
     c = s.add_parser("calibrate", help="pick fem.tau_m from same-instance / other-instance goal-image pairs "
                                        "(ROC, precision, recall at tau_m)")
-    add_config_args(c, "perception", "default", "splatsearch.perception.config:PerceptionConfig")
+    add_config_args(c, "perception", "default", "splatsearch.recognition:PerceptionConfig")
     c.add_argument("--split", default="val", help="embedded split whose homes give the pairs (default: val)")
     c.add_argument("--scenes", type=parse_range, default=range(0, 4), help="scene indices A:B (default: 0:4)")
     c.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

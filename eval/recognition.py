@@ -55,7 +55,7 @@ class Variant:
 
     def fem(self, nvsm_call: bool = True):
         """Its FEMConfig; a robot frame is scored alone (``nvsm_call=False``), so it has no view 0."""
-        from splatsearch.perception.config import FEMConfig
+        from splatsearch.fem import FEMConfig
 
         return FEMConfig(on_object=self.on_object, appearance_min=self.appearance_min,
                          appearance_view0=self.appearance_view0 and nvsm_call)
@@ -291,8 +291,8 @@ def _object_views(o: LabObject, views: dict, source: str, view0: str = "frame") 
     """The images FEM scores for ``o`` under ``source``, with the object's mask in each (in frames,
     SOIM's mask grown as the agent grows it). Rendered sources share view 0: the whole reference frame
     (``view0="frame"``, as the agent's ``fem.view0``) or NVSM's crop of it ("crop")."""
+    from splatsearch.nvsm import NVSMConfig
     from splatsearch.perception.base import dilate_mask
-    from splatsearch.perception.config import NVSMConfig
 
     px = NVSMConfig().object_mask_dilate_px
     if source == "frames":

@@ -31,18 +31,18 @@ import cv2
 import numpy as np
 
 from . import geometry
-from .fem import goal_features, object_appearance, object_score
+from .fem import FEMConfig, goal_features, object_appearance, object_score
 from .gaussians.online_map import MapConfig, OnlineGaussianMap
 from .mapping import OccupancyConfig, OccupancyMap, ValueMap, ValueMapConfig, detect_frontiers
 from .mapping.grid import disk_mask
-from .nvsm import NovelViews, camera_in_free_space, synthesize_views
+from .nvsm import NovelViews, NVSMConfig, camera_in_free_space, synthesize_views
 from .perception.base import dilate_mask, encode_goal
-from .perception.config import BackendsConfig, FEMConfig, NVSMConfig, SOIMConfig
+from .perception.config import BackendsConfig
 from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
 from .planner.fmm import yaw_towards
 from .reprojection import HybridViews, KeyframeStore, ReprojectionConfig
-from .soim import ObjectDatabase, ObjectEntry
+from .soim import ObjectDatabase, ObjectEntry, SOIMConfig
 from .task import GOAL_CLASSES, Action, EpisodeReport, Observation, prompt_for
 
 

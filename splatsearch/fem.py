@@ -24,7 +24,25 @@ import cv2
 import numpy as np
 
 from .perception.base import Matcher
-from .perception.config import FEMConfig
+
+
+@dataclass
+class FEMConfig:
+    """Object score s_max and match threshold tau_m (IV.E)."""
+
+    tau_m: int = 7  # ours, from `splatsearch perception calibrate` (SIFT, val 0:4); the paper gives no number
+    on_object: bool = False  # ours: count only keypoints on the object, in the goal image and in the views
+    goal_mask_dilate_px: int = 4  # the goal object's detected mask, dilated, bounds the goal keypoints
+    # FEM's view 0 of an NVSM call: "frame" the whole robot frame in which the object was seen largest (the
+    # paper's I_0, "the robot view in which the candidate object is detected"); "crop" NVSM's square crop of
+    # it, which exists for VCICN's square input
+    view0: str = "frame"
+    # ours: a view's E counts only if the object's hue-saturation histogram there and the goal object's have
+    # a Bhattacharyya coefficient >= this (fem.object_appearance); 0 = off, the paper's FEM
+    appearance_min: float = 0.0
+    # ours: when view 0 (the robot's own frame of the object) passes the gate, every view of the NVSM call
+    # is matched, whatever the colour of its render; the others are gated one by one
+    appearance_view0: bool = False
 
 
 @dataclass

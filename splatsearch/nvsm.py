@@ -23,8 +23,37 @@ from scipy.spatial import cKDTree
 from . import geometry
 from .gaussians.online_map import MapRender
 from .perception.base import Matcher, box_of_mask, dilate_mask
-from .perception.config import NVSMConfig
 from .soim import ObjectEntry, ReferenceView
+
+
+@dataclass
+class NVSMConfig:
+    """Novel viewpoint synthesis (IV.C). The paper gives N_R = 8; r_v and the rest are ours."""
+
+    n_views: int = 8  # N_R (paper), view 0 included
+    radius_m: float = 1.5  # r_v (not given in the paper)
+    radius_mode: str = "fixed"  # "fixed": r_v = radius_m; "object": r_v = radius_per_extent x the object's size
+    radius_per_extent: float = 1.2  # "object" mode: the object then spans about 0.7 of a 60 deg view
+    min_radius_m: float = 0.8  # "object" mode bounds; also the closest a backed-off camera comes
+    max_radius_m: float = 2.5
+    backoff_factor: float = 0.7  # a camera in a wall or without line of sight first moves this much closer ...
+    backoff_steps: int = 1  # ... this many times, before the next angle is tried
+    wall_clearance_m: float = 0.25  # ours: a camera this close to an occupied cell stands in a wall
+    object_margin_m: float = 0.15  # ours: occupied cells this close to the object's points are the object
+    elevation_deg: float = 20.0  # above the centroid's horizontal plane: the upper hemisphere
+    min_camera_height_m: float = 0.2  # cameras stay this far above the floor
+    image_size: int = 256  # MVInpainter-O's 256x256
+    hfov_deg: float = 60.0
+    # VCICN's mask M_i: rendered opacity below this is missing (1 = to inpaint). The same 0.5 as the map's
+    # tau_o, but another decision, kept apart: tau_o (Eq. 5) says where the map densifies as it is built,
+    # this says which pixels of a finished view VCICN completes; either may be tuned without the other.
+    opacity_threshold: float = 0.5
+    occlusion_check: bool = True  # the paper's check with the FEM matcher
+    min_correspondences: int = 1  # fewer correspondences with the previous view -> occluded
+    replacement_step_deg: float = 15.0  # a discarded view is replaced by the next angle, this far on
+    max_replacements: int = 2  # tries per view before the last try is kept and flagged occluded
+    crop_margin: float = 1.5  # view 0: square crop of the robot frame, this x the mask's bounding box
+    object_mask_dilate_px: int = 3  # the object's projected points, dilated, are its mask in each view
 
 
 @dataclass

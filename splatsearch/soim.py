@@ -20,7 +20,26 @@ from scipy.spatial import cKDTree
 
 from . import geometry
 from .perception.base import Detection
-from .perception.config import SOIMConfig
+
+
+@dataclass
+class SOIMConfig:
+    """Object database D_O (IV.B). None of these values is given in the paper."""
+
+    mask_erode_px: int = 1  # drop mask border pixels, where depth mixes object and background
+    # points lower than this above the floor are floor, not object (the occupancy map's obstacle_min_height): a
+    # learned mask that bleeds onto the floor otherwise stretches the object toward the robot, and EP stops short
+    # of the goal (issue 28: diagnosed on tune val/12 and val/14; kept on tune val_hard, 97 paired episodes, dSR
+    # +0.186, docs/perception.md; the value itself is the occupancy map's, not tuned). Needs the floor's height
+    # (the agent passes it); 0 = keep all
+    floor_clearance_m: float = 0.1
+    voxel_m: float = 0.02  # the points kept per object are thinned to one per voxel of this side
+    max_points: int = 4000  # at most this many points per object (random subset beyond)
+    gaussian_radius_m: float = 0.05  # a Gaussian belongs to the object if its mean is this close to a point
+    merge_distance_m: float = 0.5  # same class and centroids closer than this -> the same object
+    f_O: int = 3  # NVSM runs when |X| mod f_O == 0 (the paper does not give f_O)
+    min_view_distance_m: float = 0.5  # a position is new if this far from every previous one ...
+    min_view_angle_deg: float = 20.0  # ... or seen from a direction this different around the centroid
 
 
 @dataclass

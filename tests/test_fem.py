@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from perception_scenes import TRUTH, chair_frames
-from splatsearch.fem import object_score
+from splatsearch.fem import FEMConfig, object_score
 from splatsearch.perception import make_matcher
-from splatsearch.perception.config import FEMConfig
 
 
 class TableMatcher:

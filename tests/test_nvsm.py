@@ -10,9 +10,8 @@ import pytest
 from perception_scenes import TRUTH, chair_frames
 from splatsearch import geometry
 from splatsearch.fem import object_score
-from splatsearch.nvsm import hemisphere_poses, synthesize_views, view_elevation, view_radius
+from splatsearch.nvsm import NVSMConfig, hemisphere_poses, synthesize_views, view_elevation, view_radius
 from splatsearch.perception import make_detector, make_matcher, make_segmenter
-from splatsearch.perception.config import NVSMConfig
 from splatsearch.soim import ObjectDatabase
 
 

@@ -88,9 +88,9 @@ def test_agent_presets_state_only_what_differs_from_the_layer_below():
 GROUPS = {"model": "splatsearch.vcicn.config:VCICNModelConfig", "train": "train.config:TrainConfig",
           "navigate": "splatsearch.runner:NavigateConfig", "datagen": "datagen.harvest:HarvestConfig",
           "episodes": "datagen.episodes:EpisodesCommandConfig", "eval": "eval.inpaint:InpaintEvalConfig",
-          "gaussians": "splatsearch.gaussians.online_map:MapConfig", "sim": "splatsearch.sim.embedded:SimConfig",
+          "gaussians": "splatsearch.gaussians.online_map:MapConfig", "sim": "splatsearch.sim.base:SimConfig",
           "quickstart": "eval.quickstart:QuickstartConfig",
-          "perception": "splatsearch.perception.config:PerceptionConfig"}
+          "perception": "splatsearch.recognition:PerceptionConfig"}
 
 
 def test_default_presets_are_the_dataclasses_and_the_others_state_only_what_differs():

@@ -10,7 +10,8 @@ import pytest
 from perception_scenes import TRUTH, chair_frames
 from splatsearch.config import load_config
 from splatsearch.perception import make_backends, make_detector, make_encoder, make_matcher, make_segmenter
-from splatsearch.perception.config import BackendsConfig, PerceptionConfig
+from splatsearch.perception.config import BackendsConfig
+from splatsearch.recognition import PerceptionConfig
 
 
 def test_oracle_sees_only_visible_instances_of_the_wanted_classes():

@@ -11,8 +11,7 @@ from perception_scenes import TRUTH, chair_frames, ideal_map, observe, orbit_pos
 from splatsearch import geometry
 from splatsearch.gaussians.online_map import OnlineGaussianMap
 from splatsearch.perception import Detection, make_detector, make_segmenter
-from splatsearch.perception.config import SOIMConfig
-from splatsearch.soim import ObjectDatabase
+from splatsearch.soim import ObjectDatabase, SOIMConfig
 
 
 def _segmented(obs, classes=("chair",)):

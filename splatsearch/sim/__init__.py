@@ -2,8 +2,8 @@
 
 from ..errors import UserError
 from ..task import CLASSES, GOAL_CLASSES
-from .base import Action, CameraSpec, ObjectInfo, Observation, Render, Simulator
-from .embedded import EmbeddedSimulator, SimConfig
+from .base import Action, CameraSpec, ObjectInfo, Observation, Render, SimConfig, Simulator
+from .embedded import EmbeddedSimulator
 from .scene import SPLITS, build_scene, parse_scene_id
 
 __all__ = ["Action", "CameraSpec", "ObjectInfo", "Observation", "Render", "Simulator", "EmbeddedSimulator",

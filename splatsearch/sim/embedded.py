@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -13,36 +12,17 @@ from ..task import CLASS_ID
 from .base import (
     Action,
     AgentState,
-    CameraSpec,
     GroundTruth,
     GroundTruthLog,
     ObjectInfo,
     Observation,
     Render,
+    SimConfig,
     SimulatorBase,
 )
 from .navgrid import NavGrid
 from .renderer import SceneRenderer
 from .scene import Scene, build_scene
-
-
-@dataclass
-class SimConfig:
-    """Agent and camera as Habitat IIN v1 (habitat-lab's instance_imagenav task), 320x240 by default."""
-
-    camera: CameraSpec = field(default_factory=CameraSpec)
-    forward_step_m: float = 0.25
-    turn_deg: float = 30.0
-    agent_radius: float = 0.18
-    agent_height: float = 0.88
-    max_steps: int = 500  # step budget of an episode (Habitat's IIN uses 1000)
-    grid_resolution: float = 0.05  # navigability grid, metres per cell
-    allow_sliding: bool = False  # Habitat's default for IIN is no sliding along walls
-
-    def __post_init__(self):
-        for key in ("forward_step_m", "turn_deg", "agent_radius", "agent_height", "max_steps", "grid_resolution"):
-            if not getattr(self, key) > 0:
-                raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
 
 
 class EmbeddedSimulator(SimulatorBase):

@@ -36,8 +36,7 @@ from .. import geometry
 from ..errors import UserError
 from ..task import CLASS_ID, Action, Observation
 from . import SCENES_DIR
-from .base import AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Render, SimulatorBase
-from .embedded import SimConfig
+from .base import AgentState, CameraSpec, GroundTruth, GroundTruthLog, ObjectInfo, Render, SimConfig, SimulatorBase
 from .navgrid import NavGrid
 
 #: HM3D-semantics category names -> our classes (splatsearch.task.CLASSES); anything else is background.

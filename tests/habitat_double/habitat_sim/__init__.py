@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from splatsearch import geometry
-from splatsearch.sim.embedded import EmbeddedSimulator, SimConfig
+from splatsearch.sim import EmbeddedSimulator, SimConfig
 
 __version__ = "0.3.4-double"
 
