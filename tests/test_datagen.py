@@ -242,36 +242,25 @@ def test_ctrl_c_during_a_harvest_is_one_line_exit_130_and_no_partial_file(tmp_pa
     assert not list(out.rglob("*.tmp"))
 
 
-def test_resume_with_another_config_is_refused_naming_the_keys(harvested, tmp_path, capsys):
-    """Issue 25.1: a rerun with a changed --set said "2 of 2 homes already done" and overwrote the recorded
-    config, so the folder's shards and its harvest_config.yaml disagreed."""
+@pytest.mark.parametrize("changed,named,kept", [
+    (["--set", "agent.nvsm.image_size=48"], "agent.nvsm.image_size differ", "harvest_config.yaml"),
+    (["--seed", "5"], "--seed 0 then, 5 now", "manifest.json"),
+    (["--split", "val"], "--split train then, val now", "manifest.json")])
+def test_resume_with_another_config_seed_or_split_is_refused_naming_it(harvested, tmp_path, capsys, changed, named,
+                                                                       kept):
+    """A rerun with a changed --set (issue 25.1), --seed or --split printed "2 of 2 homes already done", kept the
+    first run's shards and overwrote the recorded config, or wrote the new seed into manifest.json: refused,
+    with nothing rewritten."""
     copy = tmp_path / "h"
     shutil.copytree(harvested, copy)
-    recorded = (copy / "harvest_config.yaml").read_text()
-    args = ["datagen", "harvest", "--scenes", "0:2", "--out", str(copy), "--config", "tiny",
-            *[a for o in TINY for a in ("--set", o)], "--set", "agent.nvsm.image_size=48"]
-    capsys.readouterr()
-    assert main(args) == 2
-    err = capsys.readouterr().err
-    assert "agent.nvsm.image_size differ" in err and "give a new --out" in err
-    assert (copy / "harvest_config.yaml").read_text() == recorded
-
-
-@pytest.mark.parametrize("changed,named", [(["--seed", "5"], "--seed 0 then, 5 now"),
-                                            (["--split", "val"], "--split train then, val now")])
-def test_resume_with_another_seed_or_split_is_refused_naming_it(harvested, tmp_path, capsys, changed, named):
-    """A rerun over a seed-0 train harvest with --seed 5 (or --split val) printed "2 of 2 homes already done",
-    kept the seed-0 shards and wrote the new seed into manifest.json."""
-    copy = tmp_path / "h"
-    shutil.copytree(harvested, copy)
-    manifest = (copy / "manifest.json").read_text()
+    before = (copy / kept).read_text()
     args = ["datagen", "harvest", "--scenes", "0:2", "--out", str(copy), "--config", "tiny",
             *[a for o in TINY for a in ("--set", o)], *changed]
     capsys.readouterr()
     assert main(args) == 2
     err = capsys.readouterr().err
     assert named in err and "give a new --out" in err
-    assert (copy / "manifest.json").read_text() == manifest
+    assert (copy / kept).read_text() == before
 
 
 @pytest.mark.parametrize("marker", ["model_index.json", "checkpoint-10", "episodes.jsonl"])
