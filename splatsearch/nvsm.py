@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -41,6 +41,10 @@ class NVSMConfig:
     wall_clearance_m: float = 0.25  # ours: a camera this close to an occupied cell stands in a wall
     object_margin_m: float = 0.15  # ours: occupied cells this close to the object's points are the object
     elevation_deg: float = 20.0  # above the centroid's horizontal plane: the upper hemisphere
+    # ours: rings of the upper hemisphere for views 1..N_R-1, which take these elevations in turn (e.g. [20, 50]:
+    # 20, 50, 20, ... degrees, each raised as elevation_deg is to stay above the floor); empty: every view at
+    # elevation_deg, the preset's single ring
+    elevation_rings_deg: list[float] = field(default_factory=list)
     min_camera_height_m: float = 0.2  # cameras stay this far above the floor
     image_size: int = 256  # MVInpainter-O's 256x256
     hfov_deg: float = 60.0
@@ -69,30 +73,33 @@ class NovelViews:
     occluded: np.ndarray  # (N_R,) bool, kept although the occlusion check failed every try
     centroid: np.ndarray  # (3,)
     radius_m: float
-    elevation_deg: float  # after the floor constraint
+    elevation_deg: float  # of the first ring, after the floor constraint
     renders: int  # map renders made, the occlusion check's replacements included
     object_masks: np.ndarray  # (N_R, H, W) bool, where each view shows the object (FEM's fem.on_object)
     reference: ReferenceView  # the whole robot frame that view 0 crops (FEM's fem.view0="frame")
+    elevations_deg: np.ndarray | None = None  # (N_R,) each camera's elevation; [0] the robot's, seen from the object
 
 
 def hemisphere_poses(centroid: np.ndarray, azimuths_deg: np.ndarray, radius_m: float,
-                     elevation_deg: float) -> np.ndarray:
+                     elevation_deg) -> np.ndarray:
     """(M, 4, 4) c2w poses at ``radius_m`` from the centroid, at the given azimuths (degrees, 0 = +Z,
-    counter-clockwise seen from above) and elevation, each looking at the centroid.
+    counter-clockwise seen from above) and elevations, each looking at the centroid.
 
     Args:
         centroid: [3] float target point, world metres (y up).
         azimuths_deg: [M] float azimuths, degrees.
         radius_m: distance of the cameras from the centroid, metres.
-        elevation_deg: elevation above the centroid's horizontal plane, degrees.
+        elevation_deg: elevation above the centroid's horizontal plane, degrees: one for all, or [M].
 
     Returns:
         [M, 4, 4] float64 OpenCV camera-to-world poses.
     """
     c = np.asarray(centroid, np.float64)
-    el = math.radians(elevation_deg)
+    azimuths = np.radians(np.asarray(azimuths_deg, np.float64))
+    elevations = np.broadcast_to(np.asarray(elevation_deg, np.float64), azimuths.shape)
     poses = []
-    for az in np.radians(np.asarray(azimuths_deg, np.float64)):
+    for az, el_deg in zip(azimuths, elevations):
+        el = math.radians(float(el_deg))
         offset = radius_m * np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
         poses.append(geometry.look_at(c + offset, c))
     return np.stack(poses)
@@ -121,9 +128,9 @@ def view_radius(entry: ObjectEntry, cfg: NVSMConfig) -> float:
 
 
 def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None = None,
-                   floor_y: float = 0.0) -> float:
-    """``cfg.elevation_deg``, raised so that every camera at ``radius_m`` (default ``cfg.radius_m``) is
-    ``min_camera_height_m`` above the floor.
+                   floor_y: float = 0.0, elevation_deg: float | None = None) -> float:
+    """``elevation_deg`` (default ``cfg.elevation_deg``), raised so that every camera at ``radius_m`` (default
+    ``cfg.radius_m``) is ``min_camera_height_m`` above the floor.
 
     Args:
         centroid: [3] float object centroid, world metres (y up).
@@ -142,7 +149,8 @@ def view_elevation(centroid: np.ndarray, cfg: NVSMConfig, radius_m: float | None
     if lowest > r:
         raise ValueError(f"centroid at height {centroid[1]:.2f} m: no camera at r_v={r:.2f} m stays "
                          f"{cfg.min_camera_height_m} m above the floor (y={floor_y}); raise nvsm.radius_m")
-    return max(cfg.elevation_deg, math.degrees(math.asin(max(lowest / r, -1.0))))
+    wanted = cfg.elevation_deg if elevation_deg is None else elevation_deg
+    return max(wanted, math.degrees(math.asin(max(lowest / r, -1.0))))
 
 
 def reference_crop(ref: ReferenceView, size: int, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -240,7 +248,9 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
         raise ValueError(f"nvsm.n_views must be >= 2 (view 0 + renders), got {cfg.n_views}")
     c, size = np.asarray(entry.centroid, np.float64), cfg.image_size
     radius = view_radius(entry, cfg)
-    elevation = view_elevation(c, cfg, radius, floor_y)
+    rings = list(cfg.elevation_rings_deg) or [cfg.elevation_deg]
+    ring_of = [rings[k % len(rings)] for k in range(cfg.n_views - 1)]  # view k + 1's wanted elevation
+    elevations = [view_elevation(c, cfg, radius, floor_y, e) for e in ring_of]
     K = geometry.intrinsics_from_hfov(size, size, cfg.hfov_deg)
     image0, K0, mask0 = reference_crop(entry.reference, size, cfg.crop_margin)
     robot = entry.reference.pose_c2w[:3, 3] - c
@@ -250,7 +260,7 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
 
     step = 360.0 / cfg.n_views
     azimuths = az0 + step * np.arange(1, cfg.n_views)
-    poses = hemisphere_poses(c, azimuths, radius, elevation)
+    poses = hemisphere_poses(c, azimuths, radius, elevations)
     first = source.render_views(poses, K, size, size)  # 1. the fixed angular steps, in one call
     images, opac, depths = [image0], [np.ones((size, size), np.float32)], [np.zeros((size, size), np.float32)]
     kept_az, occluded, kept_poses, renders = [az0], [False], [entry.reference.pose_c2w], len(poses)
@@ -262,7 +272,7 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
         for t_az, t_rad in tries:
             if ok:
                 break
-            t_pose = hemisphere_poses(c, [t_az], t_rad, view_elevation(c, cfg, t_rad, floor_y))[0]
+            t_pose = hemisphere_poses(c, [t_az], t_rad, view_elevation(c, cfg, t_rad, floor_y, ring_of[k]))[0]
             if not _free(camera_free, t_pose):
                 continue
             az, pose, r = t_az, t_pose, source.render(t_pose, K, size, size)
@@ -279,9 +289,12 @@ def synthesize_views(entry: ObjectEntry, source, matcher: Matcher, config: NVSMC
     masks[0] = False
     kept_poses = np.stack(kept_poses)
     on_object = object_masks(entry.points, kept_poses[1:], K, size, np.stack(depths[1:]), cfg.object_mask_dilate_px)
+    seen_from = kept_poses[:, :3, 3] - c
+    kept_el = np.degrees(np.arctan2(seen_from[:, 1], np.linalg.norm(seen_from[:, [0, 2]], axis=1)))
     return NovelViews(np.stack(images), masks, kept_poses, np.stack([K0] + [K] * (cfg.n_views - 1)),
                       opacity, (np.asarray(kept_az) + 180.0) % 360.0 - 180.0, np.asarray(occluded), c,
-                      radius, elevation, renders, np.concatenate([mask0[None], on_object]), entry.reference)
+                      radius, elevations[0], renders, np.concatenate([mask0[None], on_object]), entry.reference,
+                      kept_el)
 
 
 def camera_in_free_space(occupancy, pose: np.ndarray, object_points: np.ndarray, wall_clearance_m: float = 0.0,

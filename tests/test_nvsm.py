@@ -120,6 +120,23 @@ def test_a_camera_in_a_wall_moves_closer_before_it_turns(entry):
     assert not nv.occluded.any()
 
 
+def test_cameras_on_two_rings_take_their_elevations_in_turn(entry):
+    """elevation_rings_deg [20, 50]: views 1..7 at 20, 50, 20, ... degrees (the camera sets issue 51 compares),
+    r_v from the centroid and 45 degrees apart; without rings every view is on elevation_deg's ring, the same
+    poses as one elevation for all."""
+    _, _, gmap = chair_frames()
+    cfg = NVSMConfig(image_size=48, radius_m=1.5, occlusion_check=False)
+    two = synthesize_views(entry, gmap, FixedMatcher(5), dataclasses.replace(cfg, elevation_rings_deg=[20.0, 50.0]))
+    np.testing.assert_allclose(two.elevations_deg[1:], [20, 50, 20, 50, 20, 50, 20], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(two.poses_c2w[1:, :3, 3] - entry.centroid, axis=1), 1.5, atol=1e-9)
+    np.testing.assert_allclose(np.diff(two.azimuths_deg[1:]) % 360.0, 45.0, atol=1e-9)
+    one = synthesize_views(entry, gmap, FixedMatcher(5), cfg)
+    np.testing.assert_allclose(one.elevations_deg[1:], 20.0, atol=1e-6)
+    az = np.arange(7) * 45.0 + 12.5
+    np.testing.assert_array_equal(hemisphere_poses(entry.centroid, az, 1.5, 20.0),
+                                  hemisphere_poses(entry.centroid, az, 1.5, [20.0] * 7))  # the same floats
+
+
 def test_object_radius_scales_with_the_object(entry):
     cfg = NVSMConfig(radius_mode="object", radius_per_extent=1.2, min_radius_m=0.8, max_radius_m=2.5)
     x = np.linspace(0.0, 2.0, 101)  # 5-95 percentile span: 1.8 m along x, 0.18 m along y and z

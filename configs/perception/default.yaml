@@ -44,6 +44,7 @@ nvsm:
   n_views: 8                 # paper: N_R = 8 (view 0 = the robot's observation)
   radius_m: 1.5              # ours; r_v is not given in the paper
   elevation_deg: 20.0        # ours; the paper only says "upper hemisphere"
+  elevation_rings_deg: []    # ours: views 1.. take these elevations in turn (e.g. [20, 50]); []: one ring
   min_camera_height_m: 0.2   # ours
   image_size: 256            # MVInpainter-O's size (the paper's VCICN backbone)
   hfov_deg: 60.0             # ours
