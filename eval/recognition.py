@@ -96,6 +96,7 @@ class LabGoal:
     center: np.ndarray  # the goal instance's box centre, world
     image: np.ndarray
     mask: np.ndarray | None  # the goal object in the image (dilated), None if not visible
+    pitch_deg: float | None = None  # how far the goal camera looks below the horizon (caches before: None)
 
 
 def _atomic_pickle(obj, path: Path) -> None:
@@ -149,8 +150,10 @@ def explore_home(job) -> Path:
         obj = sim.object(int(ep.goal_object_id))
         r = sim.render(*ep.image_goal.camera())
         m = r.instance == obj.object_id if perception == "oracle" else _detected_mask(agent, r.rgb, obj.category)
+        forward = ep.image_goal.pose_c2w()[:3, 2]  # the camera looks along its +z
         goals.append(LabGoal(f"{ep.scene_id}#{ep.episode_id}", obj.category, np.asarray(obj.center), r.rgb,
-                             cv2.dilate(m.astype(np.uint8), kernel).astype(bool) if m.any() else None))
+                             cv2.dilate(m.astype(np.uint8), kernel).astype(bool) if m.any() else None,
+                             float(np.degrees(np.arcsin(np.clip(-forward[1], -1.0, 1.0))))))
     agent.gmap.save(path.with_suffix(".map.pt"))
     _atomic_pickle({"version": CACHE_VERSION, "scene_id": scene_id, "objects": objects, "goals": goals,
                     "keyframes": agent.keyframes, "occupancy": agent.occupancy, "steps": steps}, path)
@@ -360,7 +363,7 @@ def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0:
                 rivals = [s for i, s in scores.items() if i != true.index]
                 rows.append({"episode": goal.episode, "category": goal.category, "source": source, "matcher": variant,
                              "true": scores[true.index], "rival": max(rivals) if rivals else None,
-                             "rivals": len(rivals)})
+                             "rivals": len(rivals), "pitch": getattr(goal, "pitch_deg", None)})
     return rows
 
 
@@ -406,6 +409,35 @@ def summarize(rows: list[dict], taus: dict[str, int]) -> list[dict]:
                           "tpr": float(np.mean([r["true"] >= tau for r in sel])),
                           "fpr": float(np.mean([r["rival"] >= tau for r in rival])) if rival else math.nan})
     return table
+
+
+#: The goal images' pitch bands of issue 51's ceiling table: how far the goal camera looks down, degrees.
+PITCH_BANDS = ((None, 30.0), (30.0, 50.0), (50.0, None))
+
+
+def _band(lo: float | None, hi: float | None) -> str:
+    return f"< {hi:.0f}" if lo is None else f"> {lo:.0f}" if hi is None else f"{lo:.0f}-{hi:.0f}"
+
+
+def pitch_markdown(rows: list[dict], taus: dict[str, int]) -> str:
+    """:func:`summarize`'s ranked-first share per goal-pitch band (:data:`PITCH_BANDS`), per source and
+    matcher; rows without a pitch (caches made before it was recorded) are left out."""
+    pitched = [r for r in rows if r.get("pitch") is not None]
+    if not pitched:
+        return ""
+    heads = [_band(lo, hi) for lo, hi in PITCH_BANDS]
+    lines = ["## Ranked first by how far the goal image looks down (degrees below the horizon)", "",
+             "| source | matcher | " + " | ".join(f"{h} (goals)" for h in heads) + " |",
+             "|---|---|" + "---|" * len(heads)]
+    cells: dict[tuple, list[str]] = defaultdict(list)
+    for lo, hi in PITCH_BANDS:
+        band = [r for r in pitched if (lo is None or r["pitch"] > lo) and (hi is None or r["pitch"] <= hi)]
+        got = {(t["source"], t["matcher"]): t for t in summarize(band, taus)} if band else {}
+        for key in dict.fromkeys((r["source"], r["matcher"]) for r in pitched):
+            t = got.get(key)
+            cells[key].append("-" if t is None or math.isnan(t["rank1"]) else f"{t['rank1']:.3f} ({t['with_rivals']})")
+    lines += [f"| {s} | {m} | " + " | ".join(v) + " |" for (s, m), v in cells.items()]
+    return "\n".join(lines) + "\n"
 
 
 def calibrated_taus(rows: list[dict], source: str = "simulator") -> dict[str, int]:
@@ -619,6 +651,7 @@ def recognition(args: argparse.Namespace) -> int:
     preset = _agent_config().fem.tau_m
     text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
                             f"the same at the splatsearch preset's tau_m = {preset}")
+    text += "\n" + pitch_markdown(rows, taus)
     text += "\n" + sweep_markdown(rows)
     text += "\n" + choice_markdown(rows)
     comparisons = fpr_against_reference(rows, {m: preset for m in matchers})

@@ -13,6 +13,7 @@ from eval.recognition import (
     choice_markdown,
     fpr_against_reference,
     fpr_markdown,
+    pitch_markdown,
     summarize,
     sweep_markdown,
 )
@@ -187,3 +188,15 @@ def test_vcicn_completes_the_map_and_hybrid_views_as_new_sources_cached_per_chec
     assert inpaint_home((explore, views_path, str(ckpt), tag)) == out and out.stat().st_mtime_ns == written
     (ckpt / "model_index.json").write_text((ckpt / "model_index.json").read_text() + " ")
     assert checkpoint_tag(ckpt) != tag
+
+
+def test_ranked_first_by_goal_pitch_band_by_hand():
+    """Issue 51's ceiling is read by how far the goal image looks down: < 30, 30-50 and > 50 degrees. Per band,
+    the ranked-first share over goals with rivals; a band without goals is -, rows of old caches (no pitch) are
+    left out."""
+    rows = [{**_row(20, 3), "pitch": 10.0}, {**_row(5, 9), "pitch": 25.0}, {**_row(12, 2), "pitch": 40.0},
+            {**_row(8, 1), "pitch": 30.0}, {**_row(1, 0), "pitch": None}]
+    text = pitch_markdown(rows, {"asift": 7})
+    assert "| source | matcher | < 30 (goals) | 30-50 (goals) | > 50 (goals) |" in text
+    assert "| hybrid | asift | 0.667 (3) | 1.000 (1) | - |" in text  # 20 > 3 and 8 > 1 won, 5 < 9 lost; 12 > 2
+    assert pitch_markdown([{**_row(1, 0), "pitch": None}], {"asift": 7}) == ""
