@@ -377,7 +377,28 @@ def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[st
               f"{_num(c.get('unreachable_stops'), '{}')} | {_num(c.get('budget_outs'), '{}')} | "
               f"{_num(c.get('budget_still_share'), '{:.2f}')} |"
               for a in agents for s in splits if (c := summary[a].get(s))]
-    return lines
+    return lines + _step_table(summary, agents, splits)
+
+
+def _step_table(summary: dict, agents: list[str], splits: list[str]) -> list[str]:
+    """What the steps did (the rows' ``step_codes``): the share of all steps that moved the robot forward, were
+    blocked forward steps, turns and the STOP, and of the steps of the episodes that ran out of steps."""
+    rows = []
+    for a in agents:
+        for s in splits:
+            c = summary[a].get(s) or {}
+            for which, shares in (("all", c.get("step_shares")), ("out of steps", c.get("budget_step_shares"))):
+                if shares:
+                    rows.append(f"| {a} | {s} | {which} | {shares['moved']:.3f} | {shares['blocked']:.3f} | "
+                                f"{shares['turned left'] + shares['turned right']:.3f} | {shares['stop']:.3f} | "
+                                f"{shares['still']:.3f} |")
+    if not rows:
+        return []
+    return ["", "Where the steps go: the share of steps that moved the robot forward, that were forward steps it "
+            "could not take (blocked), turns and the STOP, over all the episodes' steps and over those of the "
+            "episodes that ran out of steps; still: every step that left the robot where it was.", "",
+            "| agent | split | episodes | moved | blocked | turned | stop | still |",
+            "|---|---|---|---|---|---|---|---|", *rows]
 
 
 def update_doc(doc: Path, md: str, table: str | None = None) -> None:

@@ -35,6 +35,31 @@ def steps_without_moving(trajectory) -> tuple[int, int]:
     return int((np.diff(pts, axis=0) == 0.0).all(axis=1).sum()), len(pts) - 1
 
 
+#: What each step did, one character a step in an episode's ``step_codes`` (ours, for reports): M moved forward,
+#: B a forward step that left the robot where it was (blocked), L / R turned, S stopped.
+STEP_CODES = {"M": "moved", "B": "blocked", "L": "turned left", "R": "turned right", "S": "stop"}
+MOVED_M = 0.01  # a forward step that moved the robot less than this was blocked
+
+
+def step_code(action_name: str, before_xz, after_xz) -> str:
+    """The :data:`STEP_CODES` character of one step: its action (``MOVE_FORWARD``, ``TURN_LEFT``, ``TURN_RIGHT``,
+    ``STOP``) and whether a forward step moved the robot (positions x, z before and after)."""
+    if action_name == "MOVE_FORWARD":
+        moved = float(np.linalg.norm(np.asarray(after_xz, np.float64) - np.asarray(before_xz, np.float64)))
+        return "M" if moved >= MOVED_M else "B"
+    return {"TURN_LEFT": "L", "TURN_RIGHT": "R", "STOP": "S"}[action_name]
+
+
+def step_shares(codes: list[str]) -> dict[str, float] | None:
+    """The share of all steps of ``codes`` (episodes' ``step_codes``) of each kind of :data:`STEP_CODES`, and
+    ``still``: the steps that left the robot where it was (everything but M); None for no steps."""
+    joined = "".join(codes)
+    if not joined:
+        return None
+    shares = {name: joined.count(c) / len(joined) for c, name in STEP_CODES.items()}
+    return {**shares, "still": 1.0 - shares["moved"]}
+
+
 def success(called_stop: bool, distance: float, success_distance: float = SUCCESS_DISTANCE) -> float:
     return float(bool(called_stop) and distance < success_distance)
 

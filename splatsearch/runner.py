@@ -58,8 +58,11 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig, on_step: Callable[[i
     metrics.spl(0.0, d0, 0.0)  # fails now, not after the agent's run, for an episode that starts at the goal
     t0 = time.perf_counter()
     agent.reset(goal.rgb, sim.class_of(episode.object_category), goal)
+    codes = []
     while not sim.episode_over:
-        obs = sim.step(agent.act(obs))
+        before, action = sim.state.position[[0, 2]].copy(), agent.act(obs)
+        obs = sim.step(action)
+        codes.append(metrics.step_code(action.name, before, sim.state.position[[0, 2]]))
         if on_step is not None:
             on_step(sim.steps)
     seconds = time.perf_counter() - t0
@@ -70,7 +73,8 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig, on_step: Callable[[i
            "goal_object_id": episode.goal_object_id, "success": succ, "spl": metrics.spl(succ, d0, length),
            "distance_to_goal": dist, "start_distance": d0, "path_length": length, "steps": sim.steps,
            "stop_reason": "stop" if sim.stopped else "step_budget", "seconds": seconds,
-           "trajectory": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in sim.state.trajectory]}
+           "trajectory": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in sim.state.trajectory],
+           "step_codes": "".join(codes)}
     report = agent.episode_report()
     out["module_seconds"] = dict(report.module_seconds) or {"agent_total": seconds}
     if report.step_seconds:
@@ -265,7 +269,9 @@ def budget_summary(rows: list[dict]) -> dict:
     outs = [r for r in rows if r.get("stop_reason") == "step_budget"]
     counts = [metrics.steps_without_moving(r["trajectory"]) for r in outs if "trajectory" in r]
     still, steps = sum(c[0] for c in counts), sum(c[1] for c in counts)
-    return {"budget_outs": len(outs), "budget_still_share": still / steps if steps else None}
+    return {"budget_outs": len(outs), "budget_still_share": still / steps if steps else None,
+            "step_shares": metrics.step_shares([r["step_codes"] for r in rows if "step_codes" in r]),
+            "budget_step_shares": metrics.step_shares([r["step_codes"] for r in outs if "step_codes" in r])}
 
 
 def module_step_seconds(rows: list[dict]) -> dict[str, dict[str, float]]:

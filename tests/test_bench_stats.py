@@ -308,3 +308,22 @@ def test_table_report_gives_the_paper_orderings_and_the_episode_hours(tmp_path, 
             "0.268 - 0.135 = +0.132 | +0.500 [+0.500, +0.500] | [+0.500, +0.500] | holds |") in out
     assert "| no_nvsm | val_hard | 0." not in out and "| splatsearch | val |" not in out  # no row, no cell
     assert "the table's 12 episodes took 2.0 h of one process" in out
+
+
+def test_where_the_steps_go_by_hand(tmp_path, capsys):
+    """Each row's step_codes (M moved, B blocked, L / R turned, S stop): the shares over all steps and over the
+    episodes that ran out of steps. 10 steps: 4 M, 2 B, 3 turns, 1 S; the budget-out episode's 6: 2 M, 2 B, 2 L."""
+    from splatsearch.nav_metrics import step_code, step_shares
+
+    assert [step_code("MOVE_FORWARD", [0, 0], [0.25, 0]), step_code("MOVE_FORWARD", [0, 0], [0.004, 0]),
+            step_code("TURN_LEFT", [0, 0], [0, 0]), step_code("STOP", [1, 1], [1, 1])] == ["M", "B", "L", "S"]
+    rows = [{**_row("s/0", 0, 1, 0.5), "step_codes": "MMRS"},
+            {**_row("s/1", 0, 0, 0.0, stopped=False), "step_codes": "MBLBML"}]
+    shares = step_shares([r["step_codes"] for r in rows])
+    assert (shares["moved"], shares["blocked"], shares["stop"], shares["still"]) == (0.4, 0.2, 0.1, 0.6)
+    assert shares["turned left"] + shares["turned right"] == pytest.approx(0.3)
+    write_cell(tmp_path / "nav", "splatsearch", "val", rows)
+    assert main(["navigate", "report", "--out", str(tmp_path / "nav")]) == 0
+    table = (tmp_path / "nav" / "table.md").read_text()
+    assert "| splatsearch | val | all | 0.400 | 0.200 | 0.300 | 0.100 | 0.600 |" in table
+    assert "| splatsearch | val | out of steps | 0.333 | 0.333 | 0.333 | 0.000 | 0.667 |" in table

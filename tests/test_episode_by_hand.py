@@ -70,6 +70,8 @@ def test_stop_at_the_success_boundary(sim, gap, success):
     assert out["distance_to_goal"] == pytest.approx(gap, abs=1e-9 if gap < 0.1 else 0.05)
     assert out["distance_to_goal"] >= gap - 1e-9 and out["stop_reason"] == "stop"
     assert out["steps"] == len(SCRIPT) and out["success"] == success
+    # what each step did: the first move is blocked by the wall, the turns and the STOP move nothing
+    assert out["step_codes"] == "B" + "L" * len(L3) + "M" * 10 + "R" * len(R3) + "MMS"
     assert out["spl"] == pytest.approx(success * out["start_distance"] / 3.0)  # d0 / max(d0, L), L > d0
 
 
