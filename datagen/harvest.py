@@ -29,7 +29,7 @@ from splatsearch.nvsm import NVSMConfig
 from splatsearch.perception import make_backends
 from splatsearch.perception.config import BackendsConfig
 from splatsearch.shards import HarvestedSample, SampleMeta, ShardWriter
-from splatsearch.sim import EmbeddedSimulator, SimConfig, make_simulator
+from splatsearch.sim import EmbeddedSimulator, RobotBody, SimConfig, make_simulator
 from splatsearch.task import nearest_instance, prompt_for
 
 GENERATOR = f"splatsearch-harvest/{__version__}"
@@ -103,7 +103,8 @@ def make_sample(sim: EmbeddedSimulator, key: str, entry, views,
 def harvest_home(scene_id: str, out_dir: Path, cfg: HarvestConfig, seed: int, home_index: int) -> dict:
     """Explore one home and write its shard; returns this home's record for the manifest."""
     sim = make_simulator(scene_id, cfg.sim)
-    agent = SplatSearchAgent(cfg.agent, make_backends(cfg.agent.backends, ground_truth=sim.ground_truth))
+    agent = SplatSearchAgent(cfg.agent, make_backends(cfg.agent.backends, ground_truth=sim.ground_truth),
+                             body=RobotBody.of(sim))
     rng = np.random.default_rng([seed, home_index])
     record = {"scene_id": scene_id, "home_index": home_index, "seed": seed, "samples": 0, "skipped": [],
               "classes": {}, "missing": [], "psnr_observed": []}

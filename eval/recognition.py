@@ -122,7 +122,7 @@ def explore_home(job) -> Path:
 
     from splatsearch.agent import SplatSearchAgent
     from splatsearch.perception import make_backends
-    from splatsearch.sim import make_simulator
+    from splatsearch.sim import RobotBody, make_simulator
     from splatsearch.sim.episode_generation import generate_scene_episodes
 
     path = Path(cache) / "explore" / f"{scene_id.replace('/', '_')}.pkl"
@@ -131,7 +131,7 @@ def explore_home(job) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     cfg = _agent_config(perception=perception)
     sim = make_simulator(scene_id, replace(sim_cfg, max_steps=steps))
-    agent = SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=sim.ground_truth))
+    agent = SplatSearchAgent(cfg, make_backends(cfg.backends, ground_truth=sim.ground_truth), body=RobotBody.of(sim))
     frames = defaultdict(list)
     agent.on_sighting.append(lambda e, m, o: frames[e.index].append((o.rgb, m)))
     rng = np.random.default_rng([seed, 7])
@@ -202,7 +202,7 @@ def render_home(job) -> Path:
         try:
             nv = synthesize_views(entry, gmap, None, nv_cfg, lambda p: camera_in_free_space(
                 state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m),  # noqa: B023
-                floor_y=float(o.reference.pose_c2w[1, 3]) - cfg.camera_height_m)  # the floor, as the agent's
+                floor_y=float(o.reference.pose_c2w[1, 3]) - sim.camera.height_m)  # the floor, as the agent's
         except ValueError:
             continue  # no camera stays above the floor: the agent falls back to its frame too
         reproj = state["keyframes"].views(o.index, o.centroid)

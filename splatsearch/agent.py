@@ -42,6 +42,7 @@ from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
 from .planner.fmm import yaw_towards
 from .reprojection import HybridViews, KeyframeStore, ReprojectionConfig
+from .sim.base import RobotBody
 from .soim import ObjectDatabase, ObjectEntry, SOIMConfig
 from .task import GOAL_CLASSES, Action, EpisodeReport, Observation, prompt_for
 
@@ -72,8 +73,7 @@ class AgentConfig:
     # the wrong class for 9 of 100 val_hard and 0 of 50 val goal images, against 11 and 7 at 0.5 (a monitor lost to
     # its table)
     goal_class_sigma: float = 0.15
-    camera_height_m: float = 0.88  # the camera above the floor (habitat IIN); AgentFactory checks the simulator's
-    look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / planner.turn_deg - 1 turns
+    look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / turn_deg - 1 turns
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
     frontier_min_cells: int = 8
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
@@ -166,9 +166,11 @@ class SplatSearchAgent:
     name = "splatsearch"
     MOVED_M = 0.05  # the robot has moved when its x-z changed by more than this (a step is 0.25 m)
 
-    def __init__(self, cfg: AgentConfig, backends: Backends | None = None, pipeline=None, view_source=None):
+    def __init__(self, cfg: AgentConfig, backends: Backends | None = None, pipeline=None, view_source=None,
+                 body: RobotBody | None = None):
         """``view_source``: what NVSM renders instead of the 3DGS map (``perception.oracle.OracleViews``
-        for the ``nvsm_views="simulator"`` diagnostic); None renders the map."""
+        for the ``nvsm_views="simulator"`` diagnostic); None renders the map. ``body``: the robot's camera
+        height and turn action, ``RobotBody.of(sim)`` (default: the default simulator's)."""
         if cfg.recognition not in ("nvsm", "frame"):
             raise ValueError(f"recognition must be 'nvsm' or 'frame', got {cfg.recognition!r}")
         if cfg.nvsm_views not in NVSM_VIEWS:
@@ -183,7 +185,7 @@ class SplatSearchAgent:
         if (cfg.nvsm_views == "simulator") != (view_source is not None):
             raise ValueError(f"nvsm_views={cfg.nvsm_views!r} needs view_source "
                              f"{'= OracleViews(sim)' if cfg.nvsm_views == 'simulator' else 'None'}")
-        self.cfg, self.view_source = cfg, view_source
+        self.cfg, self.view_source, self.body = cfg, view_source, body or RobotBody()
         self.backends = backends or make_backends(cfg.backends)
         self.pipeline = pipeline if cfg.use_vcicn else None
         self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
@@ -198,7 +200,7 @@ class SplatSearchAgent:
     @property
     def full_turn(self) -> int:
         """Turns that bring the robot back to its heading."""
-        return round(360.0 / self.cfg.planner.turn_deg)
+        return round(360.0 / self.body.turn_deg)
 
     @staticmethod
     def uses_nvsm(cfg: AgentConfig) -> bool:
@@ -257,12 +259,12 @@ class SplatSearchAgent:
         t0, before = time.perf_counter(), dict(self.module_seconds)
         self.steps += 1
         pose = obs.pose_c2w
-        self.floor_y = float(pose[1, 3]) - self.cfg.camera_height_m  # the floor under the robot, from its camera
+        self.floor_y = float(pose[1, 3]) - self.body.camera_height_m  # the floor under the robot, from its camera
         xz, yaw = pose[:3, 3][[0, 2]], geometry.yaw_from_pose(pose)
         if self.occupancy is None:  # maps are centred on where the robot starts
             self.occupancy = OccupancyMap(self.cfg.occupancy, xz)
             self.value_map = ValueMap(self.occupancy.grid, self.cfg.value_map)
-            self.planner = FMMPlanner(self.occupancy.grid, self.cfg.planner)
+            self.planner = FMMPlanner(self.occupancy.grid, self.cfg.planner, self.body.turn_deg)
         if self.last_action == Action.MOVE_FORWARD and self.last_position is not None and \
                 np.linalg.norm(xz - self.last_position) < self.cfg.planner.collision_step_m:
             self.planner.mark_collision(xz, yaw)
@@ -560,7 +562,7 @@ class SplatSearchAgent:
         if action is not None:
             return action
         diff = geometry.wrap_angle(yaw_towards(entry.centroid[[0, 2]] - xz) - yaw)
-        if abs(diff) > math.radians(self.cfg.planner.turn_deg) / 2:
+        if abs(diff) > math.radians(self.body.turn_deg) / 2:
             return Action.TURN_LEFT if diff > 0 else Action.TURN_RIGHT
         return None
 

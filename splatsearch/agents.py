@@ -84,15 +84,7 @@ class AgentFactory:
 
     def __call__(self, sim, episode=None):
         from .agent import SplatSearchAgent
-        from .errors import UserError
-
-        if sim.camera.height_m != self.agent_cfg.camera_height_m:
-            raise UserError(f"the simulator's camera is {sim.camera.height_m} m above the floor and agent "
-                            f"{self.name!r} assumes {self.agent_cfg.camera_height_m}: set --agent-set "
-                            f"camera_height_m={sim.camera.height_m}")
-        if sim.turn_deg != self.agent_cfg.planner.turn_deg:
-            raise UserError(f"the simulator turns {sim.turn_deg} deg per action and agent {self.name!r} plans with "
-                            f"{self.agent_cfg.planner.turn_deg}: set --agent-set planner.turn_deg={sim.turn_deg}")
+        from .sim.base import RobotBody
 
         if self._loaded is None:
             from .perception.factories import make_backends
@@ -115,4 +107,4 @@ class AgentFactory:
             from .perception.oracle import OracleViews
 
             views = OracleViews(sim)
-        return SplatSearchAgent(self.agent_cfg, *self._loaded, view_source=views)
+        return SplatSearchAgent(self.agent_cfg, *self._loaded, view_source=views, body=RobotBody.of(sim))

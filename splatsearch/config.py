@@ -1,5 +1,9 @@
 """Typed configs: YAML presets in ``configs/`` loaded into dataclasses, ``key.sub=value`` overrides.
 
+The dataclasses are the schema; OmegaConf's structured configs merge the presets and the overrides onto
+it, check each value's type and resolve ``${...}`` interpolations, and the errors are one line that names
+the key (an unknown one lists the known keys; a bad value says what the key takes).
+
 Every command builds its config with :func:`load_config` and writes the resolved result beside its
 outputs with :func:`save_config`, so a run can always be repeated from its own folder.
 """
@@ -14,6 +18,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
 from .atomic import atomic_write_text
 from .errors import UserError
@@ -43,128 +49,109 @@ def preset_path(group: str, name_or_path: str | os.PathLike) -> Path:
     return candidate
 
 
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+_EXPECTED = {int: "an integer", float: "a number", bool: "true/false", str: "a string"}
 
 
-def _coerce(value: Any, tp: Any, where: str) -> Any:
-    """Convert a YAML value to the annotated field type, raising ConfigError naming the key."""
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if tp is Any:
-        return value
+def _expected(tp: Any) -> str:
+    """What a value of annotation ``tp`` must be, in the words an error gives."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _coerce(value, a, where)
-            except ConfigError:  # try the next member of the union
-                continue
-        raise ConfigError(f"{where}: {value!r} fits none of {tp}")
-    if dataclasses.is_dataclass(tp):
-        if isinstance(value, tp):
-            return value
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping for {tp.__name__}, got {value!r}")
-        return from_dict(tp, value, where)
+        return " or ".join("null" if a is type(None) else _expected(a) for a in args)
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return f"a list of {len(args)}"
     if origin in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where}: expected a list, got {value!r}")
-        inner = args[0] if args else Any
-        items = [_coerce(v, inner, f"{where}[{i}]") for i, v in enumerate(value)]
-        return tuple(items) if origin is tuple else items
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
-        return dict(value)
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(f"{where}: expected true/false, got {value!r}")
-    if tp is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
-    if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        raise ConfigError(f"{where}: expected an integer, got {value!r}")
-    if tp is str:
-        if isinstance(value, (str, int, float)) and not isinstance(value, bool):
-            return str(value)
-        raise ConfigError(f"{where}: expected a string, got {value!r}")
-    return value
+        return "a list"
+    if dataclasses.is_dataclass(tp):
+        return f"a mapping for {tp.__name__}"
+    if tp is dict or origin is dict:
+        return "a mapping"
+    return _EXPECTED.get(tp, getattr(tp, "__name__", str(tp)))
 
 
-def from_dict(cls: type[T], data: dict, where: str = "") -> T:
-    """Build dataclass ``cls`` from a nested dict; unknown keys are an error that lists the known ones."""
-    hints = _hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ConfigError(f"unknown config key(s) {sorted(unknown)} in {where or cls.__name__}; known: {sorted(names)}")
-    kwargs = {k: _coerce(v, hints[k], f"{where}.{k}" if where else k) for k, v in data.items()}
+def _field_type(owner: Any, name: str) -> Any:
+    return typing.get_type_hints(owner).get(name) if dataclasses.is_dataclass(owner) else None
+
+
+def _one_line(e: OmegaConfBaseException, cls: type) -> ConfigError:
+    """OmegaConf's multi-line error as one line that names the key and what it takes."""
+    key = e.full_key or ""
+    owner = e.object_type if dataclasses.is_dataclass(e.object_type) else cls
+    name = key.rsplit(".", 1)[-1]
+    where = key.rsplit(".", 1)[0] if "." in key else owner.__name__
+    if isinstance(e, ConfigKeyError) and _field_type(owner, name) is None:
+        known = sorted(f.name for f in dataclasses.fields(owner))
+        return ConfigError(f"unknown config key {name!r} in {where}; known: {known}")
+    said = str(e.msg).splitlines()[0] if e.msg else type(e).__name__
+    tp = _field_type(owner, name)
+    return ConfigError(f"{key or cls.__name__}: expected {_expected(tp)}; {said}" if tp is not None
+                       else f"{key or cls.__name__}: {said}")
+
+
+def _build(cls: type[T], layers: list) -> T:
+    """``cls``'s schema (its dataclass, OmegaConf's structured config) merged with ``layers`` in order,
+    interpolations resolved, as a ``cls`` instance (its ``__post_init__`` checks run)."""
     try:
-        return cls(**kwargs)
+        schema = OmegaConf.structured(cls)
+        OmegaConf.set_readonly(schema, False)  # frozen dataclasses (CameraSpec) are values, not locked nodes
+        merged = OmegaConf.merge(schema, *layers)
+        return OmegaConf.to_object(merged)
+    except OmegaConfBaseException as e:
+        raise _one_line(e, cls) from None
     except ValueError as e:  # a dataclass's __post_init__ refusing a value
-        raise ConfigError(f"{where or cls.__name__}: {e}") from None
+        raise ConfigError(f"{_refusing(merged) or cls.__name__}: {e}") from None
+
+
+def _refusing(node: DictConfig, prefix: str = "") -> str:
+    """The dotted key of the deepest config inside ``node`` whose dataclass refuses its values ('' if none)."""
+    for key in node:
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and dataclasses.is_dataclass(OmegaConf.get_type(child)):
+            try:
+                OmegaConf.to_object(child)
+            except ValueError:
+                return _refusing(child, f"{prefix}{key}.") or f"{prefix}{key}"
+    return ""
+
+
+def from_dict(cls: type[T], data: dict) -> T:
+    """Build dataclass ``cls`` from a nested dict; unknown keys are an error that lists the known ones."""
+    return _build(cls, [data])
 
 
 def to_dict(cfg: Any) -> dict:
-    """Plain nested dict of a config dataclass (tuples become lists, for YAML)."""
+    """Plain nested dict of a config dataclass (tuples become lists, as YAML reads them back)."""
 
-    def conv(v: Any) -> Any:
-        if dataclasses.is_dataclass(v):
-            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, (list, tuple)):
-            return [conv(x) for x in v]
+    def plain(v: Any) -> Any:
         if isinstance(v, dict):
-            return {k: conv(x) for k, x in v.items()}
-        return v
+            return {k: plain(x) for k, x in v.items()}
+        return [plain(x) for x in v] if isinstance(v, (list, tuple)) else v
 
-    return conv(cfg)
-
-
-def _merge(base: dict, upd: dict) -> dict:
-    out = dict(base)
-    for k, v in upd.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+    return plain(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True))
 
 
-def parse_overrides(overrides: list[str] | tuple[str, ...]) -> dict:
-    """``["a.b=1", "c=[1,2]"]`` -> ``{"a": {"b": 1}, "c": [1, 2]}``; values are parsed as YAML."""
-    out: dict = {}
+def parse_overrides(overrides: list[str] | tuple[str, ...]) -> DictConfig:
+    """``["a.b=1", "c=[1,2]"]`` as a config (OmegaConf's dotlist: values parsed as YAML)."""
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not of the form key.sub=value")
-        key, raw = item.split("=", 1)
-        node = out
-        parts = key.strip().split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = yaml.safe_load(raw) if raw != "" else ""
-    return out
+    return OmegaConf.from_dotlist(list(overrides))
 
 
 def load_config(cls: type[T], group: str | None = None,
                 preset: str | os.PathLike | list[str | os.PathLike] | None = None,
                 overrides: list[str] | tuple[str, ...] = ()) -> T:
     """Defaults of ``cls`` <- preset YAML(s) (``configs/<group>/<preset>.yaml`` or paths, applied in
-    order: a list puts a variant on top of its base) <- overrides."""
-    data = to_dict(cls())
+    order: a list puts a variant on top of its base) <- overrides; OmegaConf merges them onto ``cls``'s
+    schema, checks each value's type and resolves ``${...}`` interpolations."""
     presets = [] if preset is None else preset if isinstance(preset, (list, tuple)) else [preset]
+    layers = []
     for p in presets:
         path = preset_path(group or "", p)
         loaded = yaml.safe_load(path.read_text()) or {}
         if not isinstance(loaded, dict):
             raise ConfigError(f"{path} must hold a mapping at its top level")
-        data = _merge(data, loaded)
-    data = _merge(data, parse_overrides(overrides))
-    return from_dict(cls, data)
+        layers.append(loaded)
+    return _build(cls, [*layers, parse_overrides(overrides)])
 
 
 def save_config(cfg: Any, out_dir: str | os.PathLike, name: str = "config.yaml") -> Path:

@@ -302,7 +302,7 @@ def _matched_on_an_open_map() -> SplatSearchAgent:
     agent.reset(None, None)
     agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
     agent.occupancy.explored[:] = True
-    agent.planner = FMMPlanner(agent.occupancy.grid, cfg.planner)
+    agent.planner = FMMPlanner(agent.occupancy.grid, cfg.planner, agent.body.turn_deg)
     agent.matched = SimpleNamespace(points=np.array([[0.0, 0.5, 0.0]]))
     agent.steps = agent.initial_turns + 1
     return agent
@@ -332,27 +332,26 @@ def test_after_a_match_one_cell_from_the_stop_target_is_there():
     assert agent._ep(np.array([1.0, 0.0]), math.pi / 2) != Action.STOP  # two cells out: go closer
 
 
-def test_the_initial_look_around_is_a_full_circle_and_the_factory_checks_the_turn(home):
+def test_the_initial_look_around_is_a_full_circle_and_the_body_comes_from_the_simulator(home):
     from splatsearch.agents import AgentFactory
-    from splatsearch.errors import UserError
+    from splatsearch.sim import CameraSpec, EmbeddedSimulator, RobotBody, SimConfig
 
     sim, _ = home
     assert oracle_agent(AgentConfig(recognition="frame", use_gaussian_map=False)).initial_turns == 11  # 12 x 30 deg
-    cfg = AgentConfig(recognition="frame", use_gaussian_map=False)
-    cfg.planner.turn_deg = 15.0
-    assert oracle_agent(cfg).initial_turns == 23
+    body = RobotBody(camera_height_m=0.88, turn_deg=15.0)
+    assert oracle_agent(AgentConfig(recognition="frame", use_gaussian_map=False), body=body).initial_turns == 23
     assert oracle_agent(AgentConfig(recognition="frame", use_gaussian_map=False, look_around=False)).initial_turns == 0
-    factory = AgentFactory("frontier_greedy", agent_overrides=["planner.turn_deg=15"])
-    with pytest.raises(UserError, match="planner.turn_deg=30.0"):
-        factory(sim)
-    with pytest.raises(UserError, match="camera_height_m=0.88"):
-        AgentFactory("frontier_greedy", agent_overrides=["camera_height_m=1.2"])(sim)
+    other = EmbeddedSimulator(sim.scene_id, SimConfig(turn_deg=15.0, camera=CameraSpec(height_m=1.2)), scene=sim.scene)
+    agent = AgentFactory("frontier_greedy")(other)  # the body is stated once: by the simulator
+    assert agent.body == RobotBody(camera_height_m=1.2, turn_deg=15.0) and agent.initial_turns == 23
 
 
 def test_the_floor_comes_from_the_camera_pose(home):
-    """The agent knows its camera's height above the floor, so the floor under it is the camera's y minus
-    that: 0 in the embedded homes, and 0.5 m up when the whole world is lifted by 0.5 m."""
+    """The agent knows its camera's height above the floor (its body's), so the floor under it is the camera's
+    y minus that: 0 in the embedded homes, 0.5 m up when the whole world is lifted by 0.5 m, and 0.5 m down
+    for a camera 0.5 m higher on the robot."""
     from splatsearch.perception.factories import Backends, make_encoder, make_matcher
+    from splatsearch.sim import RobotBody
 
     sim, eps = home
     nothing = _Precomputed()  # sees no object: the lifted frame below is no simulator observation
@@ -366,6 +365,10 @@ def test_the_floor_comes_from_the_camera_pose(home):
     lifted[1, 3] += 0.5
     agent.act(type(obs)(obs.rgb, obs.depth, lifted, obs.K, 1, False))
     assert agent.floor_y == pytest.approx(0.5)
+    taller = SplatSearchAgent(agent.cfg, agent.backends, body=RobotBody(camera_height_m=1.38))
+    taller.reset(None, None)
+    taller.act(obs)
+    assert taller.floor_y == pytest.approx(-0.5)  # the same camera pose on a taller robot: the floor 0.5 m lower
 
 
 def _two_rooms(door_m: float) -> SplatSearchAgent:
@@ -377,7 +380,7 @@ def _two_rooms(door_m: float) -> SplatSearchAgent:
     agent = oracle_agent(cfg)
     agent.reset(None, None)
     occ = agent.occupancy = OccupancyMap(cfg.occupancy, np.zeros(2))
-    agent.planner = FMMPlanner(occ.grid, cfg.planner)
+    agent.planner = FMMPlanner(occ.grid, cfg.planner, 30.0)
     agent.value_map = ValueMap(occ.grid, cfg.value_map)
     x, z = np.moveaxis(occ.grid.to_world(np.stack(np.mgrid[:occ.grid.size, :occ.grid.size], -1)), -1, 0)
     occ.explored[:] = (np.abs(x) <= 2.0) & (np.abs(z) <= 2.0)

@@ -91,7 +91,7 @@ def test_fmm_paths_avoid_obstacles_and_reach_the_goal_on_a_maze():
     occ[[0, -1], :] = occ[:, [0, -1]] = True
     occ[25, :60] = True  # two walls with gaps at opposite ends: an S-shaped maze
     occ[55, 20:] = True
-    planner = FMMPlanner(grid, PlannerConfig())
+    planner = FMMPlanner(grid, PlannerConfig(), turn_deg=30.0)
     pos, yaw = np.array([0.5, 0.3]), 0.0
     goal = grid.to_cells(np.array([[3.5, 3.7]]))
     import cv2
@@ -118,7 +118,7 @@ def test_a_blocked_step_marks_the_whole_box_ahead(yaw_deg):
     """Every cell inside the collision box ahead is marked, at any heading: a gap would let the FMM
     plan through the obstacle again and the robot push into it for the rest of the episode."""
     grid = MapGrid((0.0, 0.0), 0.05, 40)
-    planner = FMMPlanner(grid, PlannerConfig())
+    planner = FMMPlanner(grid, PlannerConfig(), turn_deg=30.0)
     pos, yaw = np.array([1.0, 1.0]), math.radians(yaw_deg)
     planner.mark_collision(pos, yaw)
     f = geometry.yaw_forward(yaw)[[0, 2]]

@@ -25,7 +25,6 @@ from ..task import Action
 class PlannerConfig:
     obstacle_dilation_m: float = 0.25  # the robot's radius (0.18 m) plus a margin for 0.25 m steps
     stg_ring_m: float = 0.3  # short-term goal ring radius (SemExp: 5 cells at 5 cm = 0.25 m)
-    turn_deg: float = 30.0  # the robot's turn action (habitat's TURN_ANGLE); AgentFactory checks the simulator's
     collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
     collision_box_m: float = 0.25
     window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin
@@ -37,8 +36,9 @@ def yaw_towards(dxz) -> float:
 
 
 class FMMPlanner:
-    def __init__(self, grid: MapGrid, cfg: PlannerConfig):
-        self.grid, self.cfg = grid, cfg
+    def __init__(self, grid: MapGrid, cfg: PlannerConfig, turn_deg: float):
+        """``turn_deg``: the robot's turn action (its :class:`~splatsearch.sim.base.RobotBody`)."""
+        self.grid, self.cfg, self.turn_deg = grid, cfg, turn_deg
         self.collision = np.zeros((grid.size, grid.size), bool)
         k = 2 * int(math.ceil(cfg.obstacle_dilation_m / grid.resolution)) + 1
         self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
@@ -112,7 +112,7 @@ class FMMPlanner:
         if np.linalg.norm(target) < 1e-6:
             return Action.MOVE_FORWARD, float(d_here)
         diff = geometry.wrap_angle(yaw_towards(target) - yaw)
-        half_turn = math.radians(self.cfg.turn_deg) / 2
+        half_turn = math.radians(self.turn_deg) / 2
         if diff > half_turn:
             return Action.TURN_LEFT, float(d_here)
         if diff < -half_turn:

@@ -2,11 +2,11 @@
 
 from ..errors import UserError
 from ..task import CLASSES, GOAL_CLASSES
-from .base import Action, CameraSpec, ObjectInfo, Observation, Render, SimConfig, Simulator
+from .base import Action, CameraSpec, ObjectInfo, Observation, Render, RobotBody, SimConfig, Simulator
 from .embedded import EmbeddedSimulator
 from .scene import SPLITS, build_scene, parse_scene_id
 
-__all__ = ["Action", "CameraSpec", "ObjectInfo", "Observation", "Render", "Simulator", "EmbeddedSimulator",
+__all__ = ["Action", "CameraSpec", "ObjectInfo", "Observation", "Render", "RobotBody", "Simulator", "EmbeddedSimulator",
            "SimConfig", "CLASSES", "GOAL_CLASSES", "SIMULATORS", "SCENES_DIR", "SPLITS", "build_scene",
            "parse_scene_id", "make_simulator"]
 

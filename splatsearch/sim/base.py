@@ -54,6 +54,21 @@ class SimConfig:
                 raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
 
 
+@dataclass(frozen=True)
+class RobotBody:
+    """What an agent must know of the robot it drives: its camera's height above the floor and its turn
+    action. Stated once, in the simulator's :class:`SimConfig`; an agent reads it from its simulator
+    (:meth:`of`), and these defaults are SimConfig's."""
+
+    camera_height_m: float = CameraSpec.height_m
+    turn_deg: float = SimConfig.turn_deg
+
+    @classmethod
+    def of(cls, sim) -> RobotBody:
+        """The body of the robot ``sim`` simulates (any :class:`Simulator`)."""
+        return cls(float(sim.camera.height_m), float(sim.turn_deg))
+
+
 @dataclass
 class Render:
     """One camera's images: RGB uint8 (H, W, 3), z-depth float32 metres (H, W, 0 = nothing),
