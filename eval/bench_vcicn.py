@@ -98,9 +98,7 @@ def trainer_step_seconds(shards: str, out: Path, steps: int, seed: int) -> float
     import subprocess
     import sys
 
-    from splatsearch.layout import APPLICATIONS
-
-    cmd = [sys.executable, str(APPLICATIONS / "train" / "finetune.py"), "--config", "tiny", "--train_data", shards,
+    cmd = [sys.executable, "-m", "train.finetune", "--config", "tiny", "--train_data", shards,
            "--output_dir", str(out), "--max_train_steps", str(steps + 3), "--checkpointing_steps", str(10 * steps),
            "--report_to", "none", "--seed", str(seed), "--dataloader_num_workers", "2"]
     proc = subprocess.run(cmd, capture_output=True, text=True)

@@ -13,15 +13,12 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from eval.bench_gaussians import wall_scene  # noqa: E402
-from splatsearch import geometry  # noqa: E402
-from splatsearch.gaussians import CPURasterizer, CUDARasterizer, Gaussians  # noqa: E402
+from eval.bench_gaussians import wall_scene
+from splatsearch import geometry
+from splatsearch.gaussians import CPURasterizer, CUDARasterizer, Gaussians
 
 SCENES = ((20_000, 160, 120), (100_000, 320, 240))
 

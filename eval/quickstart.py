@@ -85,7 +85,7 @@ def quickstart(args: argparse.Namespace) -> int:
     ckpt = out / "vcicn"
     step("finetune", [sys.executable, "-m", "accelerate.commands.launch", "--quiet", "--cpu", "--num_processes", "1",
                       "--num_machines", "1", "--mixed_precision", "no", "--dynamo_backend", "no",
-                      "--num_cpu_threads_per_process", "1", str(REPO / "train" / "finetune.py"), "--config", "tiny",
+                      "--num_cpu_threads_per_process", "1", "-m", "train.finetune", "--config", "tiny",
                       "--train_data", str(out / "data" / "train" / "shard-*.tar"),
                       "--validation_data", str(out / "data" / "heldout" / "shard-*.tar"),
                       "--output_dir", str(ckpt), "--resolution", size, "--max_train_steps", str(cfg.train_steps),

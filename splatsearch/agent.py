@@ -42,9 +42,8 @@ from .perception.factories import Backends, make_backends
 from .planner import FMMPlanner, PlannerConfig, UtilityWeights, frontier_utilities, object_score_term
 from .planner.fmm import yaw_towards
 from .reprojection import HybridViews, KeyframeStore, ReprojectionConfig
-from .sim.base import RobotBody
 from .soim import ObjectDatabase, ObjectEntry, SOIMConfig
-from .task import GOAL_CLASSES, Action, EpisodeReport, Observation, prompt_for
+from .task import GOAL_CLASSES, Action, EpisodeReport, Observation, RobotBody, prompt_for
 
 
 @dataclass

@@ -84,7 +84,7 @@ class AgentFactory:
 
     def __call__(self, sim, episode=None):
         from .agent import SplatSearchAgent
-        from .sim.base import RobotBody
+        from .task import RobotBody
 
         if self._loaded is None:
             from .perception.factories import make_backends

@@ -16,7 +16,6 @@ import sys
 
 from . import __version__
 from .errors import UserError
-from .layout import use_applications
 
 #: The entry-point group through which each application registers its commands (pyproject.toml): a
 #: ``register_<group>(subparsers)`` of its ``commands.py``, so that the library names no application.
@@ -143,7 +142,6 @@ def set_torch_threads(n: int) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    use_applications()
     parser = argparse.ArgumentParser(
         prog="splatsearch",
         description="SplatSearch toolkit: embedded simulator, 3DGS mapping, VCICN data/training/evaluation, "

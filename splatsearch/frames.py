@@ -1,5 +1,6 @@
 """Labelled frames, the shard format SOIM's segmenter and the value map's context head learn from: RGB-D frames
-with the simulator's instance and class images, one tar per home (``datagen frames`` writes them).
+with the simulator's instance and class images, one webdataset tar per home (``datagen frames`` writes
+them), read and written through webdataset as the VCICN shards are.
 
 Entries per frame ``<key>``: ``rgb.png`` (H, W, 3), ``semantic.png`` (uint8 class ids of
 ``splatsearch.task.CLASSES``), ``instance.png`` (uint16 instance ids, 0 none), ``depth.png`` (uint16 mm),
@@ -10,19 +11,18 @@ horizontal field of view, seen or not (null: none), the label of the value map's
 
 from __future__ import annotations
 
-import io
 import json
-import tarfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+import webdataset as wds
 
 from .atomic import atomic_write
 from .errors import UserError
-from .shards import encode_png
+from .shards import encode_png, iter_records
 from .task import CLASSES
 
 
@@ -93,23 +93,15 @@ def frame_shards(spec: str) -> list[Path]:
 
 def iter_frames(paths) -> Iterator[Frame]:
     """Every frame of the given shard files, in order."""
-    for path in paths:
-        with tarfile.open(path) as tar:
-            groups: dict[str, dict[str, bytes]] = {}
-            for m in tar.getmembers():
-                key, _, ext = m.name.partition(".")
-                groups.setdefault(key, {})[ext] = tar.extractfile(m).read()
-            for key, files in groups.items():
-                yield decode_frame(key, files, str(path))
+    for record in iter_records(str(p) for p in paths):
+        files = {k: v for k, v in record.items() if not k.startswith("__")}
+        yield decode_frame(record["__key__"], files, record["__url__"])
 
 
 def write_frames(path: Path, frames: list[Frame]) -> None:
-    """One tar of ``frames``, written whole (``.tmp`` then renamed)."""
+    """One webdataset tar of ``frames``, written whole (``.tmp`` then renamed)."""
     def write(tmp: Path) -> None:
-        with tarfile.open(tmp, "w") as tar:
+        with open(tmp, "wb") as stream, wds.TarWriter(stream, encoder=False, mtime=0) as tar:
             for f in frames:
-                for ext, data in encode_frame(f).items():
-                    info = tarfile.TarInfo(f"{f.key}.{ext}")
-                    info.size, info.mtime = len(data), 0
-                    tar.addfile(info, io.BytesIO(data))
+                tar.write({"__key__": f.key, **encode_frame(f)})
     atomic_write(path, write)

@@ -149,8 +149,6 @@ def episode_picture(sim, episode, trajectory=None, agent_map: dict | None = None
                     scale: int = 3) -> np.ndarray:
     """:func:`topdown` with a title above it and, on its right, a legend of every marker and class shown
     and a scale bar."""
-    from splatsearch.grids import text_block, wrap
-
     img = topdown(sim, episode, trajectory, scale, agent_map)
     legend = _legend(sim, episode, trajectory, agent_map, scale / sim.nav.res)
     h = max(img.shape[0], legend.shape[0])
@@ -303,3 +301,26 @@ def loss_curve(losses_jsonl: Path, png: Path, ylabel: str = "L_D (Eq. 8)") -> fl
     fig.savefig(png, dpi=120)
     plt.close(fig)
     return train[-1][1] if train else None
+
+
+def text_block(lines: list[str], width: int, height: int, scale: float = 0.4, align: str = "left") -> np.ndarray:
+    """A white ``height`` x ``width`` RGB image with ``lines`` of black text, top to bottom."""
+    out = np.full((height, width, 3), 255, np.uint8)
+    step = int(22 * scale) + 4
+    for i, line in enumerate(lines):
+        (w, _), _ = cv2.getTextSize(line, FONT, scale, 1)
+        x = max(2, (width - w) // 2) if align == "center" else 3
+        cv2.putText(out, line, (x, step * (i + 1)), FONT, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    return out
+
+
+def wrap(text: str, width: int, scale: float) -> list[str]:
+    """``text`` broken into lines no wider than ``width`` pixels."""
+    lines = [""]
+    for word in text.split():
+        trial = f"{lines[-1]} {word}".strip()
+        if lines[-1] and cv2.getTextSize(trial, FONT, scale, 1)[0][0] > width:
+            lines.append(word)
+        else:
+            lines[-1] = trial
+    return lines

@@ -23,6 +23,21 @@ class Action(enum.IntEnum):
     TURN_RIGHT = 3
 
 
+@dataclass(frozen=True)
+class RobotBody:
+    """What an agent must know of the robot it drives: its camera's height above the floor and its turn
+    action (Habitat IIN's: 0.88 m, 30 degrees). The simulator's config defaults to these and states the
+    robot's; an agent reads it from its simulator (:meth:`of`)."""
+
+    camera_height_m: float = 0.88
+    turn_deg: float = 30.0
+
+    @classmethod
+    def of(cls, sim) -> RobotBody:
+        """The body of the robot ``sim`` simulates (any simulator: its ``camera.height_m`` and ``turn_deg``)."""
+        return cls(float(sim.camera.height_m), float(sim.turn_deg))
+
+
 @dataclass
 class Observation:
     """What the robot receives each step: RGB-D, its camera pose and intrinsics."""

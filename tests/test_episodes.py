@@ -165,6 +165,13 @@ def test_config_overrides_and_unknown_keys():
         load_config(SimConfig, "sim", "default", ["max_steps=lots"])
     with pytest.raises(ConfigError, match="unknown sim preset"):
         load_config(SimConfig, "sim", "nosuch")
+    with pytest.raises(ConfigError, match=r"^camera.hfov_deg: expected a number; "):
+        load_config(SimConfig, "sim", "default", ["camera.hfov_deg=[1,2]"])
+    with pytest.raises(ConfigError, match=r"^SimConfig: max_steps must be > 0, got 0$"):
+        load_config(SimConfig, "sim", "default", ["max_steps=0"])  # the dataclass's own check, one line
+    # a value stated once and referred to: OmegaConf's interpolation, resolved into the dataclass
+    cfg = load_config(SimConfig, "sim", "default", ["camera.height_m=1.1", "agent_height=${camera.height_m}"])
+    assert cfg.agent_height == 1.1 and isinstance(cfg.camera, type(SimConfig().camera))
 
 
 def test_navigate_run_writes_pictures_and_an_animation(dataset, tmp_path):

@@ -1,5 +1,6 @@
-"""Packaging and presets: the wheel lists every package folder, only ``splatsearch`` lands at the top of
-site-packages, and the agent presets stand on the perception preset."""
+"""Packaging and presets: the wheel lists every package folder, the library and its four applications land
+at the top of site-packages as they sit in a checkout, and the agent presets stand on the perception
+preset."""
 
 from __future__ import annotations
 
@@ -21,16 +22,25 @@ def _setuptools() -> dict:
     return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
 
 
-def test_every_package_folder_is_in_the_wheel_and_only_splatsearch_is_top_level():
+def test_every_package_folder_is_in_the_wheel_and_the_applications_sit_beside_the_library():
     st = _setuptools()
     listed = set(st["packages"])
     found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "splatsearch").rglob("__init__.py")}
     assert found <= listed, f"add {sorted(found - listed)} to [tool.setuptools] packages in pyproject.toml"
     for app in APPLICATIONS:
-        assert st["package-dir"][f"splatsearch._apps.{app}"] == app and f"splatsearch._apps.{app}" in listed
+        assert app in listed and app not in st.get("package-dir", {})  # installed under its own name
         assert not list((ROOT / app).glob("*/__init__.py")), f"{app} grew a subpackage: list it in pyproject.toml"
-    assert st["package-dir"]["splatsearch.configs"] == "configs"
-    assert {p.split(".")[0] for p in listed} == {"splatsearch"}
+    assert st["package-dir"] == {"splatsearch.configs": "configs"}
+    assert {p.split(".")[0] for p in listed} == {"splatsearch", *APPLICATIONS}
+
+
+def test_no_module_edits_sys_path():
+    """The applications import as installed packages, in a checkout (pip install -e) and a wheel alike."""
+    import re
+
+    edits = [f"{p.relative_to(ROOT)}" for d in ("splatsearch", *APPLICATIONS) for p in (ROOT / d).rglob("*.py")
+             if re.search(r"sys\.path\.(insert|append)", p.read_text())]
+    assert edits == []
 
 
 def test_the_wheel_carries_every_file_of_the_shipped_vcicn():
@@ -45,9 +55,11 @@ def test_the_wheel_carries_every_file_of_the_shipped_vcicn():
     assert not missing, f"add patterns for {missing} to [tool.setuptools.package-data] in pyproject.toml"
 
 
-def test_a_checkout_finds_its_applications_and_presets_beside_the_package():
-    assert layout.APPLICATIONS == ROOT and layout.CONFIGS == ROOT / "configs"
-    assert (layout.APPLICATIONS / "train" / "finetune.py").is_file()
+def test_a_checkout_finds_its_presets_and_applications_beside_the_package():
+    import train.finetune
+
+    assert layout.CONFIGS == ROOT / "configs"
+    assert Path(train.finetune.__file__).resolve() == ROOT / "train" / "finetune.py"
 
 
 def test_the_agent_presets_stand_on_the_perception_preset(tmp_path, monkeypatch):

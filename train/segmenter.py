@@ -22,9 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):  # `python train/segmenter.py` / `accelerate launch train/segmenter.py`
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import cv2
 import numpy as np
 import torch

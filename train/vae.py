@@ -25,9 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):  # `python train/vae.py` runs this file as a script
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import torch
 import torch.nn.functional as F
 from accelerate.logging import get_logger

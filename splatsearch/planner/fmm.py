@@ -37,7 +37,7 @@ def yaw_towards(dxz) -> float:
 
 class FMMPlanner:
     def __init__(self, grid: MapGrid, cfg: PlannerConfig, turn_deg: float):
-        """``turn_deg``: the robot's turn action (its :class:`~splatsearch.sim.base.RobotBody`)."""
+        """``turn_deg``: the robot's turn action (its :class:`~splatsearch.task.RobotBody`)."""
         self.grid, self.cfg, self.turn_deg = grid, cfg, turn_deg
         self.collision = np.zeros((grid.size, grid.size), bool)
         k = 2 * int(math.ceil(cfg.obstacle_dilation_m / grid.resolution)) + 1

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from ..errors import UserError
-from ..task import Action, Observation
+from ..task import Action, Observation, RobotBody
 
 if TYPE_CHECKING:
     from .navgrid import NavGrid
@@ -31,7 +31,7 @@ class CameraSpec:
     hfov_deg: float = 79.0
     min_depth: float = 0.0  # metres; depth outside [min, max] is reported as 0 (invalid)
     max_depth: float = 10.0
-    height_m: float = 0.88  # camera height above the floor
+    height_m: float = RobotBody.camera_height_m  # camera height above the floor
 
 
 @dataclass
@@ -41,7 +41,7 @@ class SimConfig:
 
     camera: CameraSpec = field(default_factory=CameraSpec)
     forward_step_m: float = 0.25
-    turn_deg: float = 30.0
+    turn_deg: float = RobotBody.turn_deg
     agent_radius: float = 0.18
     agent_height: float = 0.88
     max_steps: int = 500  # step budget of an episode (Habitat's IIN uses 1000)
@@ -52,21 +52,6 @@ class SimConfig:
         for key in ("forward_step_m", "turn_deg", "agent_radius", "agent_height", "max_steps", "grid_resolution"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
-
-
-@dataclass(frozen=True)
-class RobotBody:
-    """What an agent must know of the robot it drives: its camera's height above the floor and its turn
-    action. Stated once, in the simulator's :class:`SimConfig`; an agent reads it from its simulator
-    (:meth:`of`), and these defaults are SimConfig's."""
-
-    camera_height_m: float = CameraSpec.height_m
-    turn_deg: float = SimConfig.turn_deg
-
-    @classmethod
-    def of(cls, sim) -> RobotBody:
-        """The body of the robot ``sim`` simulates (any :class:`Simulator`)."""
-        return cls(float(sim.camera.height_m), float(sim.turn_deg))
 
 
 @dataclass
