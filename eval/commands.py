@@ -176,6 +176,11 @@ def _recognition_parser(s) -> None:
                    help=f"comma list of {', '.join(recognition.MATCHERS)} (default: sift,asift,asift_colour_v0: "
                         "the FEM before issue 12, ASIFT, and the splatsearch preset's FEM, ASIFT with the "
                         "appearance gate that view 0 passing opens for the whole call)")
+    r.add_argument("--sources", default=",".join(recognition.SOURCES[1:]),
+                   help=f"comma list of the rendered sources to score beside the robot's frames (default: "
+                        f"{','.join(recognition.SOURCES[1:])}); {recognition.GOAL_CAMERA}: each candidate from the "
+                        "goal camera's own pose, a bound of any NVSM; without map and hybrid no 3DGS view is "
+                        "rendered (cached per set)")
     r.add_argument("--view0", choices=("frame", "crop"), default="frame",
                    help="FEM's view 0 of the rendered sources: the whole robot frame (default, as fem.view0) or "
                         "NVSM's square crop of it")

@@ -40,6 +40,9 @@ from splatsearch.errors import UserError
 from splatsearch.task import nearest_instance
 
 SOURCES = ("frames", "map", "reprojection", "hybrid", "simulator")
+#: A bound of any NVSM: each candidate seen, besides view 0, from one perfect view at the goal camera's own pose
+#: relative to the goal instance's D_O entry (``--sources goal_camera``; per goal, so not among SOURCES' renders)
+GOAL_CAMERA = "goal_camera"
 INPAINTED = ("map", "hybrid")  # the render sources ``--vcicn`` completes, each as a source "<name>+vcicn"
 VIEW_KEYS = ("poses", "radius", "occluded")  # the entries of an object's views that are not a source
 
@@ -97,6 +100,7 @@ class LabGoal:
     image: np.ndarray
     mask: np.ndarray | None  # the goal object in the image (dilated), None if not visible
     pitch_deg: float | None = None  # how far the goal camera looks below the horizon (caches before: None)
+    pose_c2w: np.ndarray | None = None  # the goal camera, OpenCV camera-to-world (caches before: None)
 
 
 def _atomic_pickle(obj, path: Path) -> None:
@@ -150,10 +154,11 @@ def explore_home(job) -> Path:
         obj = sim.object(int(ep.goal_object_id))
         r = sim.render(*ep.image_goal.camera())
         m = r.instance == obj.object_id if perception == "oracle" else _detected_mask(agent, r.rgb, obj.category)
-        forward = ep.image_goal.pose_c2w()[:3, 2]  # the camera looks along its +z
+        pose = ep.image_goal.pose_c2w()
+        forward = pose[:3, 2]  # the camera looks along its +z
         goals.append(LabGoal(f"{ep.scene_id}#{ep.episode_id}", obj.category, np.asarray(obj.center), r.rgb,
                              cv2.dilate(m.astype(np.uint8), kernel).astype(bool) if m.any() else None,
-                             float(np.degrees(np.arcsin(np.clip(-forward[1], -1.0, 1.0))))))
+                             float(np.degrees(np.arcsin(np.clip(-forward[1], -1.0, 1.0)))), pose))
     agent.gmap.save(path.with_suffix(".map.pt"))
     _atomic_pickle({"version": CACHE_VERSION, "scene_id": scene_id, "objects": objects, "goals": goals,
                     "keyframes": agent.keyframes, "occupancy": agent.occupancy, "steps": steps}, path)
@@ -173,8 +178,11 @@ def _detected_mask(agent, rgb: np.ndarray, category: str) -> np.ndarray:
 
 
 def render_home(job) -> Path:
-    """Step 2 for one home: every object's NVSM cameras rendered by every source; returns the cache file."""
-    explore_path, nvsm_overrides, tag = job
+    """Step 2 for one home: every object's NVSM cameras rendered by each of ``sources`` (and, with
+    :data:`GOAL_CAMERA` among them, each goal's same-class candidates from the goal camera); returns the
+    cache file. Without "map" or "hybrid" the 3DGS map renders nothing: the cameras do not depend on the
+    source (no occlusion check), so the simulator's views stand at the same cameras."""
+    explore_path, nvsm_overrides, tag, sources = job
     from splatsearch.gaussians.online_map import OnlineGaussianMap
     from splatsearch.nvsm import camera_in_free_space, object_masks, synthesize_views
     from splatsearch.perception.oracle import OracleViews
@@ -196,11 +204,12 @@ def render_home(job) -> Path:
     gmap = OnlineGaussianMap.load(explore_path.with_suffix(".map.pt"))
     sim = make_simulator(state["scene_id"])
     oracle = OracleViews(sim)
+    first = gmap if {"map", "hybrid"} & set(sources) else oracle
     views = {}
     for o in state["objects"]:
         entry = ObjectEntry(o.index, o.category, o.points, np.zeros(0, np.int64), o.centroid, True, [], o.reference)
         try:
-            nv = synthesize_views(entry, gmap, None, nv_cfg, lambda p: camera_in_free_space(
+            nv = synthesize_views(entry, first, None, nv_cfg, lambda p: camera_in_free_space(
                 state["occupancy"], p, o.points, nv_cfg.wall_clearance_m, nv_cfg.object_margin_m),  # noqa: B023
                 floor_y=float(o.reference.pose_c2w[1, 3]) - sim.camera.height_m)  # the floor, as the agent's
         except ValueError:
@@ -210,7 +219,7 @@ def render_home(job) -> Path:
         out = {"poses": nv.poses_c2w, "radius": nv.radius_m, "occluded": nv.occluded}
         renders = {"map": None, "reprojection": reproj, "hybrid": HybridViews(reproj, gmap, nv_cfg.opacity_threshold),
                    "simulator": oracle}
-        for name, src in renders.items():
+        for name, src in ((k, v) for k, v in renders.items() if k in sources):
             r = src.render_views(poses, K, size, size) if src is not None else None
             rgb = nv.images[1:] if r is None else r.rgb
             opacity = nv.opacity[1:] if r is None else r.opacity
@@ -219,9 +228,34 @@ def render_home(job) -> Path:
             out[name] = (np.concatenate([nv.images[:1], rgb]), np.concatenate([nv.object_masks[:1], obj]),
                          np.concatenate([np.zeros((1, size, size), bool), opacity < nv_cfg.opacity_threshold]))
         views[o.index] = out
+    if GOAL_CAMERA in sources:
+        _goal_camera_views(state, views, oracle, nv_cfg)
     sim.close()
     _atomic_pickle(views, path)
     return path
+
+
+def _goal_camera_views(state: dict, views: dict, oracle, nv_cfg) -> None:
+    """Into ``views[o][GOAL_CAMERA][episode]``: per goal, each same-class candidate ``o`` rendered by the
+    simulator from the goal camera moved by ``o``'s offset from the goal's D_O entry (so the true entry is
+    seen from the goal camera itself), at NVSM's size and field of view; with the object's mask."""
+    from splatsearch import geometry
+    from splatsearch.nvsm import object_masks
+
+    size = nv_cfg.image_size
+    K = geometry.intrinsics_from_hfov(size, size, nv_cfg.hfov_deg)
+    for goal in state["goals"]:
+        true, same = _true_entry(goal, state["objects"])
+        if true is None or goal.pose_c2w is None:
+            continue
+        for o in same:
+            if o.index not in views:
+                continue
+            pose = np.array(goal.pose_c2w, np.float64)
+            pose[:3, 3] += np.asarray(o.centroid) - np.asarray(true.centroid)
+            r = oracle.render_views(pose[None], K, size, size)
+            mask = object_masks(o.points, pose[None], K, size, r.depth, nv_cfg.object_mask_dilate_px)[0]
+            views[o.index].setdefault(GOAL_CAMERA, {})[goal.episode] = (r.rgb[0], mask)
 
 
 def checkpoint_tag(checkpoint: str) -> str:
@@ -290,16 +324,21 @@ def _true_entry(goal: LabGoal, objects: list[LabObject], max_distance: float = 0
     return true, same
 
 
-def _object_views(o: LabObject, views: dict, source: str, view0: str = "frame") -> tuple[list, list]:
+def _object_views(o: LabObject, views: dict, source: str, view0: str = "frame",
+                  goal: LabGoal | None = None) -> tuple[list, list]:
     """The images FEM scores for ``o`` under ``source``, with the object's mask in each (in frames,
     SOIM's mask grown as the agent grows it). Rendered sources share view 0: the whole reference frame
-    (``view0="frame"``, as the agent's ``fem.view0``) or NVSM's crop of it ("crop")."""
+    (``view0="frame"``, as the agent's ``fem.view0``) or NVSM's crop of it ("crop"); :data:`GOAL_CAMERA`
+    is view 0 and ``goal``'s camera view."""
     from splatsearch.nvsm import NVSMConfig
     from splatsearch.perception.base import dilate_mask
 
     px = NVSMConfig().object_mask_dilate_px
     if source == "frames":
         return [f[0] for f in o.frames], [dilate_mask(f[1], px) for f in o.frames]
+    if source == GOAL_CAMERA:
+        image, mask = views[o.index][GOAL_CAMERA][goal.episode]
+        return [o.reference.rgb, image], [dilate_mask(o.reference.mask, px), mask]
     imgs, masks, _ = views[o.index][source]
     imgs, masks = list(imgs), list(masks)
     if view0 == "frame":
@@ -322,12 +361,15 @@ class _HomeScorer:
         return (goal_features(goal.image, matcher, goal.mask if v.on_object else None),
                 object_appearance(goal.image, goal.mask) if v.appearance_min > 0 else None)
 
-    def counts(self, variant: str, matcher, goal_side, o: LabObject, source: str) -> tuple[list, list[int]]:
+    def counts(self, variant: str, matcher, goal_side, o: LabObject, source: str,
+               goal: LabGoal | None = None) -> tuple[list, list[int]]:
         """``o``'s images under ``source`` and E of each against the goal, 0 where the gate rejects it."""
         from splatsearch.fem import gated_views, object_appearance
 
         v, (fg, ga) = MATCHERS[variant], goal_side
-        imgs, masks = _object_views(o, self.views, source, self.view0)
+        imgs, masks = _object_views(o, self.views, source, self.view0, goal)
+        if source == GOAL_CAMERA:
+            source = f"{GOAL_CAMERA}:{goal.episode}"  # its views differ per goal
         key = (matcher.root, v.on_object, o.index, source)
         if key not in self._features:
             self._features[key] = [matcher.features(im, "view", m if v.on_object else None)
@@ -339,6 +381,15 @@ class _HomeScorer:
             similarity = [float(ga @ a) for a in self._appearance[o.index, source]]
             keep = set(gated_views(similarity, v.fem(source != "frames")))
         return imgs, [matcher.correspondences_of(fg, f) if i in keep else 0 for i, f in enumerate(self._features[key])]
+
+
+def _scored(o: LabObject, views: dict, source: str, goal: LabGoal) -> bool:
+    """Has ``o`` views under ``source`` for ``goal``?"""
+    if source == "frames":
+        return True
+    if o.index not in views:
+        return False
+    return source != GOAL_CAMERA or goal.episode in views[o.index].get(GOAL_CAMERA, {})
 
 
 def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0: str = "frame") -> list[dict]:
@@ -356,8 +407,8 @@ def score_home(explore_path: Path, views_path: Path, matchers: list[str], view0:
                 continue
             side = scorer.goal(variant, matcher, goal)
             for source in sources_of(views):
-                scores = {o.index: max(scorer.counts(variant, matcher, side, o, source)[1])
-                          for o in same if source == "frames" or o.index in views}
+                scores = {o.index: max(scorer.counts(variant, matcher, side, o, source, goal)[1])
+                          for o in same if _scored(o, views, source, goal)}
                 if true.index not in scores:
                     continue
                 rivals = [s for i, s in scores.items() if i != true.index]
@@ -374,9 +425,11 @@ def fidelity_home(explore_path: Path, views_path: Path) -> dict:
     views = pickle.loads(Path(views_path).read_bytes())
     out = defaultdict(list)
     for v in views.values():
+        if "simulator" not in v:
+            break  # nothing to compare with
         sim_rgb = v["simulator"][0]
         for source in sources_of(views)[1:]:
-            if source == "simulator":
+            if source in ("simulator", GOAL_CAMERA):
                 continue
             rgb, _, missing = v[source]
             for k in range(1, len(rgb)):
@@ -437,6 +490,37 @@ def pitch_markdown(rows: list[dict], taus: dict[str, int]) -> str:
             t = got.get(key)
             cells[key].append("-" if t is None or math.isnan(t["rank1"]) else f"{t['rank1']:.3f} ({t['with_rivals']})")
     lines += [f"| {s} | {m} | " + " | ".join(v) + " |" for (s, m), v in cells.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _first(r: dict) -> bool:
+    return r["true"] > 0 and r["true"] > r["rival"]
+
+
+def paired_markdown(rows: list[dict], against: str = "frames", steep_deg: float = 30.0) -> str:
+    """Per (source, matcher), paired over the goals with rivals that both it and ``against`` score: ranked
+    first here minus there, over all goals and over the steep ones (pitch > ``steep_deg``), with the goals
+    won and lost and McNemar's exact p (issue 51's stop rule reads the steep column)."""
+    from splatsearch.stats import mcnemar_exact_p
+
+    base = {(r["episode"], r["matcher"]): r for r in rows if r["source"] == against and r["rivals"]}
+    pairs: dict[tuple, list] = defaultdict(list)
+    for r in rows:
+        b = base.get((r["episode"], r["matcher"]))
+        if r["source"] != against and r["rivals"] and b is not None:
+            pairs[r["source"], r["matcher"]].append((_first(r), _first(b), r.get("pitch")))
+    if not pairs:
+        return ""
+    lines = [f"## Ranked first against {against}, paired over goals (won / lost: ranked first on one side only)", "",
+             f"| source | matcher | goals | difference | won / lost | McNemar p | steep goals (> {steep_deg:.0f}) | "
+             "steep difference | steep won / lost | steep McNemar p |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for (source, matcher), ps in pairs.items():
+        cells = []
+        for sel in (ps, [p for p in ps if p[2] is not None and p[2] > steep_deg]):
+            won, lost = sum(a and not b for a, b, _ in sel), sum(b and not a for a, b, _ in sel)
+            cells += [str(len(sel)), f"{(won - lost) / len(sel):+.3f}" if sel else "-", f"{won} / {lost}",
+                      f"{mcnemar_exact_p(won, lost):.3f}"]
+        lines.append(f"| {source} | {matcher} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -577,10 +661,10 @@ def failure_picture(explore_paths, views_paths, rows: list[dict], source: str, v
         side = scorer.goal(variant, matcher, goal)
 
         def scored(o):
-            return scorer.counts(variant, matcher, side, o, source)  # noqa: B023 (called in this iteration)
+            return scorer.counts(variant, matcher, side, o, source, goal)  # noqa: B023 (called in this iteration)
 
         tiles = [tile(goal.image, f"goal {r['category']}")]
-        rivals = [o for o in same if o.index != true.index and (source == "frames" or o.index in views)]
+        rivals = [o for o in same if o.index != true.index and _scored(o, views, source, goal)]
         best = {o.index: scored(o) for o in rivals}
         rival = max(rivals, key=lambda o: max(best[o.index][1]))
         for who, (imgs, e) in (("true", scored(true)), ("rival", best[rival.index])):
@@ -622,14 +706,21 @@ def recognition(args: argparse.Namespace) -> int:
     cache = Path(args.cache) / (f"robot_{nav.sim.camera.width}x{nav.sim.camera.height}"
                                 + ("" if args.perception == "oracle" else f"_{args.perception}"))
     homes = [f"embedded/val/{i}" for i in args.scenes]
+    sources = tuple(args.sources.split(","))
+    unknown = set(sources) - {*SOURCES[1:], GOAL_CAMERA}
+    if unknown or (checkpoint and not set(INPAINTED) & set(sources)):
+        raise UserError(f"--sources: unknown {sorted(unknown)}; known: {[*SOURCES[1:], GOAL_CAMERA]}" if unknown else
+                        f"--vcicn completes {' or '.join(INPAINTED)}: add one to --sources")
     tag = "_".join(args.nvsm) or "default"
+    if set(sources) != set(SOURCES[1:]):
+        tag += "_sources=" + "+".join(sorted(sources))
     jobs = [(h, str(cache), nav.sim, args.steps, args.per_scene, args.seed, args.perception) for h in homes]
     with ProcessPoolExecutor(args.num_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         explored = []
         for i, p in enumerate(pool.map(explore_home, jobs)):
             explored.append(p)
             print(f"explored {i + 1}/{len(jobs)}: {p.name}", flush=True)
-        rendered = list(pool.map(render_home, [(p, tuple(args.nvsm), tag) for p in explored]))
+        rendered = list(pool.map(render_home, [(p, tuple(args.nvsm), tag, sources) for p in explored]))
         print(f"views rendered ({tag})", flush=True)
         if checkpoint:
             completed = checkpoint_tag(checkpoint)
@@ -652,6 +743,7 @@ def recognition(args: argparse.Namespace) -> int:
     text += "\n" + markdown(summarize(rows, {m: preset for m in matchers}), {},
                             f"the same at the splatsearch preset's tau_m = {preset}")
     text += "\n" + pitch_markdown(rows, taus)
+    text += "\n" + paired_markdown(rows)
     text += "\n" + sweep_markdown(rows)
     text += "\n" + choice_markdown(rows)
     comparisons = fpr_against_reference(rows, {m: preset for m in matchers})

@@ -200,3 +200,54 @@ def test_ranked_first_by_goal_pitch_band_by_hand():
     assert "| source | matcher | < 30 (goals) | 30-50 (goals) | > 50 (goals) |" in text
     assert "| hybrid | asift | 0.667 (3) | 1.000 (1) | - |" in text  # 20 > 3 and 8 > 1 won, 5 < 9 lost; 12 > 2
     assert pitch_markdown([{**_row(1, 0), "pitch": None}], {"asift": 7}) == ""
+
+
+def test_paired_ranked_first_against_frames_by_hand():
+    """Issue 51's stop rule: perfect views against the robot's frames, paired per goal, over all goals and the
+    steep ones (> 30 degrees down); goals without rivals are left out."""
+    from eval.recognition import paired_markdown
+
+    def goal(ep, pitch, frames, sim):
+        return [{**_row(*frames, source="frames"), "episode": ep, "pitch": pitch},
+                {**_row(*sim, source="simulator"), "episode": ep, "pitch": pitch}]
+
+    rows = (goal("a", 40.0, (3, 5), (9, 2)) + goal("b", 45.0, (0, 0), (4, 1)) + goal("c", 20.0, (8, 1), (2, 6))
+            + goal("d", 60.0, (7, 2), (7, 1)) + goal("e", 50.0, (1, None), (9, None)))
+    for r in rows[-2:]:
+        r["rivals"] = 0
+    text = paired_markdown(rows)
+    # a, b won by the views; c lost; d ranked first on both; e has no rival
+    assert "| simulator | asift | 4 | +0.250 | 2 / 1 | 1.000 | 3 | +0.667 | 2 / 0 | 0.500 |" in text
+    assert paired_markdown([r for r in rows if r["source"] == "frames"]) == ""
+
+
+def test_the_goal_camera_source_sees_each_candidate_from_the_goal_camera_moved_by_its_offset():
+    """The bound of any NVSM: the true entry rendered from the goal camera itself, a rival from the same
+    camera moved by the rival's offset from the true entry, both at NVSM's size and field of view."""
+    from agent_scenes import small_sim
+    from eval.recognition import GOAL_CAMERA, _goal_camera_views, _object_views
+    from splatsearch import geometry
+    from splatsearch.nvsm import NVSMConfig, hemisphere_poses
+    from splatsearch.perception.oracle import OracleViews
+    from splatsearch.soim import ReferenceView
+
+    sim = small_sim()
+    chairs = [o for o in sim.objects() if o.category == "chair"]
+    centres = [np.array(o.center) for o in chairs]
+    pose = hemisphere_poses(centres[0], [225.0], 1.2, [45.0])[0]  # inside the room for both chairs
+    goal = LabGoal("embedded/test/0#0", "chair", centres[0], np.zeros((8, 8, 3), np.uint8), None, 40.0, pose)
+    ref = ReferenceView(np.zeros((8, 8, 3), np.uint8), np.ones((8, 8), bool), np.eye(4), np.eye(3))
+    objects = [LabObject(i, "chair", c + 0.05, c[None] + np.zeros((1, 3)), ref, []) for i, c in enumerate(centres)]
+    views = {0: {}, 1: {}}
+    cfg = NVSMConfig()
+    _goal_camera_views({"goals": [goal], "objects": objects}, views, OracleViews(sim), cfg)
+    K = geometry.intrinsics_from_hfov(cfg.image_size, cfg.image_size, cfg.hfov_deg)
+    size = (cfg.image_size, cfg.image_size)
+    assert np.array_equal(views[0][GOAL_CAMERA][goal.episode][0], sim.render(pose, K, size).rgb)
+    moved = pose.copy()
+    moved[:3, 3] += centres[1] - centres[0]
+    assert np.array_equal(views[1][GOAL_CAMERA][goal.episode][0], sim.render(moved, K, size).rgb)
+    c = cfg.image_size // 2
+    assert sim.render(moved, K, size).instance[c, c] == chairs[1].object_id  # the rival, centred as the goal was
+    imgs, masks = _object_views(objects[1], views, GOAL_CAMERA, "frame", goal)
+    assert len(imgs) == 2 and imgs[0] is ref.rgb and masks[1].shape == size
