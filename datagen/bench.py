@@ -30,7 +30,7 @@ def run_bench(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory() as d:
         one_s, m1 = _harvest(Path(d) / "w1", f"0:{args.homes}", args.steps, 1)
         two_s, m2 = _harvest(Path(d) / "w2", f"{args.homes}:{3 * args.homes}", args.steps, 2)
-        if args.ray:  # the same homes on a local Ray with 2 CPUs (issue 30): its overhead, and the same bytes
+        if args.ray:  # the same homes on a local Ray with 2 CPUs: its overhead, and the same bytes
             ray_s, m3 = _harvest(Path(d) / "ray2", f"{args.homes}:{3 * args.homes}", args.steps, 2, "ray")
             same = _shard_bytes(Path(d) / "w2") == _shard_bytes(Path(d) / "ray2")
     res = {"samples_per_min": 60 * m1["samples"] / one_s,

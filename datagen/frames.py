@@ -1,4 +1,4 @@
-"""Labelled frames for SOIM's learned segmenter (issue 28): RGB-D frames of training homes with the
+"""Labelled frames for SOIM's learned segmenter: RGB-D frames of training homes with the
 simulator's instance and class images, one shard per home.
 
 Each home gives ``per_home`` frames: robot cameras at random navigable points (some turned toward an

@@ -38,7 +38,7 @@ GENERATOR = f"splatsearch-harvest/{__version__}"
 @dataclass
 class HarvestConfig:
     sim: SimConfig = field(default_factory=lambda: SimConfig(max_steps=300))
-    # the splatsearch preset's views (hybrid: what the agent matches) at the bench's NVSM size (issue 26)
+    # the splatsearch preset's views (hybrid: what the agent matches) at the bench's NVSM size
     # SOIM on the oracle (the simulator's masks): the samples' objects and targets are ground truth either way
     agent: AgentConfig = field(default_factory=lambda: AgentConfig(
         use_vcicn=False, use_scs=False, use_vcs=False, nvsm_views="hybrid", nvsm=NVSMConfig(image_size=128),

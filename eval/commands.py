@@ -174,7 +174,7 @@ def _recognition_parser(s) -> None:
                    help="NVSM camera setting for the views, e.g. --nvsm radius_mode=object (cached per setting)")
     r.add_argument("--matchers", default="sift,asift,asift_colour_v0",
                    help=f"comma list of {', '.join(recognition.MATCHERS)} (default: sift,asift,asift_colour_v0: "
-                        "the FEM before issue 12, ASIFT, and the splatsearch preset's FEM, ASIFT with the "
+                        "plain SIFT, ASIFT, and the splatsearch preset's FEM, ASIFT with the "
                         "appearance gate that view 0 passing opens for the whole call)")
     r.add_argument("--sources", default=",".join(recognition.SOURCES[1:]),
                    help=f"comma list of the rendered sources to score beside the robot's frames (default: "

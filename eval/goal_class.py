@@ -1,4 +1,4 @@
-"""``splatsearch perception goal-class``: the goal's class from the goal image I^g (issue 28).
+"""``splatsearch perception goal-class``: the goal's class from the goal image I^g.
 
 The agent names the class it searches for from SOIM's detections in I^g (``splatsearch.agent.goal_class_of``:
 the largest mask weighted by exp(-r^2 / (2 sigma^2)), r its centroid's distance from the image centre over the

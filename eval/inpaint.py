@@ -51,14 +51,14 @@ class InpaintEvalConfig:
     goal_images: int = 2  # val_hard goal images rendered per object
     ref_kv: bool | None = None  # None: as the checkpoint was saved; false: Ref-KV off (does VCICN copy view 0?)
     # None: the harvested masks; N: also mask the object in views 1.. (its stored mask dilated by N px), so that
-    # only view 0 shows it, as the trainer's --object_mask_prob 1 does (issue 27's Ref-KV test)
+    # only view 0 shows it, as the trainer's --object_mask_prob 1 does (a test of Ref-KV)
     object_mask_dilation: int | None = None
     # true: each sample's view 0 (the reference) is the previous sample's, another object, so that the fills can only
-    # be right without it: does VCICN use view 0 at all, through Ref-KV or the motion modules? (issue 27). Read its
+    # be right without it: does VCICN use view 0 at all, through Ref-KV or the motion modules? Read its
     # masked PSNR only: the goal_* and rival_* columns then score the other object's view 0 too
     swap_reference: bool = False
-    grid_samples: int = 4
-    seed: int = 0
+    grid_samples: int = 4  # samples drawn in the picture of completions
+    seed: int = 0  # the diffusion noise's seed
 
 
 def cover_object(sample, dilation: int):

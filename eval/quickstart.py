@@ -31,18 +31,18 @@ NAVIGATE_AGENTS = ("frontier_greedy", "splatsearch")
 class QuickstartConfig:
     train_homes: int = 3  # harvested for training
     heldout_homes: int = 1  # harvested for validation and the offline evaluation
-    harvest_preset: str = "tiny"
-    harvest_steps: int = 120
+    harvest_preset: str = "tiny"  # configs/datagen/ preset of the harvests
+    harvest_steps: int = 120  # exploration steps per harvested home
     view_size: int = 64  # NVSM / VCICN resolution (MVInpainter-O: 256)
-    train_steps: int = 300
-    vae_pretrain_steps: int = 300
-    eval_limit: int = 8
-    episode_homes: int = 2
-    episodes_per_home: int = 2
-    navigate_limit: int = 3
+    train_steps: int = 300  # VCICN fine-tuning steps
+    vae_pretrain_steps: int = 300  # the VAE's steps on the harvested views first
+    eval_limit: int = 8  # held-out samples of the offline evaluation
+    episode_homes: int = 2  # val homes the navigation episodes come from
+    episodes_per_home: int = 2  # episodes generated per home
+    navigate_limit: int = 3  # val_hard episodes navigated
     navigate_camera: tuple[int, int] = (160, 120)  # robot camera while navigating (default: 320x240)
     navigate_steps: int = 500  # the default budget: a first episode that succeeded needed 491 steps
-    seed: int = 0
+    seed: int = 0  # the seed of every step
 
 
 def _run(cmd: list[str], log: list[str]) -> None:
@@ -173,7 +173,7 @@ def inpaint_note(methods: dict, cfg: QuickstartConfig, samples: int) -> str:
 
 def shipped_scores(card: Path | None = None) -> list[str]:
     """What the checkpoint shipped in the package (the one ``navigate`` takes without ``--checkpoint``) scores on
-    its held-out homes: the first table of its model card's Evaluation section, read from the card (issue 27)."""
+    its held-out homes: the first table of its model card's Evaluation section, read from the card."""
     from splatsearch.layout import SHIPPED_VCICN
 
     card = card or SHIPPED_VCICN / "MODEL_CARD.md"

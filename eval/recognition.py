@@ -1,4 +1,4 @@
-"""``splatsearch perception recognition``: the recognition lab (issue 12), where every NVSM view source and
+"""``splatsearch perception recognition``: the recognition lab, where every NVSM view source and
 FEM matcher is judged at one fixed exploration per home.
 
 1. **explore** (cached per home): the SplatSearch agent explores explore-only (no goal, every goal class)
@@ -111,7 +111,7 @@ def _atomic_pickle(obj, path: Path) -> None:
 
 def _agent_config(overrides=(), perception: str = "oracle"):
     """The lab's agent: the splatsearch preset explore-only, with ``perception`` "oracle" (the simulator's
-    masks, as every lab number before issue 28) or "learned" (the default agent's SOIM)."""
+    masks) or "learned" (the default agent's SOIM)."""
     from splatsearch.agents import load_agent_config
 
     name = "splatsearch" if perception == "learned" else f"splatsearch@{perception}"
@@ -464,7 +464,7 @@ def summarize(rows: list[dict], taus: dict[str, int]) -> list[dict]:
     return table
 
 
-#: The goal images' pitch bands of issue 51's ceiling table: how far the goal camera looks down, degrees.
+#: The goal images' pitch bands of the ceiling table: how far the goal camera looks down, degrees.
 PITCH_BANDS = ((None, 30.0), (30.0, 50.0), (50.0, None))
 
 
@@ -500,7 +500,7 @@ def _first(r: dict) -> bool:
 def paired_markdown(rows: list[dict], against: str = "frames", steep_deg: float = 30.0) -> str:
     """Per (source, matcher), paired over the goals with rivals that both it and ``against`` score: ranked
     first here minus there, over all goals and over the steep ones (pitch > ``steep_deg``), with the goals
-    won and lost and McNemar's exact p (issue 51's stop rule reads the steep column)."""
+    won and lost and McNemar's exact p (NVSM's room: the steep column)."""
     from splatsearch.stats import mcnemar_exact_p
 
     base = {(r["episode"], r["matcher"]): r for r in rows if r["source"] == against and r["rivals"]}
@@ -558,7 +558,7 @@ def sweep_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames",
 
 
 def choice_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames", "hybrid")) -> str:
-    """The rule that chooses tau_m and the colour gate (issue 26): TPR - FPR at each tau_m of
+    """The rule that chooses tau_m and the colour gate: TPR - FPR at each tau_m of
     ``thresholds``, averaged over ``sources`` (what the agent scores: its frames and hybrid NVSM views), per
     matcher; the largest value marks the choice."""
     matchers, at = _by_threshold(rows, thresholds)
@@ -574,8 +574,8 @@ def choice_markdown(rows: list[dict], thresholds=range(8, 16), sources=("frames"
     return "\n".join(lines) + "\n"
 
 
-#: The false-positive rate the done-when of issue 12 compares with: SIFT on the robot's frames at
-#: tau_m = 7, FEM's decision before that issue (source, matcher, tau_m).
+#: The false-positive rate a matcher is compared with: plain SIFT on the robot's frames at tau_m = 7
+#: (source, matcher, tau_m).
 FPR_REFERENCE = ("frames", "sift", 7)
 
 

@@ -1,4 +1,4 @@
-"""``splatsearch perception soim``: SOIM's learned segmenter against the simulator's labels (issue 28).
+"""``splatsearch perception soim``: SOIM's learned segmenter against the simulator's labels.
 
 On labelled frames of homes it never saw (``datagen frames``):
 - per-class mask IoU (pixels of the class map against the class image);

@@ -1,5 +1,5 @@
 """``splatsearch perception encoder``: which image encoder's cosine tells the value map where the goal's
-class is (issue 28), measured on labelled frames of unseen homes (``datagen frames``).
+class is, measured on labelled frames of unseen homes (``datagen frames``).
 
 Each goal-camera frame of a home (256x256, as the episodes' goal images) stands for a goal image; its
 class is that of the largest instance near its centre (``splatsearch.agent.goal_class_of`` on the

@@ -52,7 +52,7 @@ class VCICNRunConfig:
     num_inference_steps: int = 20  # the paper's MVInpainter runs 50 DDIM steps
     guidance_scale: float = 1.0  # ours for the tiny model; MVInpainter uses 7.5 for novel views
     asynchronous: bool = True  # run beside the main loop (paper); False: wait, for reproducible runs
-    seed: int = 0
+    seed: int = 0  # the diffusion noise's seed
 
 
 @dataclass
@@ -62,10 +62,10 @@ class AgentConfig:
     use_vcicn: bool = True  # False = "w/o VCICN": FEM on the raw NVSM renders
     use_scs: bool = True  # False = "w/o SCS": delta = 0
     use_vcs: bool = True  # False = "w/o VCS": beta = 0
-    use_gaussian_map: bool = True
+    use_gaussian_map: bool = True  # build the 3DGS map (MGM, Eq. 2-5); False: occupancy and value maps only
     # the goal's class: "episode" the category the caller passes to reset (the episode's); "detected" SOIM's
     # detector finds it in I^g, as Mod-IIN and the paper do (IIN gives the agent only the goal image); the
-    # splatsearch preset detects it (issue 28)
+    # splatsearch preset detects it
     goal_class: str = "episode"
     # ours: how near the image centre a detection must sit to name the goal's class (goal_class_of's sigma, over
     # the half diagonal). Chosen on tune, val homes 0:50 (docs/perception.md, `perception goal-class`): 0.15 names
@@ -74,16 +74,15 @@ class AgentConfig:
     goal_class_sigma: float = 0.15
     look_around: bool = True  # turn once around at the start (VLFM does the same): 360 / turn_deg - 1 turns
     tau_succ: float = 1.0  # paper: stop within 1 m of the matched centroid
-    frontier_min_cells: int = 8
+    frontier_min_cells: int = 8  # ours: frontiers of fewer cells are ignored
     frontier_reached_m: float = 0.5  # a frontier this close is reached and set aside
     # ours: keep going to the last frontier chosen while the robot turns in place towards it (up to a full
     # turn), or while its Eq. 9 utility has fallen by no more than keep_frontier_drop since the last step
     # (VLFM's itm_policy rule and its 0.01, not tuned here); False re-picks the argmax of Eq. 9 at every step,
-    # as the paper reads. Issue 28: each frame writes its score over its field of view, so the frontier the
-    # robot turns to lost value as it came into view and the choice flipped every step, the robot turning
-    # left, right, left until its steps ran out (tune val_hard, embedded/val/12 episode 0)
+    # as the paper reads (each frame writes its score over its field of view, so the frontier the robot turns to
+    # loses value as it comes into view, and re-picking flips the choice: left, right, left)
     keep_frontier: bool = True
-    keep_frontier_drop: float = 0.01
+    keep_frontier_drop: float = 0.01  # the utility drop that ends keep_frontier (VLFM's 0.01)
     verify_distance: float = 1.2  # ours: once explored, unmatched candidates are looked at from this close
     # IEVE's verification (Lei et al. 2024), a rule standing in for its learned switch policy: a candidate whose
     # s_max reaches approach_min but not tau_m is approached (verify_distance, facing it) and matched again

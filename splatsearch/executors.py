@@ -1,4 +1,4 @@
-"""Where a run's jobs execute (issue 30): ``--executor local`` (this process, or a pool of spawned
+"""Where a run's jobs execute: ``--executor local`` (this process, or a pool of spawned
 processes) or ``--executor ray`` (a local Ray, or a running cluster with ``--ray-address auto``).
 
 A job is one home (harvest) or one episode (navigation). :meth:`Executor.imap_unordered` yields each job's

@@ -35,7 +35,7 @@ class NVSMConfig:
     radius_mode: str = "fixed"  # "fixed": r_v = radius_m; "object": r_v = radius_per_extent x the object's size
     radius_per_extent: float = 1.2  # "object" mode: the object then spans about 0.7 of a 60 deg view
     min_radius_m: float = 0.8  # "object" mode bounds; also the closest a backed-off camera comes
-    max_radius_m: float = 2.5
+    max_radius_m: float = 2.5  # "object" mode's largest r_v
     backoff_factor: float = 0.7  # a camera in a wall or without line of sight first moves this much closer ...
     backoff_steps: int = 1  # ... this many times, before the next angle is tried
     wall_clearance_m: float = 0.25  # ours: a camera this close to an occupied cell stands in a wall
@@ -47,7 +47,7 @@ class NVSMConfig:
     elevation_rings_deg: list[float] = field(default_factory=list)
     min_camera_height_m: float = 0.2  # cameras stay this far above the floor
     image_size: int = 256  # MVInpainter-O's 256x256
-    hfov_deg: float = 60.0
+    hfov_deg: float = 60.0  # ours: the views' field of view, degrees
     # VCICN's mask M_i: rendered opacity below this is missing (1 = to inpaint). The same 0.5 as the map's
     # tau_o, but another decision, kept apart: tau_o (Eq. 5) says where the map densifies as it is built,
     # this says which pixels of a finished view VCICN completes; either may be tuned without the other.

@@ -28,7 +28,7 @@ class NavigateConfig:
     """The simulator and the success radius of ``splatsearch navigate`` (``configs/navigate/``)."""
 
     sim: SimConfig = field(default_factory=SimConfig)
-    success_distance: float = metrics.SUCCESS_DISTANCE
+    success_distance: float = metrics.SUCCESS_DISTANCE  # metres from a view point that count as success (habitat-lab)
     simulator: str = "embedded"  # or "habitat": HM3D scenes through habitat-sim (splatsearch.sim.habitat)
 
 

@@ -4,7 +4,7 @@ One sample = N_R views around one object, stored as ``<key>.view{i}.render.png``
 ``<key>.view{i}.mask.png`` (uint8 {0, 255}, 255 = missing) and ``<key>.view{i}.target.png`` (the
 simulator's complete render at the same pose) for i < N_R, plus ``<key>.json`` (:class:`SampleMeta`).
 Optionally ``<key>.view{i}.object.png`` (uint8 {0, 255}, 255 = the goal object's pixels in the target),
-for every view or none: the harvest writes it (issue 27), older and imported samples lack it.
+for every view or none: the harvest writes it; older and imported samples lack it.
 View 0 is the robot's own observation, so its mask is empty. ``<key>.sha256`` holds the hex SHA-256
 of the sample's other files (:func:`sample_checksum`), so a changed byte of any of them is caught when
 it is read (``datagen check`` also requires it; readers accept samples written before it existed).

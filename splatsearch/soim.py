@@ -29,9 +29,8 @@ class SOIMConfig:
     mask_erode_px: int = 1  # drop mask border pixels, where depth mixes object and background
     # points lower than this above the floor are floor, not object (the occupancy map's obstacle_min_height): a
     # learned mask that bleeds onto the floor otherwise stretches the object toward the robot, and EP stops short
-    # of the goal (issue 28: diagnosed on tune val/12 and val/14; kept on tune val_hard, 97 paired episodes, dSR
-    # +0.186, docs/perception.md; the value itself is the occupancy map's, not tuned). Needs the floor's height
-    # (the agent passes it); 0 = keep all
+    # of the goal (docs/perception.md measures it; the value is the occupancy map's, not tuned). Needs the floor's
+    # height (the agent passes it); 0 = keep all
     floor_clearance_m: float = 0.1
     voxel_m: float = 0.02  # the points kept per object are thinned to one per voxel of this side
     max_points: int = 4000  # at most this many points per object (random subset beyond)

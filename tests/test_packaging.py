@@ -95,35 +95,26 @@ def test_agent_presets_state_only_what_differs_from_the_layer_below():
         assert not same, f"{path.name} restates {same}: drop them (the layer below already says so)"
 
 
-#: Each preset group and its dataclass. A group's ``default.yaml`` is the annotated defaults (every value
-#: with where it comes from) and must equal the dataclass; any other preset states only what differs.
-GROUPS = {"model": "splatsearch.vcicn.config:VCICNModelConfig", "train": "train.config:TrainConfig",
-          "navigate": "splatsearch.runner:NavigateConfig", "datagen": "datagen.harvest:HarvestConfig",
-          "episodes": "datagen.episodes:EpisodesCommandConfig", "eval": "eval.inpaint:InpaintEvalConfig",
-          "gaussians": "splatsearch.gaussians.online_map:MapConfig", "sim": "splatsearch.sim.base:SimConfig",
-          "quickstart": "eval.quickstart:QuickstartConfig",
-          "perception": "splatsearch.recognition:PerceptionConfig"}
-
-
 def test_default_presets_are_the_dataclasses_and_the_others_state_only_what_differs():
-    import importlib
-
+    """Each preset group (the entry points splatsearch.configs) and its dataclass: a group's ``default.yaml`` is
+    the annotated defaults and must equal the dataclass; any other preset states only what differs (the agent
+    presets stand on the perception preset instead: the tests above)."""
     import yaml
 
     from splatsearch.config import load_config, to_dict
+    from splatsearch.config_reference import config_groups
 
+    groups = {g: c for g, c in config_groups().items() if g != "agent"}
     # bench holds the bench protocol (splatsearch.protocol reads it; tests/test_bench_protocol.py)
-    assert {p.name for p in (ROOT / "configs").iterdir()} == {*GROUPS, "agent", "accelerate", "bench"}
-    for group, spec in GROUPS.items():
-        module, name = spec.split(":")
-        cls = getattr(importlib.import_module(module), name)
+    assert {p.name for p in (ROOT / "configs").iterdir()} == {*groups, "agent", "accelerate", "bench"}
+    for group, cls in groups.items():
         defaults = dict(_flat(to_dict(cls())))
         for path in sorted((ROOT / "configs" / group).glob("*.yaml")):
             if path.stem == "default":
-                assert load_config(cls, group, "default") == cls(), f"{path} differs from {spec}'s defaults"
+                assert load_config(cls, group, "default") == cls(), f"{path} differs from {cls.__name__}'s defaults"
                 continue
             same = [k for k, v in _flat(yaml.safe_load(path.read_text()) or {}) if defaults.get(k) == v]
-            assert not same, f"{path} restates {same}: drop them ({spec} already says so)"
+            assert not same, f"{path} restates {same}: drop them ({cls.__name__} already says so)"
 
 
 def test_the_library_names_no_application_and_the_commands_come_from_entry_points():
@@ -138,9 +129,11 @@ def test_the_library_names_no_application_and_the_commands_come_from_entry_point
              for m in re.finditer(r"['\"](datagen|train|eval|navigate)\.[a-z_]+", p.read_text())]
     assert named == []
     groups = {e.value for e in entry_points(group="splatsearch.commands")}
-    assert {g.split(":")[0] for g in groups} == {"datagen.commands", "eval.commands", "navigate.commands"}
+    assert {g.split(":")[0] for g in groups} == {"datagen.commands", "eval.commands", "navigate.commands",
+                                                 "splatsearch.config_reference"}
     from splatsearch.cli import build_parser
 
     commands = build_parser()._subparsers._group_actions[0].choices
-    assert {"episodes", "datagen", "sim", "perception", "gaussians", "navigate", "eval", "quickstart", "vcicn"} <= \
+    assert {"episodes", "datagen", "sim", "perception", "gaussians", "navigate", "eval", "quickstart", "vcicn",
+            "config"} <= \
         set(commands)

@@ -43,7 +43,7 @@ class TrainConfig:
     random_mask_prob: float = _f(0.0, "probability of adding random rectangles to a view's mask (views 1..)")
     object_mask_prob: float = _f(0.0, "probability of masking the whole object in a view (views 1..), so that only "
                                       "view 0 shows it (MVInpainter's object masks; needs samples with object "
-                                      "masks, harvested since issue 27)")
+                                      "masks, as harvests store them)")
     object_mask_dilation: int = _f(4, "dilate those object masks by this many pixels (ours)")
     target_masked_prob: float = _f(0.0, "probability of conditioning on the target masked with the harvested mask "
                                         "instead of the render")

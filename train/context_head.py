@@ -1,4 +1,4 @@
-"""Train the value map's context head (:mod:`splatsearch.perception.context`, issue 28) on labelled frames.
+"""Train the value map's context head (:mod:`splatsearch.perception.context`) on labelled frames.
 
     splatsearch datagen frames --split train --scenes 600:800 --out runs/frames/context
     python -m train.context_head --train_data runs/frames/context --validation_data runs/frames/context_val \

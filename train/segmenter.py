@@ -1,4 +1,4 @@
-"""Train SOIM's learned segmenter (:mod:`splatsearch.perception.segnet`, issue 28) on labelled frames.
+"""Train SOIM's learned segmenter (:mod:`splatsearch.perception.segnet`) on labelled frames.
 
     splatsearch datagen frames --split train --scenes 200:320 --out runs/frames/train
     accelerate launch train/segmenter.py --train_data 'runs/frames/train/shard-*.tar' \

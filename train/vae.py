@@ -9,7 +9,7 @@ only the main process trains, the others wait and load it.
 
 A long pretraining resumes: every ``--vae_checkpointing_steps`` its state goes to
 ``<output_dir>/vae_pretrained.partial/state.pt`` (written atomically), and with ``--validation_data``
-the VAE's ceiling on the validation targets (:func:`~train.validation.vae_ceiling`, issue 27) is
+the VAE's ceiling on the validation targets (:func:`~train.validation.vae_ceiling`) is
 appended to ``vae_pretrained.partial/ceiling.jsonl``. Alone, without fine-tuning the UNet after it:
 
     python -m train.vae --config embedded_f4 --train_data 'DIR/shard-*.tar' --validation_data ... --output_dir OUT

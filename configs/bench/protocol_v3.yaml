@@ -1,5 +1,5 @@
 # Bench protocol version 3, superseded by version 4 (protocol.yaml beside this file) and kept so that its
-# cells (results/bench/table2, table3) are still read against their own episodes. The bench protocol (issue 24): which homes and episodes each use of the bench may see. Versioned and
+# cells (results/bench/table2, table3) are still read against their own episodes. The bench protocol: which homes and episodes each use of the bench may see. Versioned and
 # frozen: `splatsearch episodes protocol --out DIR` writes every set's episodes (copied from `episodes:`,
 # the files themselves) and checks them against the sha256 below (a hash of the loaded episodes,
 # splatsearch.sim.episodes.episodes_sha256), and `navigate bench --protocol SET` refuses episodes that
@@ -30,7 +30,7 @@ sets:
     val_hard: {scenes: "100:300", per_scene: 1, seed: 2, sha256: a995103b4d23ed08a9ed24d03265ec3a0b327df22a9f37291fd090d5a43b5d53}
     val: {scenes: "100:200", per_scene: 1, seed: 2, sha256: b026d4e649965e0c481a217160fd07820006df1ff6e9ee969fad855f64bc0da8}
 # The settings every table of the bench runs at: a navigate preset and agent overrides for every agent.
-# Chosen on tune by issue 26 (docs/resolution.md): the robot at 320x240 (cpu_bench; frontier_greedy's val_hard
+# Chosen on tune (docs/resolution.md): the robot at 320x240 (cpu_bench; frontier_greedy's val_hard
 # SR 0.69 at 160x120 -> 0.88), NVSM kept at 128 px (256 px added nothing on hybrid views in the lab, val homes
 # 25:35). VCICN waits for its completions (ours: the paper runs it beside the main loop), so that a rerun
 # repeats the rows.

@@ -9,7 +9,7 @@ agent:
                           #   chosen in the recognition lab on val homes 25:45 (docs/recognition.md)
   backends:               # SOIM on the simulator's masks while harvesting: the samples' objects and targets are
     detector: oracle      #   ground truth either way (the agent's default is the learned segmenter); not measured,
-                          #   it keeps the harvest what it was before issue 28
+                          #   it keeps the harvest as it was before the learned segmenter
     segmenter: oracle
   nvsm:
     n_views: 8            # N_R (paper)

@@ -4,17 +4,17 @@
 # segmenter sam, encoder blip2 | clip, matcher efficient_loftr (~14 s per pair on this CPU). Encoder efficientnet_lite0
 # needs no path: its ImageNet weights ship inside a registry package.
 backends:
-  # SOIM (issue 28): one network trained here stands in for YOLOv7 + MobileSAM: EfficientNet-Lite0 (ImageNet
+  # SOIM: one network trained here stands in for YOLOv7 + MobileSAM: EfficientNet-Lite0 (ImageNet
   # weights from a registry package) + a small decoder, per-pixel classes cut into instances at depth edges,
   # trained on labelled frames of the embedded train homes (splatsearch/models/soim_embedded/MODEL_CARD.md).
   # `oracle` (the simulator's instance/class ground truth) is the diagnostic: AGENT@oracle, configs/perception/oracle.yaml
   # Trained on train homes 200:600, its checkpoint picked on train homes 400:410, reported on train homes 500:520;
-  # the switch from oracle is the issue's requirement, not a measured choice (its tune bench: docs/perception.md)
+  # the switch from oracle is the task's requirement (pixels only), not a measured choice (its tune bench: docs/perception.md)
   detector: learned
   detector_path: null        # null: the shipped splatsearch/models/soim_embedded
   segmenter: learned
   segmenter_path: null
-  # stands in for BLIP-2's image encoder (issue 28), ours: the context head (splatsearch/models/context_embedded), a
+  # stands in for BLIP-2's image encoder, ours: the context head (splatsearch/models/context_embedded), a
   # 1,066-parameter MLP on the learned SOIM's class statistics of a frame, trained on train homes 600:800 to predict
   # each class within 3 m ahead, seen or not; a frame's score is its probabilities dotted with the goal image's SOIM
   # class distribution. On held-out train homes 900:920 it tells "the goal's class within 3 m ahead" at ROC AUC 0.827,

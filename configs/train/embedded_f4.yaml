@@ -1,4 +1,4 @@
-# The f = 4 recipe (issue 27), measured and not shipped: the tiny_f4_taesd model (configs/model/tiny_f4_taesd.yaml)
+# The f = 4 recipe, measured and not shipped: the tiny_f4_taesd model (configs/model/tiny_f4_taesd.yaml)
 # trained from scratch on the embedded homes' harvest at 128 px, on a 2-core CPU. NOT the paper's recipe
 # (paper.yaml): no weights can be downloaded here. Values are ours; docs/vcicn.md says what was measured
 # (the VAE's 31 dB on held-out homes; the UNet on it scores 2.8 dB below the shipped f = 8 model). The UNet's

@@ -47,21 +47,21 @@ class MapConfig:
     depth_edge_tolerance: float = 0.05
     densify_stride: int = 4  # full-resolution pixels: densify on a stride x stride grid of the Eq. 5 mask
     init_scale_factor: float = 0.5  # initial scale = factor x stride x depth / focal (metres)
-    init_opacity: float = 0.95
+    init_opacity: float = 0.95  # a new Gaussian's opacity
     min_depth: float = 0.1  # metres; observed depth outside [min, max] is invalid
-    max_depth: float = 10.0
+    max_depth: float = 10.0  # metres
     iterations: int = 1  # Adam iterations per frame
     keyframe_every: int = 4  # frames between keyframes
     keyframe_window: int = 1  # keyframes optimised with the current frame each iteration
     keyframes_kept: int = 8  # most recent keyframes the window is drawn from
     depth_weight: float = 1.0  # weight of L_g against L_p
-    lr_means: float = 2.0e-4
-    lr_quats: float = 1.0e-3
-    lr_log_scales: float = 1.0e-3
-    lr_logit_opacities: float = 5.0e-2
-    lr_colors: float = 2.5e-3
+    lr_means: float = 2.0e-4  # Adam learning rate of the means (SplaTAM's)
+    lr_quats: float = 1.0e-3  # ... of the rotations
+    lr_log_scales: float = 1.0e-3  # ... of the log scales
+    lr_logit_opacities: float = 5.0e-2  # ... of the opacity logits
+    lr_colors: float = 2.5e-3  # ... of the colours
     prune_opacity: float = 0.005  # Gaussians below this opacity are removed
-    seed: int = 0
+    seed: int = 0  # the seed of the map's random choices
 
 
 class MapRender(NamedTuple):

@@ -13,17 +13,17 @@ class BackendsConfig:
     ``oracle``/``sift``/``color_histogram`` need no weights; the others load a local checkpoint folder
     given as ``*_path``)."""
 
-    # paper: YOLOv7 + MobileSAM; ours: the learned SOIM segmenter shipped in splatsearch/models/soim_embedded
-    # (issue 28). "oracle" reads the simulator's ground truth: a diagnostic (configs/perception/oracle.yaml)
+    # paper: YOLOv7 + MobileSAM; ours: the learned SOIM segmenter shipped in splatsearch/models/soim_embedded;
+    # "oracle" reads the simulator's ground truth: a diagnostic (configs/perception/oracle.yaml)
     detector: str = "learned"
     detector_path: str | None = None  # None: the shipped segmenter
-    segmenter: str = "learned"
-    segmenter_path: str | None = None
+    segmenter: str = "learned"  # the instance masks (paper: MobileSAM); as detector
+    segmenter_path: str | None = None  # None: the shipped segmenter
     encoder: str = "soim_context"  # paper: BLIP-2 image encoder; ours: a head on the learned SOIM (perception preset)
-    encoder_path: str | None = None
+    encoder_path: str | None = None  # a local BLIP-2 folder for encoder=blip2; None: the shipped head
     encoder_image_size: int = 120  # ours: efficientnet_lite0 resizes an image's shorter side to this
     matcher: str = "sift"  # paper: Efficient LoFTR
-    matcher_path: str | None = None
+    matcher_path: str | None = None  # a local Efficient LoFTR folder for matcher=loftr
     min_pixels: int = 200  # ours: detections with fewer visible pixels are dropped
     learned_min_score: float = 0.5  # ours: a learned instance's mean class probability must reach this
     learned_depth_jump: float = 0.1  # ours: the learned segmenter splits a class's pixels where depth jumps this much

@@ -1,4 +1,4 @@
-"""The value map's context head (issue 28): from a frame, how likely each class is within a few metres ahead.
+"""The value map's context head: from a frame, how likely each class is within a few metres ahead.
 
 VLFM scores a frame by how likely the goal is in that direction (BLIP-2's cosine with a text prompt), and
 spreads the score over the frame's field of view (Eq. 2's fusion). ``soim_classes`` (the learned SOIM's

@@ -1,4 +1,4 @@
-"""EfficientNet-Lite0 image encoder for the value map (issue 28): ImageNet features without downloads.
+"""EfficientNet-Lite0 image encoder for the value map: ImageNet features without downloads.
 
 The paper scores frames against the goal with BLIP-2's image encoder (IV.A.2, as VLFM does with BLIP-2's
 ITM). Here the encoder whose weights ship inside a registry package stands in: EfficientNet-Lite0 on

@@ -6,7 +6,7 @@ connected components (a frame without depth is not split) with at least ``min_pi
 class probability of at least ``min_score``. Each detection carries its mask, so ``segmenter: learned``
 passes them through and fills only the masks another detector left empty (the largest component of the
 detection's class in its box).
-No ground truth is read: this is the default agent's perception (issue 28).
+No ground truth is read: this is the default agent's perception.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""SOIM's learned segmenter (issue 28): per-pixel classes of a frame from an ImageNet-pretrained backbone.
+"""SOIM's learned segmenter: per-pixel classes of a frame from an ImageNet-pretrained backbone.
 
 The paper's SOIM detects with YOLOv7 and segments with MobileSAM (IV.B); neither can be downloaded here.
 This network stands in for both: EfficientNet-Lite0 (ImageNet weights shipped inside the registry

@@ -26,7 +26,7 @@ class PlannerConfig:
     obstacle_dilation_m: float = 0.25  # the robot's radius (0.18 m) plus a margin for 0.25 m steps
     stg_ring_m: float = 0.3  # short-term goal ring radius (SemExp: 5 cells at 5 cm = 0.25 m)
     collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
-    collision_box_m: float = 0.25
+    collision_box_m: float = 0.25  # the side of the box a blocked step marks, metres
     window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin
 
 

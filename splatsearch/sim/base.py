@@ -26,11 +26,11 @@ if TYPE_CHECKING:
 class CameraSpec:
     """The robot's RGB-D camera (Habitat IIN v1 defaults, at this machine's default resolution)."""
 
-    width: int = 320
-    height: int = 240
-    hfov_deg: float = 79.0
+    width: int = 320  # pixels (Habitat IIN: 640; ours 320 for CPU speed)
+    height: int = 240  # pixels (Habitat IIN: 480)
+    hfov_deg: float = 79.0  # horizontal field of view, degrees (Habitat IIN)
     min_depth: float = 0.0  # metres; depth outside [min, max] is reported as 0 (invalid)
-    max_depth: float = 10.0
+    max_depth: float = 10.0  # metres (Habitat IIN)
     height_m: float = RobotBody.camera_height_m  # camera height above the floor
 
 
@@ -40,10 +40,10 @@ class SimConfig:
     instance_imagenav task), 320x240 by default."""
 
     camera: CameraSpec = field(default_factory=CameraSpec)
-    forward_step_m: float = 0.25
-    turn_deg: float = RobotBody.turn_deg
-    agent_radius: float = 0.18
-    agent_height: float = 0.88
+    forward_step_m: float = 0.25  # MOVE_FORWARD, metres (Habitat's FORWARD_STEP_SIZE)
+    turn_deg: float = RobotBody.turn_deg  # TURN_LEFT / TURN_RIGHT, degrees (Habitat's TURN_ANGLE)
+    agent_radius: float = 0.18  # the robot's collision radius, metres (Habitat IIN)
+    agent_height: float = 0.88  # the robot's height, metres (Habitat IIN)
     max_steps: int = 500  # step budget of an episode (Habitat's IIN uses 1000)
     grid_resolution: float = 0.05  # navigability grid, metres per cell
     allow_sliding: bool = False  # Habitat's default for IIN is no sliding along walls

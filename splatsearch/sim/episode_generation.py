@@ -29,20 +29,20 @@ from .scene import parse_scene_id
 @dataclass
 class EpisodeConfig:
     goal_image_size: int = 256  # square goal images
-    goal_hfov_deg: float = 79.0
+    goal_hfov_deg: float = 79.0  # the goal camera's field of view (habitat IIN)
     view_point_radius: float = 1.0  # metres from the object's box (habitat IIN)
-    view_point_spacing: float = 0.1
-    min_view_points: int = 8
-    images_per_goal: int = 2
-    min_geodesic_m: float = 2.0
-    max_geodesic_m: float = 20.0
+    view_point_spacing: float = 0.1  # metres between view points on the ring (habitat IIN)
+    min_view_points: int = 8  # ours: goals with fewer navigable view points are skipped
+    images_per_goal: int = 2  # goal images drawn per goal object
+    min_geodesic_m: float = 2.0  # shortest start-to-goal path, metres
+    max_geodesic_m: float = 20.0  # longest start-to-goal path, metres
     min_frame_coverage: float = 0.03  # fraction of the goal image covered by the object
     min_object_coverage: float = 0.7  # visible / unoccluded object pixels (GOAT-bench keeps > 0.7)
     hard_radius_m: tuple[float, float] = (0.5, 2.5)  # paper, HM3D-val-hard
-    hard_height_m: tuple[float, float] = (1.0, 2.0)
-    hard_jitter_deg: float = 10.0
+    hard_height_m: tuple[float, float] = (1.0, 2.0)  # paper: val-hard's camera height above the floor
+    hard_jitter_deg: float = 10.0  # paper: val-hard's camera perturbation, degrees
     easy_radius_m: tuple[float, float] = (0.8, 2.0)  # ours: robot-like goal cameras for val/train/test
-    camera_tries: int = 60
+    camera_tries: int = 60  # ours: goal cameras tried per goal image before giving up
     # val_hard's azimuth: the paper samples it in (0, pi]; True (protocol versions 1-3) also mirrors the camera
     # through the object's centre half the time, so the azimuth covers the full circle
     hard_full_circle: bool = True
@@ -51,9 +51,9 @@ class EpisodeConfig:
     # starts, and round the goal cameras' floats to this many decimals (None: as computed), so that every
     # machine writes the same bytes
     require_lattice_path: bool = False
-    start_tries: int = 5
+    start_tries: int = 5  # starts tried per episode under require_lattice_path
     success_distance: float = 0.1  # habitat-lab's success distance, for require_lattice_path
-    round_decimals: int | None = None
+    round_decimals: int | None = None  # decimals of the goal cameras' floats; None: as computed
 
 
 def _line_of_sight(blocked: np.ndarray, nav, points_xz: np.ndarray, target_xz: np.ndarray) -> np.ndarray:

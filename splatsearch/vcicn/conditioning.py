@@ -93,7 +93,7 @@ def decode_views(vae: VAE, z: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def reconstruct_views(vae: VAE, views: torch.Tensor) -> torch.Tensor:
     """The views through the VAE alone, D(E(I)) with the posterior mode and no diffusion: whatever the
-    UNet predicts, VCICN decodes latents of this space, so this is the ceiling of any completion (issue 27).
+    UNet predicts, VCICN decodes latents of this space, so this is the ceiling of any completion.
 
     Args:
         vae: the VAE.
@@ -120,7 +120,7 @@ def latent_masks(masks: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
 
 def unet_input(z_t: torch.Tensor, mask_latents: torch.Tensor, masked_latents: torch.Tensor,
                reference_latents: bool = False) -> torch.Tensor:
-    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w); with ``reference_latents`` (ours, issue 27) view 0's
+    """x_t of Eq. 7 in SD order: (B, F, 4 + 1 + 4, h, w); with ``reference_latents`` (ours) view 0's
     masked latent, which is E(I_0) since view 0's mask is 0 (:func:`force_reference_mask`), appended to every
     view: (B, F, 13, h, w).
 

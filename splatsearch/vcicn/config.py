@@ -16,11 +16,11 @@ LATENT_CHANNELS = 4
 
 @dataclass
 class VCICNModelConfig:
-    name: str = "tiny"
+    name: str = "tiny"                        # the preset's name, recorded in the checkpoint
     resolution: int = 64                      # pixels, square; latents: resolution / latent_factor (MVInpainter-O: 256)
     num_views: int = 8                        # N_R
     ref_kv: bool = True                       # MVInpainter's Ref-KV in spatial self-attention
-    # Ours, not the paper's (issue 27): view 0's latent E(I_0) concatenated to every view's UNet input, 13
+    # Ours, not the paper's: view 0's latent E(I_0) concatenated to every view's UNet input, 13
     # channels in all, a path to view 0 that the tiny UNet cannot miss (with Ref-KV alone it ignored view 0).
     reference_latents: bool = False
     unet: dict = field(default_factory=dict)          # UNetMotionModel kwargs (in_channels: unet_in_channels)

@@ -223,7 +223,7 @@ def object_masks(sample: HarvestedSample, tf: SequenceTransform, rng: np.random.
     ``tf.object_mask_prob``, else empty; the object then shows only where it was not masked."""
     if sample.objects is None:
         raise UserError(f"sample {sample.key} has no object masks, which --object_mask_prob needs: harvest it again "
-                        "(samples store them since issue 27) or set --object_mask_prob 0")
+                        "(harvests store them; older and imported samples do not) or set --object_mask_prob 0")
     n, r = tf.num_views, tf.resolution
     objects = np.stack([_resize(m.astype(np.uint8), r, cv2.INTER_NEAREST) for m in sample.objects[:n]]) > 0
     return _dilate(objects, tf.object_mask_dilation) & (rng.random(n) < tf.object_mask_prob)[:, None, None]
