@@ -44,3 +44,27 @@ def test_no_code_or_preset_names_an_issue():
              and "episodes_v" not in str(p)
              for i, line in enumerate(p.read_text().splitlines(), 1) if re.search(r"\b[Ii]ssues? \d+", line)]
     assert found == [], "say what the code does, not which issue made it"
+
+
+def test_the_results_page_holds_the_committed_tables_as_written():
+    page = (ROOT / "docs" / "results.md").read_text()
+    for table, folder in (("II", "table2"), ("III", "table3")):
+        held = page.split(f"<!-- bench:{table}:begin -->\n", 1)[1].split(f"\n<!-- bench:{table}:end -->", 1)[0]
+        assert held == (ROOT / "results" / "bench" / folder / "table.md").read_text().strip(), folder
+    assert page.index("## Today") < 200  # today's result on the first screen
+
+
+JOB_PAGES = ("harvest", "train", "evaluate", "navigate", "perception_models", "habitat", "scale", "paper_scale")
+
+
+def test_the_readme_is_short_and_reaches_each_job_page_in_one_click():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 150
+    for job in JOB_PAGES:
+        page = ROOT / "docs" / f"{job}.md"
+        assert f"](docs/{job}.md)" in readme and len(page.read_text().splitlines()) <= 200, job
+    index = (ROOT / "docs" / "index.md").read_text()
+    linked = set(re.findall(r"\]\(([\w.]+\.md)", index))
+    assert {f"{j}.md" for j in JOB_PAGES} | {"results.md", "configuration.md"} <= linked
+    for name in linked:
+        assert (ROOT / "docs" / name).is_file(), name

@@ -26,8 +26,10 @@ def _prose(table: str, heading: str) -> str:
 
 @pytest.mark.parametrize("quoted,folder", [
     (_section((ROOT / "README.md").read_text(), "Result: Table II on the test homes"), "table2"),
+    (_section((ROOT / "docs" / "results.md").read_text(),
+              "Today: Table II on the test homes (protocol version 3, commit b2a8270)"), "table2"),
     (_prose("II", "test"), "table2"), (_prose("III", "tune"), "table3")],
-    ids=["README", "docs/bench.md Table II", "docs/bench.md Table III"])
+    ids=["README", "docs/results.md", "docs/bench.md Table II", "docs/bench.md Table III"])
 def test_tables_are_quoted_from_their_cells(quoted, folder):
     quoted = " ".join(quoted.split())  # a number and its interval may wrap across lines
     tables = "\n".join(p.read_text() for p in sorted((BENCH / folder).glob("table*.md")))
