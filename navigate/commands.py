@@ -48,7 +48,7 @@ def select(episodes: list, shard: tuple[int, int] | None, limit: int | None) -> 
 
 def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, source: dict, checkpoint=None,
               agent_overrides=(), pictures: bool = False, executor: Executor = LOCAL, animation: bool = False,
-              scenes_dir: str = SCENES_DIR) -> dict:
+              scenes_dir: str = SCENES_DIR, rerun: str | None = None) -> dict:
     """Run one agent preset over ``episodes`` into ``out``; returns the summary. ``source``: the episode
     set they were selected from (``sha256``, ``episodes``) and the selection (``shard``, ``limit``), for the
     cell's provenance; a resume with other configs, checkpoint or episode set is refused."""
@@ -68,8 +68,21 @@ def run_agent(name: str, episodes: list, out: Path, cfg: NavigateConfig, source:
     save_config(cfg, out)
     if agent_cfg is not None:
         save_config(agent_cfg, out, "agent_config.yaml")
-    rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance, cfg.simulator, scenes_dir),
-                        executor=executor, label=f"{name} {out.name}" if out.name in SPLITS else name)
+    recording = None
+    if rerun:
+        from splatsearch.recording import RecordingFactory, RunRecording
+
+        if executor.kind != "local" or executor.num_workers != 1:
+            raise UserError("--rerun records in this process: run with --num-workers 1 and --executor local")
+        recording = RunRecording(rerun)
+        factory = RecordingFactory(factory, recording)
+    try:
+        rows = run_episodes(episodes, factory, out, RunConfig(cfg.sim, cfg.success_distance, cfg.simulator,
+                                                              scenes_dir),
+                            executor=executor, label=f"{name} {out.name}" if out.name in SPLITS else name)
+    finally:
+        if recording is not None:
+            print(f"wrote {recording.close()} (open it with: rerun {rerun})")
     provenance.finish_run(out)
     if pictures or animation:
         from splatsearch.pictures import save_episode_pictures
@@ -105,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = _navigate_config(args)
     episodes, source = _episodes(args.episodes, args.split, args, cfg.simulator)
     s = run_agent(args.agent, episodes, Path(args.out), cfg, source, args.checkpoint, args.agent_overrides,
-                  args.pictures, executor, args.animation, args.scenes_dir)
+                  args.pictures, executor, args.animation, args.scenes_dir, args.rerun)
     print(f"{args.agent}: {s['episodes']} episodes, SR {s['success_rate']:.3f}, SPL {s['spl']:.3f} "
           f"({s['errors']} errors) -> {Path(args.out) / 'summary.json'}")
     uses_vcicn = args.agent != "oracle" and load_agent_config(args.agent, args.agent_overrides).use_vcicn
@@ -250,6 +263,9 @@ def register_navigate(sub) -> None:
     r.add_argument("--split", default=None, help="split inside a dataset folder (default: all)")
     r.add_argument("--pictures", action="store_true", help="a top-down picture per episode")
     r.add_argument("--animation", action="store_true", help="also an animated GIF of each trajectory")
+    r.add_argument("--rerun", metavar="FILE.rrd", default=None,
+                   help="also record the episodes run now as a Rerun recording (RGB-D per step, the maps, D_O's "
+                        "candidates, NVSM's views and VCICN's fills; pip install -e '.[rerun]'; open: rerun FILE.rrd)")
     _common(r)
     r.set_defaults(func=run)
     b = s.add_parser("bench", help="Table II/III: SR and SPL per agent and split with 95%% intervals")

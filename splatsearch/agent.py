@@ -188,6 +188,7 @@ class SplatSearchAgent:
         self.pipeline = pipeline if cfg.use_vcicn else None
         self.on_nvsm: list[Callable[[ObjectEntry, NovelViews, Observation], None]] = []
         self.on_sighting: list[Callable[[ObjectEntry, np.ndarray, Observation], None]] = []  # entry, mask, frame
+        self.on_completion: list[Callable[[ObjectEntry, NovelViews, np.ndarray, str], None]] = []  # VCICN's fills
         self._pool = ThreadPoolExecutor(max_workers=1) if self.pipeline is not None else None
 
     @property
@@ -431,6 +432,8 @@ class SplatSearchAgent:
 
     def _finish(self, index: int, views: NovelViews, images: np.ndarray, source: str, seconds: float) -> None:
         self.module_seconds["vcicn"] += seconds
+        for hook in self.on_completion:
+            hook(self.db.entries[index], views, images, source)
         self._score(self.db.entries[index], *self.fem_views(views, images), source)
 
     def fem_views(self, views: NovelViews, images: np.ndarray) -> tuple[list, list]:
