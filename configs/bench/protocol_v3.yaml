@@ -30,7 +30,7 @@ sets:
     val_hard: {scenes: "100:300", per_scene: 1, seed: 2, sha256: a995103b4d23ed08a9ed24d03265ec3a0b327df22a9f37291fd090d5a43b5d53}
     val: {scenes: "100:200", per_scene: 1, seed: 2, sha256: b026d4e649965e0c481a217160fd07820006df1ff6e9ee969fad855f64bc0da8}
 # The settings every table of the bench runs at: a navigate preset and agent overrides for every agent.
-# Chosen on tune (docs/resolution.md): the robot at 320x240 (cpu_bench; frontier_greedy's val_hard
+# Chosen on tune (docs/history/resolution.md): the robot at 320x240 (cpu_bench; frontier_greedy's val_hard
 # SR 0.69 at 160x120 -> 0.88), NVSM kept at 128 px (256 px added nothing on hybrid views in the lab, val homes
 # 25:35). VCICN waits for its completions (ours: the paper runs it beside the main loop), so that a rerun
 # repeats the rows.

@@ -14,7 +14,7 @@ agent:
   nvsm:
     n_views: 8            # N_R (paper)
     image_size: 128       # ours: the bench's NVSM size, kept over 256 in the lab on val homes 25:35
-                          #   (docs/resolution.md); MVInpainter-O's is 256
+                          #   (docs/history/resolution.md); MVInpainter-O's is 256
 min_missing: 0.02         # ours: skip samples with nothing to inpaint ...
 max_missing: 0.97         # ... or nothing left to condition on
 min_object_fraction: 0.02 # ours: skip samples whose object is mostly outside the views

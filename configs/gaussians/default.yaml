@@ -14,7 +14,7 @@ min_depth: 0.1              # [ours] metres; observed depth outside [min, max] i
 max_depth: 10.0             # [ours] = the embedded camera's max depth
 iterations: 1               # [ours] Adam iterations per frame (ActiveSplat/SplaTAM run tens on a GPU); 1 against 2
                             #   on a 120-frame trajectory in train home 0 (no val home): 87 vs 161 ms per update,
-                            #   held-out PSNR 27.21 vs 27.32 dB, depth error 12 vs 11 mm (docs/resolution.md)
+                            #   held-out PSNR 27.21 vs 27.32 dB, depth error 12 vs 11 mm (docs/history/resolution.md)
 keyframe_every: 4           # [ours] frames between keyframes
 keyframe_window: 1          # [ours] keyframes optimised with the current frame in each iteration
 keyframes_kept: 8           # [ours] recent keyframes the window is drawn from

@@ -2,7 +2,7 @@
 # 32x32x4 latent (the f = 8 VAE's 16x16 cannot keep texture), and a UNet of 3 levels sized for the
 # agent's 1 s per 8-view call at 128 px. NOT from the paper (SD1.5's VAE is f = 8): the sizes were
 # chosen here by `vcicn bench` speed and the VAE's ceiling on held-out train home 106 (no val, tune or
-# test home; docs/vcicn.md).
+# test home; docs/history/vcicn.md).
 name: tiny_f4
 unet:                     # UNetMotionModel; cross-attention (text) and Ref-KV at 16x16
   block_out_channels: [16, 32, 64]

@@ -1,7 +1,7 @@
 # tiny_f4 with diffusers' AutoencoderTiny instead of AutoencoderKL (under comparison): TAESD's
 # blocks have no GroupNorm, and in a first probe its reconstructions improved faster per second of
 # training. NOT from the paper (SD1.5's VAE is f = 8). Chosen on train homes only: trained on train 0:6,
-# compared on held-out train home 106 (no val, tune or test home); docs/vcicn.md.
+# compared on held-out train home 106 (no val, tune or test home); docs/history/vcicn.md.
 name: tiny_f4_taesd
 unet:                     # UNetMotionModel; cross-attention (text) and Ref-KV at 16x16
   block_out_channels: [16, 32, 64]
