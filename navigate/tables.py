@@ -398,7 +398,30 @@ def _step_table(summary: dict, agents: list[str], splits: list[str]) -> list[str
             "could not take (blocked), turns and the STOP, over all the episodes' steps and over those of the "
             "episodes that ran out of steps; still: every step that left the robot where it was.", "",
             "| agent | split | episodes | moved | blocked | turned | stop | still |",
-            "|---|---|---|---|---|---|---|---|", *rows]
+            "|---|---|---|---|---|---|---|---|", *rows, *_phase_table(summary, agents, splits)]
+
+
+def _phase_table(summary: dict, agents: list[str], splits: list[str]) -> list[str]:
+    """The steps that left the robot where it was, by what they were for (the rows' ``agent_step_phases``):
+    each phase's share of all steps."""
+    from splatsearch.nav_metrics import STEP_PHASES
+
+    rows = []
+    for a in agents:
+        for s in splits:
+            c = summary[a].get(s) or {}
+            for which, shares in (("all", c.get("still_by_phase")), ("out of steps", c.get("budget_still_by_phase"))):
+                if shares:
+                    cells = " | ".join(f"{shares[n]:.3f}" for n in STEP_PHASES.values())
+                    rows.append(f"| {a} | {s} | {which} | {cells} | {sum(shares.values()):.3f} |")
+    if not rows:
+        return []
+    names = list(STEP_PHASES.values())
+    return ["", "The steps that left the robot where it was, by what they were for: each phase's share of all "
+            "steps (look around: the initial turn; frontier: on the way to one; approach: IEVE's; verify: a "
+            "candidate visited once no frontier is left; to the goal: EP after a match).", "",
+            "| agent | split | episodes | " + " | ".join(names) + " | still |",
+            "|---|---|---|" + "---|" * (len(names) + 1), *rows]
 
 
 def update_doc(doc: Path, md: str, table: str | None = None) -> None:

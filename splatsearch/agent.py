@@ -244,6 +244,8 @@ class SplatSearchAgent:
         self.approached: set[int] = set()
         self.explored_at: int | None = None  # explore_first: the step at which no frontier was left
         self.steps, self.last_action, self.last_position = 0, None, None
+        self.step_phases: list[str] = []  # what each step was for (nav_metrics.STEP_PHASES)
+        self.phase = "l"
         self.module_seconds: dict[str, float] = defaultdict(float)
         self.step_seconds: list[float] = []
         self.step_module_seconds: dict[str, list[float]] = defaultdict(list)
@@ -272,6 +274,7 @@ class SplatSearchAgent:
         self._recognise(obs, entries)
         with self._timer("ep"):
             action = self._ep(xz, yaw)
+        self.step_phases.append("s" if action == Action.STOP else self.phase)
         self.last_action, self.last_position = action, xz
         # the main loop's own time (MGM + SOIM + NVSM + FEM + EP), VCICN excluded
         spent = {k: v - before.get(k, 0.0) for k, v in self.module_seconds.items()}
@@ -391,7 +394,8 @@ class SplatSearchAgent:
         n = len(self.step_seconds)  # a module first timed at step k spent nothing in the steps before
         per_step = {k: [0.0] * (n - len(v)) + v for k, v in self.step_module_seconds.items()}
         return EpisodeReport(dict(self.module_seconds), list(self.step_seconds), per_step, self.stop_reason,
-                             self.recognitions, self.map_snapshot(), self.matched, self.category)
+                             self.recognitions, self.map_snapshot(), self.matched, self.category,
+                             "".join(self.step_phases))
 
     def map_snapshot(self, stride: int = 4) -> dict:
         """The agent's map at the end of an episode, compact, for pictures: frontiers, the objects of
@@ -494,10 +498,13 @@ class SplatSearchAgent:
 
     # ---- EP -------------------------------------------------------------------------------------
     def _ep(self, xz: np.ndarray, yaw: float) -> Action:
+        """EP's action (Eq. 9-10), and in ``phase`` what it is for (:data:`~splatsearch.nav_metrics.STEP_PHASES`)."""
         if self.steps <= self.initial_turns:
+            self.phase = "l"
             return Action.TURN_LEFT
         occ = self.occupancy
         if self.matched is not None:
+            self.phase = "g"
             goal = self._stop_cells(self.matched, xz)  # within a cell is there: a blocked step may not get closer
             action, _ = self.planner.act(occ.occupied, xz, yaw, goal, stop_distance=occ.grid.resolution)
             if action is None:
@@ -507,6 +514,7 @@ class SplatSearchAgent:
         if self.cfg.explore_first and self.explored_at is None and 0 < self.cfg.explore_max_steps <= self.steps:
             return self._after_exploration(xz, yaw, "exploration budget spent")
         if self.ambiguous:  # IEVE: get closer to confirm, best candidate first
+            self.phase = "a"
             entry = max((self.db.entries[i] for i in self.ambiguous), key=lambda e: self.scores.get(e.index, 0))
             action = self._approach(entry, xz, yaw)
             if action is not None:
@@ -514,6 +522,7 @@ class SplatSearchAgent:
             self.ambiguous.discard(entry.index)  # facing it from verify_distance: this frame's sighting rescored it
             self.approached.add(entry.index)
         unreachable: list[np.ndarray] = []
+        self.phase = "f"
         for _ in range(8):  # choose a frontier; set it aside for good once reached, for this step if unreachable
             target = self._best_frontier(xz, unreachable)
             if target is None and self.cfg.explore_first:
@@ -549,6 +558,7 @@ class SplatSearchAgent:
             self.stop_reason = "frontiers unreachable" if self.frontiers_left else "explored"
             return Action.STOP
         entry = max(todo, key=lambda e: self.scores.get(e.index, 0))
+        self.phase = "v"
         action = self._approach(entry, xz, yaw)
         if action is not None:
             return action

@@ -50,6 +50,26 @@ def step_code(action_name: str, before_xz, after_xz) -> str:
     return {"TURN_LEFT": "L", "TURN_RIGHT": "R", "STOP": "S"}[action_name]
 
 
+#: What each step was for, one character a step in an episode's ``agent_step_phases`` (ours, for reports): the
+#: initial look-around, the way to a frontier (Eq. 9-10), IEVE's approach to an ambiguous candidate, a visit to an
+#: unverified candidate once no frontier is left, the way to the matched goal (EP), and the STOP.
+STEP_PHASES = {"l": "look around", "f": "frontier", "a": "approach", "v": "verify", "g": "to the goal", "s": "stop"}
+
+
+def still_by_phase(codes: list[str], phases: list[str]) -> dict[str, float] | None:
+    """Of all steps of the episodes (their ``step_codes`` and ``agent_step_phases``, one character a step each),
+    the share that left the robot where it was (any code but M) in each :data:`STEP_PHASES` phase; None for
+    no steps. An episode whose two strings differ in length is refused."""
+    pairs = []
+    for c, ph in zip(codes, phases):
+        if len(c) != len(ph):
+            raise ValueError(f"step_codes ({len(c)}) and step phases ({len(ph)}) differ in length")
+        pairs += zip(c, ph)
+    if not pairs:
+        return None
+    return {name: sum(code != "M" and p == k for code, p in pairs) / len(pairs) for k, name in STEP_PHASES.items()}
+
+
 def step_shares(codes: list[str]) -> dict[str, float] | None:
     """The share of all steps of ``codes`` (episodes' ``step_codes``) of each kind of :data:`STEP_CODES`, and
     ``still``: the steps that left the robot where it was (everything but M); None for no steps."""

@@ -84,7 +84,7 @@ def run_episode(sim, agent: Agent, episode, cfg: RunConfig, on_step: Callable[[i
                                     for k, v in sorted(report.step_module_seconds.items())}
     if report.map_snapshot is not None:
         out["agent_map"] = report.map_snapshot
-    for k in ("stop_reason", "recognitions", "goal_class"):
+    for k in ("stop_reason", "recognitions", "goal_class", "step_phases"):
         if getattr(report, k) is not None:
             out[f"agent_{k}"] = _jsonable(getattr(report, k))
     if report.map_snapshot is not None:
@@ -271,7 +271,15 @@ def budget_summary(rows: list[dict]) -> dict:
     still, steps = sum(c[0] for c in counts), sum(c[1] for c in counts)
     return {"budget_outs": len(outs), "budget_still_share": still / steps if steps else None,
             "step_shares": metrics.step_shares([r["step_codes"] for r in rows if "step_codes" in r]),
-            "budget_step_shares": metrics.step_shares([r["step_codes"] for r in outs if "step_codes" in r])}
+            "budget_step_shares": metrics.step_shares([r["step_codes"] for r in outs if "step_codes" in r]),
+            "still_by_phase": metrics.still_by_phase(*_phased(rows)),
+            "budget_still_by_phase": metrics.still_by_phase(*_phased(outs))}
+
+
+def _phased(rows: list[dict]) -> tuple[list[str], list[str]]:
+    """The step codes and phases of the rows that record both."""
+    both = [r for r in rows if "step_codes" in r and "agent_step_phases" in r]
+    return [r["step_codes"] for r in both], [r["agent_step_phases"] for r in both]
 
 
 def module_step_seconds(rows: list[dict]) -> dict[str, dict[str, float]]:

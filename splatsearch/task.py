@@ -62,6 +62,7 @@ class EpisodeReport:
     map_snapshot: dict | None = None  # the agent's map for the top-down picture (None: it keeps none)
     matched: object | None = None  # the map entry it matched (anything with a ``centroid``), judged by the runner
     goal_class: str | None = None  # the class it searched for (detected in I^g, or the episode's)
+    step_phases: str | None = None  # what each step was for, a character each (nav_metrics.STEP_PHASES)
 
 
 class Agent(Protocol):

@@ -4,6 +4,7 @@ they claim, it runs without ground truth, and NVSM fires for the harvester."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -43,6 +44,10 @@ def test_agent_finds_the_goal_in_a_small_home(home):
     true = np.asarray(sim.scene.object(int(ep.goal_object_id)).center)
     assert np.linalg.norm(agent.matched.centroid[[0, 2]] - true[[0, 2]]) < 0.4  # the right chair
     assert r["success"] == 1.0, r
+    # what each step was for: the look-around first, then frontiers until the match, the way to it, the STOP
+    phases = r["agent_step_phases"]
+    assert len(phases) == len(r["step_codes"]) == r["steps"] and phases.startswith("l" * agent.initial_turns)
+    assert re.fullmatch(r"l+f+g*s", phases), phases  # here the match came within reach: no steps to it
 
 
 def test_agent_finds_the_goal_through_reprojected_nvsm_views_matching_on_the_object(home):

@@ -327,3 +327,24 @@ def test_where_the_steps_go_by_hand(tmp_path, capsys):
     table = (tmp_path / "nav" / "table.md").read_text()
     assert "| splatsearch | val | all | 0.400 | 0.200 | 0.300 | 0.100 | 0.600 |" in table
     assert "| splatsearch | val | out of steps | 0.333 | 0.333 | 0.333 | 0.000 | 0.667 |" in table
+
+
+def test_the_still_steps_by_what_they_were_for_by_hand(tmp_path):
+    """Each row's agent_step_phases beside its step_codes: the steps that left the robot where it was, per phase,
+    as shares of all steps. Of 10 steps the still ones are l:L twice, f:B, g:B, v:L and s:S; of the budget-out
+    episode's 6 steps, l:L, f:B, g:B and v:L (its f:M and v:M moved)."""
+    from splatsearch.nav_metrics import still_by_phase
+
+    rows = [{**_row("s/0", 0, 1, 0.5), "step_codes": "LMMS", "agent_step_phases": "lffs"},
+            {**_row("s/1", 0, 0, 0.0, stopped=False), "step_codes": "LBMBML", "agent_step_phases": "lffgvv"}]
+    shares = still_by_phase([r["step_codes"] for r in rows], [r["agent_step_phases"] for r in rows])
+    assert (shares["look around"], shares["frontier"], shares["to the goal"], shares["verify"], shares["stop"]) == \
+        (0.2, 0.1, 0.1, 0.1, 0.1)
+    with pytest.raises(ValueError, match="differ in length"):
+        still_by_phase(["MM"], ["f"])
+    write_cell(tmp_path / "nav", "splatsearch", "val", rows)
+    assert main(["navigate", "report", "--out", str(tmp_path / "nav")]) == 0
+    table = (tmp_path / "nav" / "table.md").read_text()
+    assert "| episodes | look around | frontier | approach | verify | to the goal | stop | still |" in table
+    assert "| splatsearch | val | all | 0.200 | 0.100 | 0.000 | 0.100 | 0.100 | 0.100 | 0.600 |" in table
+    assert "| splatsearch | val | out of steps | 0.167 | 0.167 | 0.000 | 0.167 | 0.167 | 0.000 | 0.667 |" in table
