@@ -302,8 +302,9 @@ def inpaint_home(job) -> Path:
 
 
 def sources_of(views: dict) -> tuple[str, ...]:
-    """The sources a home's views can be scored under: the robot's frames, then each rendered source."""
-    rendered = next(iter(views.values()), dict.fromkeys(SOURCES[1:]))
+    """The sources a home's views can be scored under: the robot's frames, then each rendered source of any
+    object (:data:`GOAL_CAMERA` views exist only for the goals' classes)."""
+    rendered = dict.fromkeys(k for v in views.values() for k in v) if views else dict.fromkeys(SOURCES[1:])
     return ("frames", *(k for k in rendered if k not in VIEW_KEYS))
 
 

@@ -129,3 +129,36 @@ def test_a_blocked_step_marks_the_whole_box_ahead(yaw_deg):
     inside = (ahead >= 0.15 + inset) & (ahead <= 0.15 + b - inset) & (np.abs(side) <= b / 2 - inset)
     assert inside.sum() > 10 and planner.collision[inside].all()
     assert not planner.collision[(ahead < 0.1) | (ahead > 0.15 + b + 0.05)].any()  # and nothing else
+
+
+def _drive(planner, occ, grid, pos, yaw, goal_xz, steps=200):
+    """Follow the planner on a perfect robot (0.25 m steps, 30 degree turns): (turns, final position)."""
+    turns = 0
+    goal = grid.to_cells(np.asarray([goal_xz]))
+    for _ in range(steps):
+        a, _ = planner.act(occ, pos, yaw, goal, stop_distance=0.2)
+        if a is None:
+            break
+        if a == Action.MOVE_FORWARD:
+            pos = pos + 0.25 * geometry.yaw_forward(yaw)[[0, 2]]
+        else:
+            turns += 1
+            yaw = geometry.wrap_angle(yaw + (1 if a == Action.TURN_LEFT else -1) * math.radians(30))
+    return turns, pos
+
+
+def test_a_forward_tolerance_stops_the_zig_zag_along_a_diagonal():
+    """A goal 45 degrees off every heading the 30-degree turns reach: turning whenever another heading points
+    closer alternates left and right between steps; moving on while the short-term goal is within 25 degrees
+    reaches the goal with about half the turns."""
+    grid = MapGrid((0.0, 0.0), 0.05, 120)  # 6 x 6 m, open
+    occ = np.zeros((120, 120), bool)
+    occ[[0, -1], :] = occ[:, [0, -1]] = True
+    start, goal = np.array([1.0, 5.0]), np.array([5.0, 1.0])
+    yaw = math.atan2(-(goal - start)[0], -(goal - start)[1])  # facing the goal: the path's shape turns it
+    yaw += math.radians(15)
+    zig, end_zig = _drive(FMMPlanner(grid, PlannerConfig(), turn_deg=30.0), occ, grid, start, yaw, goal)
+    straight, end = _drive(FMMPlanner(grid, PlannerConfig(forward_within_deg=25.0), turn_deg=30.0), occ, grid, start,
+                           yaw, goal)
+    assert np.linalg.norm(end - goal) < 0.5 and np.linalg.norm(end_zig - goal) < 0.5
+    assert zig >= 15 and straight <= 0.6 * zig, (zig, straight)  # 21 turns against 11 when written

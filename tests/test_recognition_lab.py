@@ -251,3 +251,7 @@ def test_the_goal_camera_source_sees_each_candidate_from_the_goal_camera_moved_b
     assert sim.render(moved, K, size).instance[c, c] == chairs[1].object_id  # the rival, centred as the goal was
     imgs, masks = _object_views(objects[1], views, GOAL_CAMERA, "frame", goal)
     assert len(imgs) == 2 and imgs[0] is ref.rgb and masks[1].shape == size
+    from eval.recognition import sources_of
+
+    # a home whose first object is of no goal's class still scores the goal camera's views of the others
+    assert sources_of({9: {"poses": None, "simulator": ()}, **views}) == ("frames", "simulator", GOAL_CAMERA)

@@ -27,6 +27,9 @@ class PlannerConfig:
     stg_ring_m: float = 0.3  # short-term goal ring radius (SemExp: 5 cells at 5 cm = 0.25 m)
     collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
     collision_box_m: float = 0.25  # the side of the box a blocked step marks, metres
+    # ours: move forward while the short-term goal lies within this many degrees of the heading; None: half the
+    # turn angle (turn whenever another heading points closer, which zig-zags L, M, R, M along a diagonal)
+    forward_within_deg: float | None = None
     window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin
 
 
@@ -112,10 +115,10 @@ class FMMPlanner:
         if np.linalg.norm(target) < 1e-6:
             return Action.MOVE_FORWARD, float(d_here)
         diff = geometry.wrap_angle(yaw_towards(target) - yaw)
-        half_turn = math.radians(self.turn_deg) / 2
-        if diff > half_turn:
+        within = math.radians(self.turn_deg / 2 if self.cfg.forward_within_deg is None else self.cfg.forward_within_deg)
+        if diff > within:
             return Action.TURN_LEFT, float(d_here)
-        if diff < -half_turn:
+        if diff < -within:
             return Action.TURN_RIGHT, float(d_here)
         return Action.MOVE_FORWARD, float(d_here)
 
