@@ -1,9 +1,5 @@
-# Mod-IIN (Krantz et al. 2023, home-robot's instanceimagenav), as faithful as this world allows: nearest-frontier
-# exploration (alpha only), SOIM's detector restricted to the goal's class (the learned SOIM stands in for Detic),
-# the goal re-identified in the robot's own frames by keypoint matching, then FMM to it and STOP. SuperGlue's
-# indoor weights cannot be had: plain SIFT (ratio test, RANSAC) stands in, with no affine simulation and no
-# colour gate. Ours: the goal is localised by the matched object's SOIM points, not by projecting the matched
-# keypoints, as every agent here does.
+# Mod-IIN (Krantz et al. 2023) as this world allows: nearest frontiers, the goal re-identified in frames
+# by keypoints (plain SIFT for SuperGlue), FMM to it; what stands in for what: docs/baselines.md.
 recognition: frame
 use_gaussian_map: false
 use_scs: false
@@ -14,6 +10,4 @@ backends:
 fem:
   appearance_min: 0.0
   appearance_view0: false
-  # plain SIFT's best-F1 threshold on the tune homes (val homes 0:50, `perception calibrate --scenes 0:50`: precision
-  # 0.497, recall 0.690 on 590 same-instance / 1,874 other-instance goal-image pairs; docs/baselines.md)
-  tau_m: 7
+  tau_m: 7  # plain SIFT's best-F1 threshold on tune (perception calibrate --scenes 0:50)
