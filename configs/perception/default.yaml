@@ -4,25 +4,11 @@
 # segmenter sam, encoder blip2 | clip, matcher efficient_loftr (~14 s per pair on this CPU). Encoder efficientnet_lite0
 # needs no path: its ImageNet weights ship inside a registry package.
 backends:
-  # SOIM: one network trained here stands in for YOLOv7 + MobileSAM: EfficientNet-Lite0 (ImageNet
-  # weights from a registry package) + a small decoder, per-pixel classes cut into instances at depth edges,
-  # trained on labelled frames of the embedded train homes (splatsearch/models/soim_embedded/MODEL_CARD.md).
-  # `oracle` (the simulator's instance/class ground truth) is the diagnostic: AGENT@oracle, configs/perception/oracle.yaml
-  # Trained on train homes 200:600, its checkpoint picked on train homes 400:410, reported on train homes 500:520;
-  # the switch from oracle is the task's requirement (pixels only), not a measured choice (its tune bench: docs/perception.md)
-  detector: learned
+  detector: learned          # ours, for YOLOv7 + MobileSAM: SOIM's segmenter trained here (MODEL_CARD.md)
   detector_path: null        # null: the shipped splatsearch/models/soim_embedded
   segmenter: learned
   segmenter_path: null
-  # stands in for BLIP-2's image encoder, ours: the context head (splatsearch/models/context_embedded), a
-  # 1,066-parameter MLP on the learned SOIM's class statistics of a frame, trained on train homes 600:800 to predict
-  # each class within 3 m ahead, seen or not; a frame's score is its probabilities dotted with the goal image's SOIM
-  # class distribution. On held-out train homes 900:920 it tells "the goal's class within 3 m ahead" at ROC AUC 0.827,
-  # against 0.764 for soim_classes (the segmenter's mean class probabilities, the preset before) and 0.657 for
-  # color_histogram. Chosen on tune val_hard (val homes 0:50, 100 episodes, paired against soim_classes at 8f4471a):
-  # SR 0.770 against 0.740 (+0.030 [-0.030, +0.090], 6 wins / 3 losses), SPL 0.369 against 0.398 (-0.029
-  # [-0.074, +0.005]): kept on SR, the project's rule, with its SPL loss on record (docs/perception.md)
-  encoder: soim_context
+  encoder: soim_context      # ours, for BLIP-2: a head on SOIM's classes, AUC 0.827 held out (docs/perception.md)
   encoder_path: null
   matcher: sift              # stands in for Efficient LoFTR: OpenCV SIFT + ratio test + RANSAC inliers
   matcher_path: null
@@ -48,12 +34,11 @@ nvsm:
   min_camera_height_m: 0.2   # ours
   image_size: 256            # MVInpainter-O's size (the paper's VCICN backbone)
   hfov_deg: 60.0             # ours
-  opacity_threshold: 0.5     # ours: VCICN's missing pixels; the same value as the map's tau_o (Eq. 5), another decision
+  opacity_threshold: 0.5     # ours: VCICN's missing pixels (the map's tau_o, Eq. 5, is another decision)
   occlusion_check: true      # paper
   min_correspondences: 1     # paper: "no feature correspondences" with the previous view -> discarded
   replacement_step_deg: 15.0 # ours
   max_replacements: 2        # ours
   crop_margin: 1.5           # ours
 fem:
-  tau_m: 7                   # ours: `splatsearch perception calibrate` (SIFT, val homes 0:4, goal-image pairs:
-                             # best F1 0.60 at precision 0.51, recall 0.74); the paper sets tau_m "through simulated experiments"
+  tau_m: 7                   # ours: SIFT's best F1 by `splatsearch perception calibrate` (the paper: "simulated experiments")
