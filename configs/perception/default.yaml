@@ -41,4 +41,4 @@ nvsm:
   max_replacements: 2        # ours
   crop_margin: 1.5           # ours
 fem:
-  tau_m: 7                   # ours: SIFT's best F1 by `splatsearch perception calibrate` (the paper: "simulated experiments")
+  tau_m: 7                   # ours: SIFT's best F1 by `perception calibrate` (the paper: "simulated experiments")
