@@ -1,0 +1,136 @@
+recognition: nvsm
+use_nvsm: true
+use_vcicn: false
+use_scs: false
+use_vcs: false
+use_gaussian_map: true
+goal_class: detected
+goal_class_sigma: 0.15
+camera_height_m: 0.88
+look_around: true
+tau_succ: 1.0
+frontier_min_cells: 8
+frontier_reached_m: 0.5
+keep_frontier: true
+keep_frontier_drop: 0.01
+verify_distance: 1.2
+approach_min: 0
+explore_first: true
+explore_max_steps: 300
+map_every: 1
+nvsm_views: map
+score_frames: false
+reprojection:
+  keyframe_every: 2
+  frames_per_object: 24
+  frames_per_view: 12
+  min_depth_m: 0.05
+  see_through_ratio: 1.05
+  max_splat_px: 4
+backends:
+  detector: learned
+  detector_path: null
+  segmenter: learned
+  segmenter_path: null
+  encoder: soim_context
+  encoder_path: null
+  encoder_image_size: 120
+  matcher: sift
+  matcher_path: null
+  min_pixels: 200
+  learned_min_score: 0.5
+  learned_depth_jump: 0.1
+  sift_ratio: 0.75
+  sift_ransac_px: 3.0
+  sift_root: false
+  sift_affine_goal: false
+gaussians:
+  tau_o: 0.5
+  depth_error_factor: 10.0
+  downsample: 2
+  depth_edge_tolerance: 0.05
+  densify_stride: 4
+  init_scale_factor: 0.5
+  init_opacity: 0.95
+  min_depth: 0.1
+  max_depth: 10.0
+  iterations: 1
+  keyframe_every: 4
+  keyframe_window: 1
+  keyframes_kept: 8
+  depth_weight: 1.0
+  lr_means: 0.0002
+  lr_quats: 0.001
+  lr_log_scales: 0.001
+  lr_logit_opacities: 0.05
+  lr_colors: 0.0025
+  prune_opacity: 0.005
+  seed: 0
+occupancy:
+  extent_m: 30.0
+  resolution: 0.05
+  obstacle_min_height: 0.1
+  obstacle_max_height: 0.88
+  max_range: 5.0
+  pixel_stride: 2
+value_map:
+  r_val: 0.5
+  min_confidence: 0.35
+planner:
+  obstacle_dilation_m: 0.25
+  stg_ring_m: 0.3
+  turn_deg: 30.0
+  collision_step_m: 0.1
+  collision_box_m: 0.25
+  window_margin_m: 2.0
+utility:
+  alpha: 1.0
+  beta: 1.0
+  delta: 1.0
+  C: 1.0
+  min_object_distance: 0.5
+soim:
+  mask_erode_px: 1
+  floor_clearance_m: 0.1
+  voxel_m: 0.02
+  max_points: 4000
+  gaussian_radius_m: 0.05
+  merge_distance_m: 0.5
+  f_O: 3
+  min_view_distance_m: 0.5
+  min_view_angle_deg: 20.0
+nvsm:
+  n_views: 8
+  radius_m: 1.5
+  radius_mode: fixed
+  radius_per_extent: 1.2
+  min_radius_m: 0.8
+  max_radius_m: 2.5
+  backoff_factor: 0.7
+  backoff_steps: 1
+  wall_clearance_m: 0.25
+  object_margin_m: 0.15
+  elevation_deg: 20.0
+  min_camera_height_m: 0.2
+  image_size: 128
+  hfov_deg: 60.0
+  opacity_threshold: 0.5
+  occlusion_check: true
+  min_correspondences: 1
+  replacement_step_deg: 15.0
+  max_replacements: 2
+  crop_margin: 1.5
+  object_mask_dilate_px: 3
+fem:
+  tau_m: 7
+  on_object: false
+  goal_mask_dilate_px: 4
+  view0: frame
+  appearance_min: 0.0
+  appearance_view0: false
+vcicn:
+  checkpoint: null
+  num_inference_steps: 5
+  guidance_scale: 1.0
+  asynchronous: false
+  seed: 0
