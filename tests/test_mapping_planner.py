@@ -162,3 +162,17 @@ def test_a_forward_tolerance_stops_the_zig_zag_along_a_diagonal():
                            yaw, goal)
     assert np.linalg.norm(end - goal) < 0.5 and np.linalg.norm(end_zig - goal) < 0.5
     assert zig >= 15 and straight <= 0.6 * zig, (zig, straight)  # 21 turns against 11 when written
+
+
+def test_the_forward_tolerance_can_end_near_the_goal():
+    """forward_within_beyond_m: the tolerance holds only while the goal is farther along the path, so the last
+    metre is followed as closely as without it (more turns than the tolerance alone, fewer than none)."""
+    grid = MapGrid((0.0, 0.0), 0.05, 120)
+    occ = np.zeros((120, 120), bool)
+    occ[[0, -1], :] = occ[:, [0, -1]] = True
+    start, goal = np.array([1.0, 5.0]), np.array([5.0, 1.0])
+    yaw = math.atan2(-(goal - start)[0], -(goal - start)[1]) + math.radians(15)
+    turns = {beyond: _drive(FMMPlanner(grid, PlannerConfig(forward_within_deg=25.0, forward_within_beyond_m=beyond),
+                                       turn_deg=30.0), occ, grid, start, yaw, goal)[0] for beyond in (0.0, 1.5, 99.0)}
+    assert turns[0.0] < turns[1.5] < turns[99.0] == _drive(FMMPlanner(grid, PlannerConfig(), turn_deg=30.0), occ,
+                                                            grid, start, yaw, goal)[0], turns

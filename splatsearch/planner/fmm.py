@@ -27,9 +27,11 @@ class PlannerConfig:
     stg_ring_m: float = 0.3  # short-term goal ring radius (SemExp: 5 cells at 5 cm = 0.25 m)
     collision_step_m: float = 0.1  # a forward step that moved less marks collision cells ahead
     collision_box_m: float = 0.25  # the side of the box a blocked step marks, metres
-    # ours: move forward while the short-term goal lies within this many degrees of the heading; None: half the
-    # turn angle (turn whenever another heading points closer, which zig-zags L, M, R, M along a diagonal)
+    # ours: move forward while the short-term goal lies within this many degrees of the heading, while the goal is
+    # farther than forward_within_beyond_m along the path; None: half the turn angle (turn whenever another heading
+    # points closer, which zig-zags L, M, R, M along a diagonal)
     forward_within_deg: float | None = None
+    forward_within_beyond_m: float = 0.0
     window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin
 
 
@@ -115,7 +117,8 @@ class FMMPlanner:
         if np.linalg.norm(target) < 1e-6:
             return Action.MOVE_FORWARD, float(d_here)
         diff = geometry.wrap_angle(yaw_towards(target) - yaw)
-        within = math.radians(self.turn_deg / 2 if self.cfg.forward_within_deg is None else self.cfg.forward_within_deg)
+        loose = self.cfg.forward_within_deg is not None and d_here > self.cfg.forward_within_beyond_m
+        within = math.radians(self.cfg.forward_within_deg if loose else self.turn_deg / 2)
         if diff > within:
             return Action.TURN_LEFT, float(d_here)
         if diff < -within:
