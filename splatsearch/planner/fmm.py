@@ -31,7 +31,7 @@ class PlannerConfig:
     # farther than forward_within_beyond_m along the path; None: half the turn angle (turn whenever another heading
     # points closer, which zig-zags L, M, R, M along a diagonal)
     forward_within_deg: float | None = None
-    forward_within_beyond_m: float = 0.0
+    forward_within_beyond_m: float = 0.0  # ours: the path distance to the goal below which turns are exact again
     window_margin_m: float = 2.0  # FMM runs over known obstacles and goals plus this margin
 
 
