@@ -380,18 +380,25 @@ def _diagnostics(summary: dict, agents: list[str], splits: list[str]) -> list[st
     return lines + _step_table(summary, agents, splits)
 
 
-def _step_table(summary: dict, agents: list[str], splits: list[str]) -> list[str]:
-    """What the steps did (the rows' ``step_codes``): the share of all steps that moved the robot forward, were
-    blocked forward steps, turns and the STOP, and of the steps of the episodes that ran out of steps."""
+def _share_rows(summary: dict, agents: list[str], splits: list[str], key: str, cells) -> list[str]:
+    """A row per agent, split and episode set (all, and those out of steps: ``budget_<key>``) of the summary's
+    ``key`` shares, its cells written by ``cells(shares)``."""
     rows = []
     for a in agents:
         for s in splits:
             c = summary[a].get(s) or {}
-            for which, shares in (("all", c.get("step_shares")), ("out of steps", c.get("budget_step_shares"))):
+            for which, shares in (("all", c.get(key)), ("out of steps", c.get(f"budget_{key}"))):
                 if shares:
-                    rows.append(f"| {a} | {s} | {which} | {shares['moved']:.3f} | {shares['blocked']:.3f} | "
-                                f"{shares['turned left'] + shares['turned right']:.3f} | {shares['stop']:.3f} | "
-                                f"{shares['still']:.3f} |")
+                    rows.append(f"| {a} | {s} | {which} | {cells(shares)} |")
+    return rows
+
+
+def _step_table(summary: dict, agents: list[str], splits: list[str]) -> list[str]:
+    """What the steps did (the rows' ``step_codes``): the share of all steps that moved the robot forward, were
+    blocked forward steps, turns and the STOP, and of the steps of the episodes that ran out of steps."""
+    rows = _share_rows(summary, agents, splits, "step_shares", lambda x: (
+        f"{x['moved']:.3f} | {x['blocked']:.3f} | {x['turned left'] + x['turned right']:.3f} | {x['stop']:.3f} | "
+        f"{x['still']:.3f}"))
     if not rows:
         return []
     return ["", "Where the steps go: the share of steps that moved the robot forward, that were forward steps it "
@@ -406,17 +413,11 @@ def _phase_table(summary: dict, agents: list[str], splits: list[str]) -> list[st
     each phase's share of all steps."""
     from splatsearch.nav_metrics import STEP_PHASES
 
-    rows = []
-    for a in agents:
-        for s in splits:
-            c = summary[a].get(s) or {}
-            for which, shares in (("all", c.get("still_by_phase")), ("out of steps", c.get("budget_still_by_phase"))):
-                if shares:
-                    cells = " | ".join(f"{shares[n]:.3f}" for n in STEP_PHASES.values())
-                    rows.append(f"| {a} | {s} | {which} | {cells} | {sum(shares.values()):.3f} |")
+    names = list(STEP_PHASES.values())
+    rows = _share_rows(summary, agents, splits, "still_by_phase", lambda x: " | ".join(
+        [*(f"{x[n]:.3f}" for n in names), f"{sum(x.values()):.3f}"]))
     if not rows:
         return []
-    names = list(STEP_PHASES.values())
     return ["", "The steps that left the robot where it was, by what they were for: each phase's share of all "
             "steps (look around: the initial turn; frontier: on the way to one; approach: IEVE's; verify: a "
             "candidate visited once no frontier is left; to the goal: EP after a match).", "",
